@@ -1,0 +1,59 @@
+"""The `nrns` command: ``nrns <group> <command> [--config FILE] [--key=value ...]``.
+
+Every command is a function whose typed signature is its configuration (see
+`nrns.config`). A command with an ``out`` folder gets the resolved config, the package
+versions and the git commit written there before it runs.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+from nrns.config import ConfigError, parse_command
+from nrns.runinfo import write_run_info
+
+COMMANDS = {
+    "sim": {"preview": ("nrns.sim.commands", "preview")},
+}
+
+
+def _usage() -> str:
+    lines = ["usage: nrns <group> <command> [--config FILE] [--key=value ...]", "", "commands:"]
+    for group, commands in COMMANDS.items():
+        for name, (module, attribute) in commands.items():
+            doc = (getattr(importlib.import_module(module), attribute).__doc__ or "").strip().splitlines()[0]
+            lines.append(f"  nrns {group} {name:<12} {doc}")
+    lines.append("")
+    lines.append("run 'nrns <group> <command> --help' for a command's options")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0
+    group = argv[0]
+    if group not in COMMANDS or len(argv) < 2 or argv[1] not in COMMANDS[group]:
+        given = " ".join(argv[:2])
+        print(f"nrns: unknown command {given!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    name = argv[1]
+    module, attribute = COMMANDS[group][name]
+    function = getattr(importlib.import_module(module), attribute)
+    prog = f"nrns {group} {name}"
+    try:
+        parsed = parse_command(prog, function, argv[2:])
+    except ConfigError as error:
+        print(error, file=sys.stderr)
+        return 2
+    if "out" in parsed.kwargs:
+        write_run_info(Path(parsed.kwargs["out"]), prog, parsed.config_yaml)
+    function(**parsed.kwargs)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""Poses and transforms: the one place where frames are defined.
+
+World frame: right-handed, metres, ``x`` east, ``y`` north, ``z`` up; the floor is ``z = 0``.
+A planar pose ``(x, y, heading)`` has its heading in radians, counter-clockwise from ``+x``,
+wrapped to ``(-pi, pi]``. The body frame of a pose has ``+x`` forward and ``+y`` to the left.
+Full transforms are 4x4 homogeneous matrices mapping body coordinates to world coordinates.
+Every function here is pure.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap an angle in radians to ``(-pi, pi]``."""
+    wrapped = math.remainder(angle, 2.0 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+@dataclass(frozen=True)
+class Pose2:
+    """Planar pose in the world frame: position in metres, heading in radians."""
+
+    x: float
+    y: float
+    heading: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "x", float(self.x))
+        object.__setattr__(self, "y", float(self.y))
+        object.__setattr__(self, "heading", wrap_angle(float(self.heading)))
+
+    @property
+    def xy(self) -> np.ndarray:
+        return np.array([self.x, self.y])
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.heading])
+
+    @classmethod
+    def from_array(cls, values) -> "Pose2":
+        x, y, heading = (float(v) for v in values)
+        return cls(x, y, heading)
+
+
+def pose_to_matrix(pose: Pose2) -> np.ndarray:
+    """4x4 body-to-world transform of a planar pose (rotation about ``z``)."""
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    matrix = np.eye(4)
+    matrix[:2, :2] = [[c, -s], [s, c]]
+    matrix[0, 3] = pose.x
+    matrix[1, 3] = pose.y
+    return matrix
+
+
+def matrix_to_pose(matrix: np.ndarray) -> Pose2:
+    """Planar pose of a 4x4 transform: its translation in ``x, y`` and its yaw."""
+    matrix = np.asarray(matrix, dtype=float)
+    if matrix.shape != (4, 4):
+        raise ValueError(f"expected a 4x4 transform, got shape {matrix.shape}")
+    heading = math.atan2(matrix[1, 0], matrix[0, 0])
+    return Pose2(matrix[0, 3], matrix[1, 3], heading)
+
+
+def compose(pose: Pose2, delta: Pose2) -> Pose2:
+    """The pose reached by applying ``delta`` (expressed in ``pose``'s body frame)."""
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    return Pose2(
+        pose.x + c * delta.x - s * delta.y,
+        pose.y + s * delta.x + c * delta.y,
+        pose.heading + delta.heading,
+    )
+
+
+def relative_pose(origin: Pose2, target: Pose2) -> Pose2:
+    """``target`` expressed in the body frame of ``origin``: ``compose(origin, result) == target``."""
+    dx, dy = target.x - origin.x, target.y - origin.y
+    c, s = math.cos(origin.heading), math.sin(origin.heading)
+    return Pose2(c * dx + s * dy, -s * dx + c * dy, target.heading - origin.heading)
+
+
+def relative_transform(origin: Pose2, target: Pose2) -> np.ndarray:
+    """4x4 transform of ``target`` in ``origin``'s body frame (the edge feature of a graph)."""
+    return pose_to_matrix(relative_pose(origin, target))
+
+
+def world_to_body(pose: Pose2, points: np.ndarray) -> np.ndarray:
+    """Points (N, 2) in the world frame, expressed in the body frame of ``pose``."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2) - pose.xy
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    return points @ np.array([[c, -s], [s, c]])
+
+
+def body_to_world(pose: Pose2, points: np.ndarray) -> np.ndarray:
+    """Points (N, 2) in the body frame of ``pose``, expressed in the world frame."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    return points @ np.array([[c, s], [-s, c]]) + pose.xy
+
+
+def polar_to_body(rho: float, phi: float) -> np.ndarray:
+    """Body-frame point at distance ``rho`` and bearing ``phi`` (left positive)."""
+    return np.array([rho * math.cos(phi), rho * math.sin(phi)])
+
+
+def horizontal_to_vertical_fov(hfov_deg: float, height: int, width: int) -> float:
+    """Vertical field of view (degrees) of a pinhole camera with square pixels."""
+    half = math.radians(hfov_deg) / 2.0
+    return math.degrees(2.0 * math.atan(math.tan(half) * height / width))
