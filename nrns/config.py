@@ -44,7 +44,7 @@ def parse_command(prog: str, function: Callable, argv: list[str]) -> ParsedComma
     parser = command_parser(prog, function)
     try:
         namespace = parser.parse_args(argv)
-        config_yaml = parser.dump(namespace, skip_none=False)
+        config_yaml = parser.dump(namespace)
         instantiated = parser.instantiate(namespace)
     except (argparse.ArgumentError, ValueError, TypeError) as error:
         files = _config_files(argv)

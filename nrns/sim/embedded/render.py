@@ -13,20 +13,17 @@ from __future__ import annotations
 import math
 from ctypes import POINTER, byref
 
-import pyglet
+import nrns.sim.embedded  # noqa: F401  (makes pyglet headless before miniworld loads)
+import numpy as np
+from miniworld.entity import Box, Entity
+from miniworld.miniworld import MiniWorldEnv
+from miniworld.opengl import Texture
+from pyglet import gl
 
-pyglet.options["headless"] = True
-
-import numpy as np  # noqa: E402
-from miniworld.entity import Box, Entity  # noqa: E402
-from miniworld.miniworld import MiniWorldEnv  # noqa: E402
-from miniworld.opengl import Texture  # noqa: E402
-from pyglet import gl  # noqa: E402
-
-from nrns.geometry import Pose2, horizontal_to_vertical_fov  # noqa: E402
-from nrns.sim.config import CameraConfig  # noqa: E402
-from nrns.sim.embedded.building import Building, Part, Picture  # noqa: E402
-from nrns.sim.embedded.catalog import ROOM_TYPES  # noqa: E402
+from nrns.geometry import Pose2, horizontal_to_vertical_fov
+from nrns.sim.config import CameraConfig
+from nrns.sim.embedded.building import Building, Part, Picture
+from nrns.sim.embedded.catalog import ROOM_TYPES
 
 # The near and far planes miniworld's render_obs projects with; depth is linearised with them.
 Z_NEAR = 0.04

@@ -1,0 +1,60 @@
+import math
+
+import numpy as np
+import pytest
+
+from nrns.geometry import (
+    Pose2,
+    body_to_world,
+    compose,
+    horizontal_to_vertical_fov,
+    matrix_to_pose,
+    pose_to_matrix,
+    relative_pose,
+    relative_transform,
+    world_to_body,
+    wrap_angle,
+)
+
+
+def test_wrap_angle_range():
+    assert wrap_angle(3 * math.pi) == pytest.approx(math.pi)
+    assert wrap_angle(-math.pi) == pytest.approx(math.pi)
+    assert wrap_angle(-0.5) == pytest.approx(-0.5)
+    assert wrap_angle(2 * math.pi + 0.25) == pytest.approx(0.25)
+
+
+def test_pose_matrix_pins_the_world_frame():
+    # Heading pi/2 faces north (+y); the body's forward axis maps to world +y.
+    pose = Pose2(1.0, 2.0, math.pi / 2)
+    matrix = pose_to_matrix(pose)
+    forward_in_world = matrix @ np.array([1.0, 0.0, 0.0, 1.0])
+    np.testing.assert_allclose(forward_in_world[:3], [1.0, 3.0, 0.0], atol=1e-12)
+    left_in_world = matrix @ np.array([0.0, 1.0, 0.0, 1.0])
+    np.testing.assert_allclose(left_in_world[:3], [0.0, 2.0, 0.0], atol=1e-12)
+    assert matrix_to_pose(matrix) == pytest.approx(pose)
+
+
+def test_compose_and_relative_are_inverse():
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        a = Pose2(*rng.uniform(-5, 5, 2), rng.uniform(-4, 4))
+        b = Pose2(*rng.uniform(-5, 5, 2), rng.uniform(-4, 4))
+        back = compose(a, relative_pose(a, b))
+        assert back.as_array() == pytest.approx(b.as_array(), abs=1e-9)
+        np.testing.assert_allclose(
+            relative_transform(a, b), np.linalg.inv(pose_to_matrix(a)) @ pose_to_matrix(b), atol=1e-9
+        )
+
+
+def test_body_world_points_round_trip():
+    pose = Pose2(2.0, -1.0, 0.7)
+    points = np.array([[1.0, 0.0], [0.0, 2.0], [-3.0, 1.5]])
+    np.testing.assert_allclose(world_to_body(pose, body_to_world(pose, points)), points, atol=1e-12)
+    np.testing.assert_allclose(body_to_world(pose, [[1.0, 0.0]])[0], [2.0 + math.cos(0.7), -1.0 + math.sin(0.7)])
+
+
+def test_vertical_fov_of_the_paper_camera():
+    # 120 degrees horizontal on a 4:3 image.
+    assert horizontal_to_vertical_fov(120.0, 480, 640) == pytest.approx(104.82, abs=0.01)
+    assert horizontal_to_vertical_fov(90.0, 100, 100) == pytest.approx(90.0)

@@ -1,0 +1,114 @@
+"""The embedded world with real renders."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nrns.geometry import Pose2, relative_pose
+from nrns.sim.config import AgentConfig, CameraConfig, WorldConfig
+from nrns.sim.embedded.building import Building, Room
+from nrns.sim.embedded.world import EmbeddedSimulator
+from nrns.sim.protocol import Action, Simulator
+
+
+def test_implements_the_protocol(apartment_sim):
+    apartment_sim.reset("apartment_00001")
+    assert isinstance(apartment_sim, Simulator)
+    assert apartment_sim.scene_ids("test")[0] == "apartment_00900"
+
+
+def test_same_seed_same_first_frame_and_different_seeds_differ(apartment_sim):
+    first = apartment_sim.reset("apartment_00005", seed=3)
+    building = apartment_sim.building
+    apartment_sim.reset("apartment_00006", seed=3)
+    again = apartment_sim.reset("apartment_00005", seed=3)
+    assert apartment_sim.building == building
+    np.testing.assert_array_equal(first.rgb, again.rgb)
+    np.testing.assert_array_equal(first.depth, again.depth)
+    assert first.rgb.shape == (120, 160, 3) and first.rgb.dtype == np.uint8
+    assert first.depth.shape == (120, 160) and first.depth.dtype == np.float32
+    other = apartment_sim.reset("apartment_00006", seed=3)
+    assert apartment_sim.building != building
+    assert not np.array_equal(first.rgb, other.rgb)
+
+
+@pytest.mark.parametrize("distance", [0.75, 2.0, 4.5])
+def test_depth_to_a_wall_at_a_known_distance(apartment_sim, distance):
+    room = Building("apartment", 0, 2.6, (Room("office", 0.0, 0.0, 6.0, 4.0),), (), (), ())
+    obs = apartment_sim.reset(room, Pose2(6.0 - distance, 2.0, 0.0))
+    center = obs.depth[55:65, 75:85]
+    assert np.abs(center - distance).max() < 0.02
+    # z-depth: every pixel of the row whose ray meets the facing wall reads the same distance.
+    columns = np.arange(160)
+    lateral = distance * np.abs((80 - columns - 0.5) / 80 * math.tan(math.radians(60)))
+    on_wall = lateral < 1.8
+    assert on_wall.sum() >= 20
+    assert np.abs(obs.depth[60, on_wall] - distance).max() < 0.02
+
+
+def test_resolution_is_configurable():
+    sim = EmbeddedSimulator(WorldConfig(camera=CameraConfig(height=48, width=64)))
+    obs = sim.reset("apartment_00001")
+    assert obs.rgb.shape == (48, 64, 3) and obs.depth.shape == (48, 64)
+
+
+@pytest.mark.parametrize("sliding", [True, False])
+def test_forward_steps_never_enter_occupied_space(sliding):
+    from nrns.sim.config import NoiseConfig
+
+    config = WorldConfig(agent=AgentConfig(allow_sliding=sliding), noise=NoiseConfig(actuation=True, multiplier=2.0))
+    sim = EmbeddedSimulator(config)
+    sim.reset("apartment_00002", seed=1)
+    rng = np.random.default_rng(0)
+    collisions = 0
+    for _ in range(600):
+        action = Action.FORWARD if rng.uniform() < 0.7 else Action(int(rng.integers(2, 4)))
+        before = sim.true_pose
+        obs = sim.step(action)
+        pose = sim.true_pose
+        assert sim.navmap.is_navigable(pose.xy)
+        assert sim.navmap.segment_is_free(before.xy, pose.xy)
+        collisions += obs.collided
+        if not sliding and obs.collided:
+            assert (pose.x, pose.y) == (before.x, before.y)
+    assert collisions > 0, "a long random walk should bump into something"
+
+
+def test_noise_free_odometry_is_the_true_motion_since_start(apartment_sim):
+    start = apartment_sim.reset("apartment_00003", seed=2).odometry
+    assert start == Pose2(0.0, 0.0, 0.0)
+    origin = apartment_sim.true_pose
+    for action in ["forward", "turn_left", "forward", "forward", "turn_right", "stop"]:
+        obs = apartment_sim.step(action)
+    expected = relative_pose(origin, apartment_sim.true_pose)
+    assert obs.odometry.as_array() == pytest.approx(expected.as_array(), abs=1e-9)
+
+
+@pytest.mark.parametrize("scene", ["apartment_00007", "home_00003"])
+def test_shortest_path_follower_reaches_its_goal(scene, apartment_config, home_config):
+    config = apartment_config if scene.startswith("apartment") else home_config
+    sim = EmbeddedSimulator(config)
+    sim.load(scene)
+    rng = np.random.default_rng(5)
+    for _ in range(8):
+        start = Pose2(*sim.sample_navigable_point(rng), rng.uniform(-math.pi, math.pi))
+        goal = sim.sample_navigable_point(rng)
+        actions = sim.shortest_path_actions(start, goal)
+        assert actions[-1] == Action.STOP
+        sim.reset(scene, start)
+        for action in actions:
+            sim.step(action)
+        assert np.linalg.norm(sim.true_pose.xy - goal) <= 0.25
+        forward_length = 0.25 * actions.count(Action.FORWARD)
+        assert forward_length <= 1.3 * sim.geodesic_distance(start.xy, goal) + 0.5
+
+
+def test_bad_start_pose_and_scene_are_rejected(apartment_sim):
+    with pytest.raises(ValueError, match="not navigable"):
+        apartment_sim.reset("apartment_00003", Pose2(-50.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="family"):
+        apartment_sim.reset("home_00003")
+    with pytest.raises(ValueError, match="unknown action"):
+        apartment_sim.reset("apartment_00003")
+        apartment_sim.step("jump")
