@@ -2,7 +2,8 @@
 
 Every command is a function whose typed signature is its configuration (see
 `nrns.config`). A command with an ``out`` folder gets the resolved config, the package
-versions and the git commit written there before it runs.
+versions and the git commit written there before it runs. A command may return an exit
+status.
 """
 
 from __future__ import annotations
@@ -16,6 +17,11 @@ from nrns.runinfo import write_run_info
 
 COMMANDS = {
     "sim": {"preview": ("nrns.sim.commands", "preview")},
+    "data": {
+        "videos": ("nrns.data.commands", "videos"),
+        "import-realestate": ("nrns.data.commands", "import_realestate"),
+        "info": ("nrns.data.commands", "info"),
+    },
 }
 
 
@@ -24,7 +30,7 @@ def _usage() -> str:
     for group, commands in COMMANDS.items():
         for name, (module, attribute) in commands.items():
             doc = (getattr(importlib.import_module(module), attribute).__doc__ or "").strip().splitlines()[0]
-            lines.append(f"  nrns {group} {name:<12} {doc}")
+            lines.append(f"  {f'nrns {group} {name}':<29} {doc}")
     lines.append("")
     lines.append("run 'nrns <group> <command> --help' for a command's options")
     return "\n".join(lines)
@@ -51,8 +57,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if "out" in parsed.kwargs:
         write_run_info(Path(parsed.kwargs["out"]), prog, parsed.config_yaml)
-    function(**parsed.kwargs)
-    return 0
+    return function(**parsed.kwargs) or 0
 
 
 if __name__ == "__main__":

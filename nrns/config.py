@@ -39,8 +39,20 @@ def _config_files(argv: list[str]) -> list[str]:
     return files
 
 
+def _positionals_as_options(function: Callable, argv: list[str]) -> list[str]:
+    """Leading bare arguments fill the function's ``positional`` parameters, in order
+    (``nrns data info DIR`` is ``--path=DIR``)."""
+    names = list(getattr(function, "positional", ()))
+    argv = list(argv)
+    converted = []
+    while names and argv and not argv[0].startswith("-"):
+        converted.append(f"--{names.pop(0)}={argv.pop(0)}")
+    return converted + argv
+
+
 def parse_command(prog: str, function: Callable, argv: list[str]) -> ParsedCommand:
     """Parse ``argv`` for ``function``'s parameters; raise `ConfigError` on bad input."""
+    argv = _positionals_as_options(function, argv)
     parser = command_parser(prog, function)
     try:
         namespace = parser.parse_args(argv)

@@ -1,8 +1,9 @@
-"""Shortest-path follower: noise-free actions that drive the agent down a geodesic field.
+"""Shortest-path follower: noise-free actions that drive the agent to a goal.
 
-At each step the follower looks a short distance ahead along the steepest descent of the
-fast-marching field, turns toward that point when it is more than half a turn off the
-heading, and otherwise steps forward. It simulates the same dynamics the simulator uses.
+At each step the follower walks down the navigation map's planning field (a travel time that
+slows near obstacles, so paths keep to the middle of doors), aims at the farthest point of
+that path in straight free sight, turns toward it when it is more than half a turn off the
+heading, and otherwise steps forward. It simulates the dynamics the simulator uses.
 """
 
 from __future__ import annotations
@@ -47,32 +48,38 @@ def _lookahead_point(navmap: NavMap, field: np.ndarray, position: np.ndarray, di
     return target
 
 
-def shortest_path_actions(
-    navmap: NavMap,
-    start: Pose2,
-    goal: np.ndarray,
-    agent: AgentConfig,
-    success_distance: float = 0.25,
-    lookahead: float = 1.0,
-) -> list[Action]:
-    """Actions from ``start`` to within ``success_distance`` of ``goal``, ending with STOP."""
+def next_action(navmap: NavMap, pose: Pose2, goal: np.ndarray, agent: AgentConfig, success_distance: float = 0.25, lookahead: float = 1.0) -> Action:
+    """The follower's action at ``pose``: STOP within ``success_distance`` of ``goal``."""
     goal = np.asarray(goal, dtype=float).reshape(2)
-    field = navmap.planning_field(goal)
-    start_distance = navmap.geodesic_distance(start.xy, goal)
-    if not math.isfinite(start_distance):
+    if np.linalg.norm(pose.xy - goal) <= success_distance:
+        return Action.STOP
+    if np.linalg.norm(goal - pose.xy) < lookahead and navmap.segment_is_free(pose.xy, goal):
+        target = goal
+    else:
+        target = _lookahead_point(navmap, navmap.planning_field(goal), pose.xy, lookahead)
+    error = wrap_angle(math.atan2(target[1] - pose.y, target[0] - pose.x) - pose.heading)
+    if abs(error) <= math.radians(agent.turn_deg) / 2.0:
+        return Action.FORWARD
+    return Action.TURN_LEFT if error > 0 else Action.TURN_RIGHT
+
+
+def action_budget(geodesic: float, agent: AgentConfig) -> int:
+    """Generous number of actions to cover ``geodesic`` metres with turns on the way."""
+    return int(6 * geodesic / agent.forward_step + 4 * math.pi / math.radians(agent.turn_deg)) + 50
+
+
+def shortest_path_actions(navmap: NavMap, start: Pose2, goal: np.ndarray, agent: AgentConfig, success_distance: float = 0.25) -> list[Action]:
+    """Noise-free actions from ``start`` to within ``success_distance`` of ``goal``, ending
+    with STOP, found by simulating `next_action` with the simulator's dynamics."""
+    goal = np.asarray(goal, dtype=float).reshape(2)
+    geodesic = navmap.geodesic_distance(start.xy, goal)
+    if not math.isfinite(geodesic):
         raise NoPathError(f"no path from {start} to {goal.tolist()}")
-    half_turn = math.radians(agent.turn_deg) / 2.0
-    budget = int(6 * start_distance / agent.forward_step + 4 * math.pi / math.radians(agent.turn_deg)) + 50
+    budget = action_budget(geodesic, agent)
     pose, actions = start, []
-    while np.linalg.norm(pose.xy - goal) > success_distance:
+    while (action := next_action(navmap, pose, goal, agent, success_distance)) != Action.STOP:
         if len(actions) >= budget:
             raise NoPathError(f"follower did not reach {goal.tolist()} from {start} in {budget} actions")
-        target = goal if navmap.segment_is_free(pose.xy, goal) and np.linalg.norm(goal - pose.xy) < lookahead else _lookahead_point(navmap, field, pose.xy, lookahead)
-        error = wrap_angle(math.atan2(target[1] - pose.y, target[0] - pose.x) - pose.heading)
-        if abs(error) > half_turn:
-            action = Action.TURN_LEFT if error > 0 else Action.TURN_RIGHT
-        else:
-            action = Action.FORWARD
         pose, _ = move(navmap, pose, nominal_motion(action, agent), agent.allow_sliding)
         actions.append(action)
     actions.append(Action.STOP)

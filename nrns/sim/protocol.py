@@ -57,6 +57,9 @@ class Simulator(Protocol):
     def scene_ids(self, split: str) -> Sequence[str]:
         """Scenes of a split (``train``, ``val`` or ``test``)."""
 
+    def load(self, scene: str) -> object:
+        """Make ``scene`` current (for ground-truth queries) without starting an episode."""
+
     def reset(self, scene: str, pose: Pose2 | None = None, seed: int = 0) -> Observation:
         """Load ``scene``, place the agent at ``pose`` (a random navigable one when None)
         and seed the noise models."""
@@ -79,6 +82,10 @@ class Simulator(Protocol):
 
     def shortest_path_actions(self, start: Pose2, goal: np.ndarray) -> list[Action]:
         """Noise-free actions from ``start`` that end near ``goal``, then ``stop``."""
+
+    def shortest_path_next_action(self, goal: np.ndarray) -> Action:
+        """The shortest-path follower's next action from the current true pose (closed
+        loop, so it also steers a noisy agent); ``stop`` once near ``goal``."""
 
     def close(self) -> None:
         """Release the renderer and any other resources."""

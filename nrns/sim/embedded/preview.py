@@ -25,16 +25,25 @@ VIEW = (200, 30, 30)
 DEPTH_RANGE = 8.0
 
 
+def _cell_centers(navmap: NavMap) -> np.ndarray:
+    """World (x, y) of every cell centre, shaped (rows, cols, 2)."""
+    return navmap.cell_center(np.argwhere(np.ones(navmap.shape, bool))).reshape(*navmap.shape, 2)
+
+
+def _inside(centers: np.ndarray, box: tuple) -> np.ndarray:
+    x0, y0, x1, y1 = box
+    return (centers[..., 0] > x0) & (centers[..., 0] < x1) & (centers[..., 1] > y0) & (centers[..., 1] < y1)
+
+
 def viewpoints(building: Building, navmap: NavMap, count: int) -> list[tuple[Pose2, str]]:
     """One pose per room, largest rooms first: the most open spot of the room, looking at
     the farthest of its doors (or along the room when it has none)."""
     order = sorted(range(len(building.rooms)), key=lambda i: -building.rooms[i].area)
-    centers = navmap.cell_center(np.argwhere(np.ones(navmap.shape, bool))).reshape(*navmap.shape, 2)
+    centers = _cell_centers(navmap)
     poses = []
     for index in order[:count]:
         room = building.rooms[index]
-        inside = (centers[..., 0] > room.x0) & (centers[..., 0] < room.x1) & (centers[..., 1] > room.y0) & (centers[..., 1] < room.y1)
-        candidates = inside & navmap.reachable
+        candidates = _inside(centers, (room.x0, room.y0, room.x1, room.y1)) & navmap.reachable
         if not candidates.any():
             continue
         clearance = np.where(candidates, navmap.clearance, -1.0)
@@ -57,16 +66,15 @@ def top_down_map(building: Building, navmap: NavMap, views: list[tuple[Pose2, st
     rows, cols = navmap.shape
     image = np.zeros((rows, cols, 3), dtype=np.uint8)
     image[:] = OUTSIDE
-    centers = navmap.cell_center(np.argwhere(np.ones(navmap.shape, bool))).reshape(rows, cols, 2)
+    centers = _cell_centers(navmap)
     for room in building.rooms:
-        inside = (centers[..., 0] > room.x0) & (centers[..., 0] < room.x1) & (centers[..., 1] > room.y0) & (centers[..., 1] < room.y1)
+        inside = _inside(centers, (room.x0, room.y0, room.x1, room.y1))
         color = np.array(ROOM_TYPES[room.kind].top_view_color)
         image[inside] = (0.6 * color).astype(np.uint8)
         image[inside & navmap.reachable] = color
     furniture = np.zeros(navmap.shape, bool)
     for piece in building.furniture:
-        x0, y0, x1, y1 = piece.footprint
-        furniture |= (centers[..., 0] > x0) & (centers[..., 0] < x1) & (centers[..., 1] > y0) & (centers[..., 1] < y1)
+        furniture |= _inside(centers, piece.footprint)
     image[navmap.occupied & ~furniture] = WALL
     image[furniture] = FURNITURE
     image = np.repeat(np.repeat(image, PIXELS_PER_CELL, axis=0), PIXELS_PER_CELL, axis=1)

@@ -1,0 +1,21 @@
+# Passive videos in small apartments (Gibson-like), actuation and pose-sensor noise on ("w/ noise"). Paper scale: ~1k training
+# instances per scene from 19k videos; raise videos.scenes / videos_per_scene for that.
+world:
+  building:
+    family: apartment
+  camera:
+    height: 120
+    width: 160
+    hfov_deg: 120.0
+    sensor_height: 1.25
+  noise:
+    actuation: true
+    sensor: true
+videos:
+  split: train
+  scenes: 20
+  videos_per_scene: 10
+  points: [2, 4]
+  max_segment_actions: 500
+  seed: 0
+out: runs/data/apartment_videos_noisy

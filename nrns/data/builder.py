@@ -1,0 +1,141 @@
+"""Building a dataset folder of shards so that an interrupted run resumes where it stopped.
+
+Workers write each finished shard under a temporary name and rename it; the main process
+appends its manifest line to a journal (flushed and synced). A rerun removes leftover
+temporary files, keeps every journaled shard that is intact, adopts shards that were
+renamed into place but not yet journaled (after validating them), makes only the rest, and
+finally writes the manifest sorted by video id, so that the folder equals the one an
+uninterrupted run would have written. ``dataset.json`` records the settings; a rerun with
+other settings is refused instead of mixing two datasets.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+from pathlib import Path
+from typing import Callable, Sequence
+
+from nrns.data.shards import (
+    FORMAT_VERSION,
+    MANIFEST,
+    ShardError,
+    manifest_entry,
+    manifest_text,
+    parse_manifest_line,
+    read_shard,
+)
+from nrns.runinfo import atomic_write_text
+
+JOURNAL = "manifest.partial.jsonl"
+DATASET_INFO = "dataset.json"
+
+
+def _first_difference(a, b, prefix: str = "") -> str:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            if a.get(key) != b.get(key):
+                return _first_difference(a.get(key), b.get(key), f"{prefix}.{key}" if prefix else key)
+    return prefix or "the file"
+
+
+def check_or_write_info(root: Path, settings: dict) -> None:
+    path = root / DATASET_INFO
+    info = json.loads(json.dumps({"format_version": FORMAT_VERSION, "settings": settings}))
+    if path.exists():
+        existing = json.loads(path.read_text())
+        if existing != info:
+            raise ValueError(
+                f"{path}: this dataset was made with other settings ({_first_difference(existing, info)} differs); "
+                "use another output folder or the same config"
+            )
+        return
+    atomic_write_text(path, json.dumps(info, indent=2, sort_keys=True) + "\n")
+
+
+def finished_entries(root: Path, planned: dict[str, str]) -> dict[str, dict]:
+    """Manifest entries of the planned videos (id -> shard file) that are already done."""
+    done: dict[str, dict] = {}
+    for name in (MANIFEST, JOURNAL):
+        path = root / name
+        if not path.exists():
+            continue
+        for number, line in enumerate(path.read_text().splitlines(), start=1):
+            try:
+                entry = parse_manifest_line(path, number, line)
+            except ShardError:
+                continue  # a line cut short by a kill: that video is looked at below
+            shard = root / entry["file"]
+            if planned.get(entry["video_id"]) == entry["file"] and shard.is_file() and shard.stat().st_size == entry["bytes"]:
+                done[entry["video_id"]] = entry
+    for video_id, file in planned.items():
+        shard = root / file
+        if video_id not in done and shard.is_file():
+            try:
+                video = read_shard(shard)
+            except ShardError:
+                continue
+            if video.video_id == video_id:
+                done[video_id] = {"file": file, **manifest_entry(shard, video)}
+    return done
+
+
+def remove_temporaries(root: Path) -> None:
+    for tmp in root.rglob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
+def build_dataset(
+    root: Path,
+    settings: dict,
+    planned: dict[str, str],
+    make: Callable[[str], dict],
+    workers: int,
+    initializer: Callable | None = None,
+    initargs: Sequence = (),
+    progress: bool = True,
+    desc: str = "videos",
+) -> list[dict]:
+    """Make every planned video that is not done yet and write the manifest.
+
+    ``make(video_id)`` runs in a worker (after ``initializer(*initargs)``), writes the shard
+    at ``root / planned[video_id]`` and returns its manifest entry.
+    """
+    from tqdm import tqdm
+
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    check_or_write_info(root, settings)
+    remove_temporaries(root)
+    done = finished_entries(root, planned)
+    pending = [video_id for video_id in planned if video_id not in done]
+    journal_path = root / JOURNAL
+    atomic_write_text(journal_path, manifest_text(list(done.values())))
+    workers = max(1, min(workers, len(pending) or 1))
+    bar = tqdm(total=len(planned), initial=len(done), unit="video", disable=not progress, desc=f"{desc} -> {root}")
+    with open(journal_path, "a") as journal:
+
+        def finish(entry: dict) -> None:
+            journal.write(json.dumps(entry, sort_keys=True) + "\n")
+            journal.flush()
+            os.fsync(journal.fileno())
+            done[entry["video_id"]] = entry
+            bar.update(1)
+            bar.set_postfix(frames=sum(e["frames"] for e in done.values()))
+
+        if workers == 1:
+            if initializer is not None:
+                initializer(*initargs)
+            for video_id in pending:
+                finish(make(video_id))
+        elif pending:
+            context = multiprocessing.get_context("spawn")
+            with context.Pool(workers, initializer=initializer, initargs=tuple(initargs)) as pool:
+                for entry in pool.imap_unordered(make, pending, chunksize=1):
+                    finish(entry)
+    bar.close()
+    entries = sorted(done.values(), key=lambda e: e["video_id"])
+    atomic_write_text(root / MANIFEST, manifest_text(entries))
+    journal_path.unlink(missing_ok=True)
+    return entries

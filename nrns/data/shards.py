@@ -1,0 +1,349 @@
+"""Passive-video shards: one video per file, and the one reader everything downstream uses.
+
+A shard is an uncompressed ``.npz`` (a zip of ``.npy`` arrays, readable with ``numpy.load``
+and no pickle) with fixed zip timestamps, so that the same video always gives the same
+bytes. RGB frames are PNG (lossless), depth frames 16-bit PNG in millimetres. The layout is
+written down in docs/data-format.md; `FORMAT_VERSION` changes when it does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+FORMAT_VERSION = 1
+DEPTH_UNIT = 0.001  # metres per uint16 step
+MAX_DEPTH = 65.535
+UNKNOWN_ACTION = -1
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+class ShardError(ValueError):
+    """A shard or the manifest is missing, truncated, corrupted or inconsistent; the
+    message names the file and the field."""
+
+
+@dataclass
+class Video:
+    """One passive video, decoded. ``depth`` is None for videos without depth.
+
+    ``true_pose`` and ``odometry`` are (T, 3) planar poses ``(x, y, heading)``; the odometry is
+    relative to the first frame. ``action[t]`` is the action taken after frame ``t``
+    (the last one is STOP; -1 where actions are unknown, as in real-world video).
+    """
+
+    video_id: str
+    scene: str
+    rgb: np.ndarray
+    depth: np.ndarray | None
+    true_pose: np.ndarray
+    odometry: np.ndarray
+    action: np.ndarray
+    frame_index: np.ndarray
+
+    @property
+    def frames(self) -> int:
+        return len(self.frame_index)
+
+    @property
+    def metres_walked(self) -> float:
+        return path_length(self.true_pose)
+
+
+def path_length(poses: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(np.asarray(poses)[:, :2], axis=0), axis=1).sum())
+
+
+def sha256_file(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+# ---------------------------------------------------------------------------- write
+
+
+def _encode_frames(frames, encode) -> tuple[np.ndarray, np.ndarray]:
+    blobs = [encode(frame) for frame in frames]
+    offsets = np.zeros(len(blobs) + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum([len(b) for b in blobs])
+    return np.frombuffer(b"".join(blobs), dtype=np.uint8), offsets
+
+
+def _png(image: np.ndarray) -> bytes:
+    ok, encoded = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise ValueError("PNG encoding failed")
+    return encoded.tobytes()
+
+
+def encode_rgb(rgb: np.ndarray) -> bytes:
+    return _png(np.ascontiguousarray(rgb[..., ::-1]))
+
+
+def encode_depth(depth: np.ndarray) -> bytes:
+    millimetres = np.round(np.clip(np.nan_to_num(depth, nan=0.0), 0.0, MAX_DEPTH) / DEPTH_UNIT)
+    return _png(millimetres.astype(np.uint16))
+
+
+def shard_arrays(video: Video) -> dict[str, np.ndarray]:
+    """The arrays of a shard, frames already PNG-encoded. Not validated: `write_shard`
+    writes what it is given, the reader checks it."""
+    arrays = {
+        "format_version": np.array(FORMAT_VERSION, dtype=np.int32),
+        "video_id": np.array(video.video_id),
+        "scene": np.array(video.scene),
+        "frame_index": np.asarray(video.frame_index, dtype=np.int32),
+        "true_pose": np.asarray(video.true_pose, dtype=np.float64),
+        "odometry": np.asarray(video.odometry, dtype=np.float64),
+        "action": np.asarray(video.action, dtype=np.int8),
+        "image_size": np.array(video.rgb.shape[1:3], dtype=np.int32),
+    }
+    arrays["rgb_png"], arrays["rgb_offsets"] = _encode_frames(video.rgb, encode_rgb)
+    if video.depth is not None:
+        arrays["depth_png"], arrays["depth_offsets"] = _encode_frames(video.depth, encode_depth)
+    return arrays
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Deterministic uncompressed ``.npz``, written to a temporary name and renamed."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as archive:
+            for name in sorted(arrays):
+                buffer = io.BytesIO()
+                np.lib.format.write_array(buffer, np.asarray(arrays[name]), allow_pickle=False)
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
+                info.external_attr = 0o644 << 16
+                archive.writestr(info, buffer.getvalue())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_shard(path: Path, video: Video) -> dict:
+    """Write ``video`` to ``path``; returns its manifest entry (without ``file``)."""
+    write_npz(path, shard_arrays(video))
+    return manifest_entry(path, video)
+
+
+def manifest_entry(path: Path, video: Video) -> dict:
+    """The manifest line of a written shard (without ``file``)."""
+    height, width = video.rgb.shape[1:3]
+    return {
+        "video_id": video.video_id,
+        "scene": video.scene,
+        "frames": int(video.frames),
+        "height": int(height),
+        "width": int(width),
+        "has_depth": video.depth is not None,
+        "metres": round(video.metres_walked, 4),
+        "bytes": Path(path).stat().st_size,
+        "sha256": sha256_file(path),
+    }
+
+
+# ----------------------------------------------------------------------------- read
+
+_REQUIRED = ("format_version", "video_id", "scene", "frame_index", "true_pose", "odometry", "action", "image_size", "rgb_png", "rgb_offsets")
+_DTYPES = {
+    "frame_index": np.int32,
+    "true_pose": np.float64,
+    "odometry": np.float64,
+    "action": np.int8,
+    "rgb_png": np.uint8,
+    "rgb_offsets": np.int64,
+    "depth_png": np.uint8,
+    "depth_offsets": np.int64,
+    "image_size": np.int32,
+}
+
+
+def _decode_frames(path: Path, field: str, blob: np.ndarray, offsets: np.ndarray, frames: int, flags: int) -> list[np.ndarray]:
+    if len(offsets) != frames + 1 or offsets[0] != 0 or offsets[-1] != len(blob) or np.any(np.diff(offsets) <= 0):
+        raise ShardError(f"{path}: field {field}_offsets does not describe {frames} frames in {field}_png")
+    images = []
+    for t in range(frames):
+        image = cv2.imdecode(blob[offsets[t] : offsets[t + 1]], flags)
+        if image is None:
+            raise ShardError(f"{path}: field {field}_png: frame {t} is not a valid PNG")
+        images.append(image)
+    return images
+
+
+def read_shard(path: Path, entry: dict | None = None) -> Video:
+    """Decode and validate one shard; ``entry`` (its manifest line) adds the size, checksum
+    and metadata checks."""
+    path = Path(path)
+    if not path.is_file():
+        raise ShardError(f"{path}: shard file is missing")
+    if entry is not None:
+        size = path.stat().st_size
+        if "bytes" in entry and size != entry["bytes"]:
+            raise ShardError(f"{path}: truncated or altered: {size} bytes, the manifest says {entry['bytes']}")
+        if "sha256" in entry and sha256_file(path) != entry["sha256"]:
+            raise ShardError(f"{path}: checksum mismatch: sha256 differs from the manifest's (file corrupted)")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in archive.files}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as error:
+        raise ShardError(f"{path}: not a readable shard (truncated or corrupted): {error}") from error
+    for name in _REQUIRED:
+        if name not in arrays:
+            raise ShardError(f"{path}: field {name} is missing")
+    version = int(arrays["format_version"])
+    if version != FORMAT_VERSION:
+        raise ShardError(f"{path}: field format_version is {version}, this reader reads {FORMAT_VERSION}")
+    for name, dtype in _DTYPES.items():
+        if name in arrays and arrays[name].dtype != dtype:
+            raise ShardError(f"{path}: field {name} has dtype {arrays[name].dtype}, expected {np.dtype(dtype)}")
+    frame_index = arrays["frame_index"]
+    frames = len(frame_index)
+    if frame_index.ndim != 1 or frames == 0:
+        raise ShardError(f"{path}: field frame_index must be a non-empty 1-D array, got shape {frame_index.shape}")
+    steps = np.diff(frame_index)
+    if np.any(steps <= 0):
+        raise ShardError(f"{path}: field frame_index is not strictly increasing (at position {int(np.argmax(steps <= 0)) + 1})")
+    for name in ("true_pose", "odometry"):
+        poses = arrays[name]
+        if poses.shape != (frames, 3):
+            raise ShardError(f"{path}: field {name} has shape {poses.shape}, expected ({frames}, 3)")
+        bad = ~np.isfinite(poses).all(axis=1)
+        if bad.any():
+            raise ShardError(f"{path}: field {name}: pose of frame {int(np.argmax(bad))} is not finite")
+    action = arrays["action"]
+    if action.shape != (frames,) or action.min() < UNKNOWN_ACTION or action.max() > 3:
+        raise ShardError(f"{path}: field action must hold {frames} values in -1..3")
+    height, width = (int(v) for v in arrays["image_size"])
+    rgb = np.stack(_decode_frames(path, "rgb", arrays["rgb_png"], arrays["rgb_offsets"], frames, cv2.IMREAD_COLOR))[..., ::-1]
+    if rgb.shape != (frames, height, width, 3):
+        raise ShardError(f"{path}: field rgb_png decodes to shape {rgb.shape}, expected {(frames, height, width, 3)}")
+    depth = None
+    if "depth_png" in arrays:
+        millimetres = np.stack(_decode_frames(path, "depth", arrays["depth_png"], arrays["depth_offsets"], frames, cv2.IMREAD_UNCHANGED))
+        if millimetres.dtype != np.uint16 or millimetres.shape != (frames, height, width):
+            raise ShardError(f"{path}: field depth_png decodes to {millimetres.dtype} {millimetres.shape}, expected uint16 {(frames, height, width)}")
+        depth = millimetres.astype(np.float32) * np.float32(DEPTH_UNIT)
+    video = Video(
+        video_id=str(arrays["video_id"]),
+        scene=str(arrays["scene"]),
+        rgb=np.ascontiguousarray(rgb),
+        depth=depth,
+        true_pose=arrays["true_pose"],
+        odometry=arrays["odometry"],
+        action=action,
+        frame_index=frame_index,
+    )
+    if entry is not None:
+        _check_against_manifest(path, video, entry)
+    return video
+
+
+def _check_against_manifest(path: Path, video: Video, entry: dict) -> None:
+    expected = {
+        "video_id": video.video_id,
+        "scene": video.scene,
+        "frames": video.frames,
+        "height": video.rgb.shape[1],
+        "width": video.rgb.shape[2],
+        "has_depth": video.depth is not None,
+    }
+    for key, value in expected.items():
+        if key in entry and entry[key] != value:
+            raise ShardError(f"{path}: field {key} is {value!r} in the shard but {entry[key]!r} in the manifest")
+
+
+# ------------------------------------------------------------------------- manifest
+
+MANIFEST = "manifest.jsonl"
+_MANIFEST_KEYS = ("video_id", "file", "scene", "frames", "height", "width", "has_depth", "bytes", "sha256")
+
+
+def parse_manifest_line(path: Path, number: int, line: str) -> dict:
+    try:
+        entry = json.loads(line)
+    except json.JSONDecodeError as error:
+        raise ShardError(f"{path}: line {number} is not valid JSON: {error}") from error
+    if not isinstance(entry, dict):
+        raise ShardError(f"{path}: line {number} is not a JSON object")
+    for key in _MANIFEST_KEYS:
+        if key not in entry:
+            raise ShardError(f"{path}: line {number}: field {key} is missing")
+    return entry
+
+
+def read_manifest(path: Path) -> list[dict]:
+    path = Path(path)
+    if not path.is_file():
+        raise ShardError(f"{path}: manifest is missing")
+    entries, seen = [], set()
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        entry = parse_manifest_line(path, number, line)
+        if entry["video_id"] in seen:
+            raise ShardError(f"{path}: line {number}: video_id {entry['video_id']} appears twice")
+        seen.add(entry["video_id"])
+        entries.append(entry)
+    return entries
+
+
+def manifest_text(entries: list[dict]) -> str:
+    """Canonical manifest: one JSON object per line, sorted by video id and by key."""
+    return "".join(json.dumps(e, sort_keys=True) + "\n" for e in sorted(entries, key=lambda e: e["video_id"]))
+
+
+class VideoDataset:
+    """A dataset folder: ``manifest.jsonl`` plus the shards it lists.
+
+    The one reader downstream code uses; `load` validates each shard it returns.
+    """
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise ShardError(f"{self.root}: dataset folder does not exist")
+        self.entries = read_manifest(self.root / MANIFEST)
+        self._by_id = {e["video_id"]: e for e in self.entries}
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    @property
+    def video_ids(self) -> list[str]:
+        return [e["video_id"] for e in self.entries]
+
+    def entry(self, video_id: str) -> dict:
+        if video_id not in self._by_id:
+            raise KeyError(f"{self.root / MANIFEST}: no video {video_id!r}")
+        return self._by_id[video_id]
+
+    def load(self, video_id: str) -> Video:
+        entry = self.entry(video_id)
+        return read_shard(self.root / entry["file"], entry)
+
+    def __iter__(self):
+        for video_id in self.video_ids:
+            yield self.load(video_id)
+
+    def verify(self) -> dict[str, str]:
+        """Every broken shard's video id and the reason; empty when all are sound."""
+        broken = {}
+        for video_id in self.video_ids:
+            try:
+                self.load(video_id)
+            except ShardError as error:
+                broken[video_id] = str(error)
+        return broken
