@@ -26,6 +26,7 @@ test: install
 
 bench: install
 	$(BIN)/python tools/bench_sim.py
+	$(BIN)/python tools/bench_data.py
 
 clean:
 	rm -rf $(VENV) runs

@@ -14,10 +14,13 @@ import math
 from ctypes import POINTER, byref
 
 import nrns.sim.embedded  # noqa: F401  (makes pyglet headless before miniworld loads)
+import cv2
 import numpy as np
+import pyglet
 from miniworld.entity import Box, Entity
 from miniworld.miniworld import MiniWorldEnv
 from miniworld.opengl import Texture
+from miniworld.utils import get_file_path
 from pyglet import gl
 
 from nrns.geometry import Pose2, horizontal_to_vertical_fov
@@ -28,6 +31,34 @@ from nrns.sim.embedded.catalog import ROOM_TYPES
 # The near and far planes miniworld's render_obs projects with; depth is linearised with them.
 Z_NEAR = 0.04
 Z_FAR = 100.0
+
+
+def load_texture(path: str, name: str) -> Texture:
+    """A miniworld `Texture` read with OpenCV: pyglet's own decoder converts pixels with
+    regular expressions and takes most of a second per image."""
+    image = cv2.imread(path, cv2.IMREAD_COLOR)
+    if image is None:
+        raise FileNotFoundError(f"{path}: not a readable texture image")
+    rgba = np.ascontiguousarray(cv2.cvtColor(image, cv2.COLOR_BGR2RGBA)[::-1])
+    height, width = rgba.shape[:2]
+    texture = pyglet.image.Texture.create(width, height)
+    gl.glBindTexture(texture.target, texture.id)
+    gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_RGB, width, height, 0, gl.GL_RGBA, gl.GL_UNSIGNED_BYTE, rgba.ctypes.data_as(POINTER(gl.GLubyte)))
+    gl.glGenerateMipmap(gl.GL_TEXTURE_2D)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR)
+    gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_LINEAR)
+    gl.glBindTexture(gl.GL_TEXTURE_2D, 0)
+    return Texture(texture, name)
+
+
+def _preload_surface_textures() -> None:
+    """Put every room surface texture into miniworld's cache, where `Texture.get` (which
+    rooms use, without randomisation: variant 1) looks first."""
+    names = {n for room in ROOM_TYPES.values() for n in (room.surfaces.wall, room.surfaces.floor, room.surfaces.ceiling)}
+    for name in sorted(names):
+        path = get_file_path("textures", f"{name}_1", "png")
+        if path not in Texture.tex_cache:
+            Texture.tex_cache[path] = load_texture(path, name)
 
 
 def to_miniworld(x: float, y: float, height: float = 0.0) -> np.ndarray:
@@ -61,7 +92,7 @@ class _WallPicture(Entity):
     def __init__(self, picture: Picture):
         super().__init__()
         if picture.texture not in self._textures:
-            self._textures[picture.texture] = Texture(Texture.load(picture.texture), picture.texture)
+            self._textures[picture.texture] = load_texture(picture.texture, picture.texture)
         self.tex = self._textures[picture.texture]
         self.picture = picture
         self.pos = to_miniworld(*picture.center)
@@ -112,6 +143,7 @@ class BuildingWorld(MiniWorldEnv):
         self.reset()
 
     def _gen_world(self):
+        _preload_surface_textures()
         b = self.building
         rooms = []
         for room in b.rooms:
