@@ -3,7 +3,8 @@
 Every command is a function whose typed signature is its configuration (see
 `nrns.config`). A command with an ``out`` folder gets the resolved config, the package
 versions and the git commit written there before it runs. A command may return an exit
-status.
+status; bad input it finds (a missing folder, a broken file) is reported in one line
+that names the file, with exit status 1.
 """
 
 from __future__ import annotations
@@ -57,7 +58,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if "out" in parsed.kwargs:
         write_run_info(Path(parsed.kwargs["out"]), prog, parsed.config_yaml)
-    return function(**parsed.kwargs) or 0
+    try:
+        return function(**parsed.kwargs) or 0
+    except (ValueError, OSError) as error:
+        print(f"{prog}: error: {error}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

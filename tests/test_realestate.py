@@ -110,3 +110,11 @@ def test_bad_camera_files_and_missing_frames_are_named(tmp_path):
     config = RealEstateImportConfig(cameras=tmp_path / "cameras", frames=tmp_path / "frames")
     with pytest.raises(ValueError, match=r"a1b2c3: no frame named 1033333"):
         import_realestate(config, tmp_path / "out", workers=1, progress=False)
+
+
+def test_cli_names_a_missing_folder(tmp_path, capsys):
+    from nrns.cli import main
+
+    status = main(["data", "import-realestate", f"--source.cameras={tmp_path / 'nope'}", f"--source.frames={tmp_path}", f"--out={tmp_path / 'out'}"])
+    assert status == 1
+    assert "nope: camera folder does not exist" in capsys.readouterr().err

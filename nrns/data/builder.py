@@ -91,7 +91,7 @@ def build_dataset(
     settings: dict,
     planned: dict[str, str],
     make: Callable[[str], dict],
-    workers: int,
+    workers: int | None,
     initializer: Callable | None = None,
     initargs: Sequence = (),
     progress: bool = True,
@@ -100,7 +100,8 @@ def build_dataset(
     """Make every planned video that is not done yet and write the manifest.
 
     ``make(video_id)`` runs in a worker (after ``initializer(*initargs)``), writes the shard
-    at ``root / planned[video_id]`` and returns its manifest entry.
+    at ``root / planned[video_id]`` and returns its manifest entry. ``workers`` None uses
+    every core.
     """
     from tqdm import tqdm
 
@@ -112,7 +113,7 @@ def build_dataset(
     pending = [video_id for video_id in planned if video_id not in done]
     journal_path = root / JOURNAL
     atomic_write_text(journal_path, manifest_text(list(done.values())))
-    workers = max(1, min(workers, len(pending) or 1))
+    workers = max(1, min(workers or os.cpu_count() or 1, len(pending) or 1))
     bar = tqdm(total=len(planned), initial=len(done), unit="video", disable=not progress, desc=f"{desc} -> {root}")
     with open(journal_path, "a") as journal:
 

@@ -14,7 +14,6 @@ actions are unknown (-1).
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -234,7 +233,7 @@ def import_realestate(config: RealEstateImportConfig, out: Path, workers: int | 
         settings,
         planned,
         _import_one,
-        workers or os.cpu_count() or 1,
+        workers,
         initializer=_init_import,
         initargs=(config, str(out)),
         progress=progress,

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -150,7 +149,7 @@ def generate_videos(
         settings,
         planned,
         _make_video,
-        workers or os.cpu_count() or 1,
+        workers,
         initializer=_init_worker,
         initargs=(make_simulator, world, config, str(out)),
         progress=progress,
