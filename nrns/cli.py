@@ -1,8 +1,9 @@
 """The `nrns` command: ``nrns <group> <command> [--config FILE] [--key=value ...]``.
 
 Every command is a function whose typed signature is its configuration (see
-`nrns.config`). A command with an ``out`` folder gets the resolved config, the package
-versions and the git commit written there before it runs. A command may return an exit
+`nrns.config`). A command with an ``out`` folder (or an ``output_folder`` attribute that
+names it) gets the resolved config, the package versions and the git commit written there
+before it runs. A command may return an exit
 status; bad input it finds (a missing folder, a broken file) is reported in one line
 that names the file, with exit status 1.
 """
@@ -21,6 +22,7 @@ COMMANDS = {
     "data": {
         "videos": ("nrns.data.commands", "videos"),
         "import-realestate": ("nrns.data.commands", "import_realestate"),
+        "graphs": ("nrns.data.commands", "graphs"),
         "info": ("nrns.data.commands", "info"),
     },
 }
@@ -32,6 +34,7 @@ def _usage() -> str:
         for name, (module, attribute) in commands.items():
             doc = (getattr(importlib.import_module(module), attribute).__doc__ or "").strip().splitlines()[0]
             lines.append(f"  {f'nrns {group} {name}':<29} {doc}")
+    lines.append(f"  {'nrns train fit|validate|test|predict':<29} Lightning CLI: train and evaluate G_D, G_T (configs in conf/train/)")
     lines.append("")
     lines.append("run 'nrns <group> <command> --help' for a command's options")
     return "\n".join(lines)
@@ -43,6 +46,10 @@ def main(argv: list[str] | None = None) -> int:
         print(_usage())
         return 0
     group = argv[0]
+    if group == "train":
+        from nrns.train import main as train
+
+        return train(argv[1:])
     if group not in COMMANDS or len(argv) < 2 or argv[1] not in COMMANDS[group]:
         given = " ".join(argv[:2])
         print(f"nrns: unknown command {given!r}\n\n{_usage()}", file=sys.stderr)
@@ -56,8 +63,10 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as error:
         print(error, file=sys.stderr)
         return 2
-    if "out" in parsed.kwargs:
-        write_run_info(Path(parsed.kwargs["out"]), prog, parsed.config_yaml)
+    folder = getattr(function, "output_folder", None)
+    out = folder(parsed.kwargs) if folder else parsed.kwargs.get("out")
+    if out is not None:
+        write_run_info(Path(out), prog, parsed.config_yaml)
     try:
         return function(**parsed.kwargs) or 0
     except (ValueError, OSError) as error:

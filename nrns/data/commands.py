@@ -9,8 +9,10 @@ from typing import Optional
 
 from jsonargparse.typing import PositiveInt
 
+from nrns.data.graphs import GraphConfig
 from nrns.data.realestate import RealEstateImportConfig
 from nrns.data.videos import VideoGenerationConfig
+from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
 
 
@@ -52,6 +54,31 @@ def import_realestate(
 
     entries = run_import(source, out, workers=workers)
     print(f"{out}: {len(entries)} clips, {sum(e['frames'] for e in entries)} frames")
+
+
+def graphs(dataset: Path = Path("runs/data/apartment_videos"), encoder: EncoderConfig = EncoderConfig(), graph: GraphConfig = GraphConfig()) -> None:
+    """Build a topological graph per video (features cached beside the dataset first) into
+    DATASET/graphs/<encoder key>/; resumable.
+
+    Args:
+        dataset: dataset folder.
+        encoder: the image encoder whose features the graphs carry.
+        graph: clustering, frontier and merging settings.
+    """
+    from nrns.data.graphs import build_graphs
+
+    folder = build_graphs(dataset, encoder, graph)
+    print(f"graphs in {folder}")
+
+
+def _graphs_folder(kwargs: dict) -> Path:
+    from nrns.data.graphs import graphs_dir
+    from nrns.models.encoder import encoder_key
+
+    return graphs_dir(kwargs["dataset"], encoder_key(kwargs["encoder"]))
+
+
+graphs.output_folder = _graphs_folder
 
 
 def info(path: Path) -> int:

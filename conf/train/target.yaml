@@ -1,0 +1,29 @@
+# G_T, the target network, as in the paper: 512-512 ReLU per input, Hadamard product,
+# 512-256 ReLU, dropout 0.25, heads for distance, bearing and switch; Adam 1e-4.
+seed_everything: 0
+trainer:
+  default_root_dir: runs/train/target
+  accelerator: auto
+  devices: 1
+  strategy: auto
+  max_epochs: 20
+  log_every_n_steps: 10
+model:
+  class_path: nrns.models.target.TargetModule
+  init_args:
+    lr: 1.0e-4
+    network:
+      class_path: nrns.models.target.TargetNetwork
+      init_args:
+        feature_dim: 512
+        dropout: 0.25
+data:
+  class_path: nrns.data.datamodules.TargetData
+  init_args:
+    train_graphs: runs/data/apartment_videos/graphs/random-0-96x128
+    val_graphs: runs/data/apartment_videos_val/graphs/random-0-96x128
+    samples_per_scene: 1000
+    positive_distance: 2.0
+    batch_size: 256
+    num_workers: 0
+    seed: 0

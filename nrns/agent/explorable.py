@@ -1,0 +1,111 @@
+"""G_EA, the explorable-area heuristic: which of 9 directions are free for 3 m, from one
+depth image alone.
+
+The depth image is back-projected to points, points between ``min_height`` and
+``max_height`` above the floor are counted into a top-down grid in the body frame (as the
+paper and Active Neural SLAM do), and each direction is blocked when any occupied cell lies
+within ``clearance`` of its ray before ``distance``. The agent uses this to add unexplored
+nodes; graph building uses the very same function on passive videos.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+DIRECTIONS_DEG = (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0)
+
+
+@dataclass(frozen=True)
+class ExplorableAreaConfig:
+    """Parameters of G_EA.
+
+    Args:
+        distance: metres of free space a direction needs.
+        clearance: half-width of the corridor tested along each direction (agent radius).
+        min_height: points lower than this are floor.
+        max_height: points higher than this (ceiling, door lintels) do not block.
+        cell_size: metres per cell of the top-down map.
+        min_points: points a cell needs to count as an obstacle (rejects stray pixels).
+        pixel_stride: use every n-th pixel row and column.
+    """
+
+    distance: float = 3.0
+    clearance: float = 0.18
+    min_height: float = 0.1
+    max_height: float = 1.6
+    cell_size: float = 0.05
+    min_points: int = 2
+    pixel_stride: int = 2
+
+
+@dataclass(frozen=True)
+class TopDownMap:
+    """Obstacle counts in a body-frame grid: rows along ``+x`` (forward) from 0, columns
+    along ``+y`` (left) centred on the agent."""
+
+    counts: np.ndarray
+    cell_size: float
+
+    @property
+    def half_width(self) -> float:
+        return self.counts.shape[1] * self.cell_size / 2
+
+
+def back_project(depth: np.ndarray, hfov_deg: float, sensor_height: float, stride: int = 1) -> np.ndarray:
+    """(N, 3) body-frame points ``(forward, left, height above floor)`` of valid depth pixels."""
+    depth = np.asarray(depth, dtype=np.float32)[::stride, ::stride]
+    rows, cols = depth.shape
+    height, width = rows * stride, cols * stride
+    focal = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+    u = (np.arange(cols) * stride + 0.5 * stride) - width / 2.0
+    v = (np.arange(rows) * stride + 0.5 * stride) - height / 2.0
+    valid = np.isfinite(depth) & (depth > 0)
+    z = depth[valid]
+    vv, uu = np.nonzero(valid)
+    left = -u[uu] / focal * z
+    up = -v[vv] / focal * z
+    return np.stack([z, left, sensor_height + up], axis=1)
+
+
+def top_down_map(points: np.ndarray, config: ExplorableAreaConfig) -> TopDownMap:
+    reach = config.distance + config.clearance
+    cells = int(math.ceil(reach / config.cell_size))
+    counts = np.zeros((cells, 2 * cells), dtype=np.int32)
+    obstacle = (points[:, 2] > config.min_height) & (points[:, 2] < config.max_height)
+    pts = points[obstacle]
+    rows = np.floor(pts[:, 0] / config.cell_size).astype(int)
+    cols = np.floor(pts[:, 1] / config.cell_size).astype(int) + cells
+    inside = (rows >= 0) & (rows < counts.shape[0]) & (cols >= 0) & (cols < counts.shape[1])
+    np.add.at(counts, (rows[inside], cols[inside]), 1)
+    return TopDownMap(counts, config.cell_size)
+
+
+@lru_cache(maxsize=8)
+def _corridor_masks(shape: tuple[int, int], cell_size: float, distance: float, clearance: float, directions: tuple[float, ...]) -> np.ndarray:
+    """(directions, rows, cols): cells within ``clearance`` of each ray, up to ``distance``."""
+    rows, cols = shape
+    x = (np.arange(rows) + 0.5) * cell_size
+    y = (np.arange(cols) + 0.5) * cell_size - cols * cell_size / 2
+    xx, yy = np.meshgrid(x, y, indexing="ij")
+    masks = []
+    for angle in directions:
+        ux, uy = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+        along = xx * ux + yy * uy
+        across = np.abs(-xx * uy + yy * ux)
+        masks.append((along > 0) & (along < distance) & (across < clearance))
+    return np.stack(masks)
+
+
+def free_directions(depth: np.ndarray, hfov_deg: float, sensor_height: float, config: ExplorableAreaConfig = ExplorableAreaConfig()) -> np.ndarray:
+    """Angles (radians, left positive) among [0, +-15, +-30, +-45, +-60] degrees with
+    ``config.distance`` metres of free space, judged from the depth image."""
+    points = back_project(depth, hfov_deg, sensor_height, config.pixel_stride)
+    grid = top_down_map(points, config)
+    masks = _corridor_masks(grid.counts.shape, config.cell_size, config.distance, config.clearance, DIRECTIONS_DEG)
+    occupied = grid.counts >= config.min_points
+    blocked = (masks & occupied[None]).any(axis=(1, 2))
+    return np.radians(np.array(DIRECTIONS_DEG)[~blocked])

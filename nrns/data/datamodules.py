@@ -1,0 +1,194 @@
+"""Lightning DataModules for G_D and G_T, reading graph folders made by `nrns data graphs`.
+
+Train and validation graphs come from different datasets (train and val scene splits), so
+validation measures held-out scenes. Samples are drawn once per setup, per scene, uniformly
+without replacement, from a seeded generator.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+from typing import Optional
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from nrns.data.graphs import VideoGraph, load_graphs
+from nrns.data.samples import distance_candidates, distance_sample, sample_per_scene, target_pairs
+
+
+class _DistanceSamples(Dataset):
+    def __init__(self, graphs: list[VideoGraph], per_scene: int, seed: int):
+        from torch_geometric.data import Data
+
+        by_scene: dict[str, list] = defaultdict(list)
+        for index, graph in enumerate(graphs):
+            by_scene[graph.scene] += [(index, t, goal) for t, goal in distance_candidates(graph)]
+        chosen = sample_per_scene(by_scene, per_scene, np.random.default_rng(seed))
+        self.items = []
+        for index, t, goal in chosen:
+            sample = distance_sample(graphs[index], t, goal)
+            if sample is None:
+                continue
+            self.items.append(
+                Data(
+                    x=torch.from_numpy(sample.x),
+                    edge_index=torch.from_numpy(sample.edge_index),
+                    edge_attr=torch.from_numpy(sample.edge_attr),
+                    goal=torch.from_numpy(sample.goal)[None],
+                    frontier=torch.from_numpy(sample.frontier),
+                    distance=torch.from_numpy(sample.distance),
+                )
+            )
+
+    def __len__(self):
+        return len(self.items)
+
+    def __getitem__(self, index):
+        return self.items[index]
+
+
+class _GraphFolderData(L.LightningDataModule):
+    """Splits read from graph folders: ``fit`` uses train and val, ``validate`` val,
+    ``test`` and ``predict`` the test folder (or val)."""
+
+    def _make(self, folder: Path, seed: int) -> Dataset:
+        raise NotImplementedError
+
+    def _loader(self, dataset: Dataset, shuffle: bool):
+        return DataLoader(dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, num_workers=self.hparams.num_workers)
+
+    def setup(self, stage: str) -> None:
+        h = self.hparams
+        wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("predict",)}[stage]
+        folders = {"train": (h.train_graphs, h.seed), "val": (h.val_graphs, h.seed + 1)}
+        folders["test"] = folders["predict"] = (h.test_graphs or h.val_graphs, h.seed + 2)
+        for split in wanted:
+            if split not in self.datasets:
+                folder, seed = folders[split]
+                dataset = self._make(Path(folder), seed)
+                if len(dataset) == 0:
+                    raise ValueError(f"{folder}: no {type(self).__name__} sample could be made from these graphs")
+                self.datasets[split] = dataset
+
+    def train_dataloader(self):
+        return self._loader(self.datasets["train"], True)
+
+    def val_dataloader(self):
+        return self._loader(self.datasets["val"], False)
+
+    def test_dataloader(self):
+        return self._loader(self.datasets["test"], False)
+
+    def predict_dataloader(self):
+        return self._loader(self.datasets["predict"], False)
+
+
+class DistanceData(_GraphFolderData):
+    """G_D samples: observed sub-graphs with their frontier and a goal.
+
+    Args:
+        train_graphs: graph folder of the training dataset.
+        val_graphs: graph folder of a dataset of held-out scenes.
+        test_graphs: graph folder for ``test``; None reuses ``val_graphs``.
+        samples_per_scene: samples drawn per scene (paper: about 1k).
+        batch_size: graphs per batch.
+        num_workers: DataLoader workers.
+        seed: seed of the sampling.
+    """
+
+    def __init__(
+        self,
+        train_graphs: Path = Path("runs/data/apartment_videos/graphs/random-0-96x128"),
+        val_graphs: Path = Path("runs/data/apartment_videos_val/graphs/random-0-96x128"),
+        test_graphs: Optional[Path] = None,
+        samples_per_scene: int = 1000,
+        batch_size: int = 32,
+        num_workers: int = 0,
+        seed: int = 0,
+    ):
+        super().__init__()
+        self.save_hyperparameters()
+        self.datasets: dict[str, _DistanceSamples] = {}
+
+    def _make(self, folder: Path, seed: int) -> Dataset:
+        return _DistanceSamples(load_graphs(folder), self.hparams.samples_per_scene, seed)
+
+    def _loader(self, dataset: Dataset, shuffle: bool):
+        from torch_geometric.loader import DataLoader as GraphLoader
+
+        return GraphLoader(dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, num_workers=self.hparams.num_workers)
+
+
+def _balanced(pairs: list, count: int, rng: np.random.Generator) -> list:
+    """As many goals in sight as out of sight, ``count`` in all at most, without replacement."""
+    positives = [p for p in pairs if p.switch > 0.5]
+    negatives = [p for p in pairs if p.switch <= 0.5]
+    keep = min(len(positives), len(negatives), count // 2)
+
+    def pick(items):
+        return [items[i] for i in sorted(rng.choice(len(items), size=keep, replace=False))]
+
+    return pick(positives) + pick(negatives)
+
+
+class _TargetPairs(Dataset):
+    def __init__(self, graphs: list[VideoGraph], per_scene: int, seed: int, positive_distance: float):
+        by_scene: dict[str, list] = defaultdict(list)
+        for graph in graphs:
+            by_scene[graph.scene] += target_pairs(graph, positive_distance)
+        rng = np.random.default_rng(seed)
+        pairs = [pair for scene in sorted(by_scene) for pair in _balanced(by_scene[scene], per_scene, rng)]
+        self.current = torch.tensor(np.stack([p.current for p in pairs]) if pairs else np.zeros((0, 512)), dtype=torch.float32)
+        self.goal = torch.tensor(np.stack([p.goal for p in pairs]) if pairs else np.zeros((0, 512)), dtype=torch.float32)
+        self.switch = torch.tensor([p.switch for p in pairs], dtype=torch.float32)
+        self.distance = torch.tensor([p.distance for p in pairs], dtype=torch.float32)
+        self.bearing = torch.tensor([p.bearing for p in pairs], dtype=torch.float32)
+
+    def __len__(self):
+        return len(self.switch)
+
+    def __getitem__(self, index):
+        return {
+            "current": self.current[index],
+            "goal": self.goal[index],
+            "switch": self.switch[index],
+            "distance": self.distance[index],
+            "bearing": self.bearing[index],
+        }
+
+
+class TargetData(_GraphFolderData):
+    """G_T pairs of node features, balanced between goals in sight and out of sight.
+
+    Args:
+        train_graphs: graph folder of the training dataset.
+        val_graphs: graph folder of a dataset of held-out scenes.
+        test_graphs: graph folder for ``test``; None reuses ``val_graphs``.
+        samples_per_scene: pairs drawn per scene.
+        positive_distance: metres within which a goal in the field of view is in sight.
+        batch_size: pairs per batch.
+        num_workers: DataLoader workers.
+        seed: seed of the sampling.
+    """
+
+    def __init__(
+        self,
+        train_graphs: Path = Path("runs/data/apartment_videos/graphs/random-0-96x128"),
+        val_graphs: Path = Path("runs/data/apartment_videos_val/graphs/random-0-96x128"),
+        test_graphs: Optional[Path] = None,
+        samples_per_scene: int = 1000,
+        positive_distance: float = 2.0,
+        batch_size: int = 256,
+        num_workers: int = 0,
+        seed: int = 0,
+    ):
+        super().__init__()
+        self.save_hyperparameters()
+        self.datasets: dict[str, _TargetPairs] = {}
+
+    def _make(self, folder: Path, seed: int) -> Dataset:
+        return _TargetPairs(load_graphs(folder), self.hparams.samples_per_scene, seed, self.hparams.positive_distance)

@@ -1,0 +1,118 @@
+"""G_D, the distance network: a graph attention network over the topological map that
+predicts each frontier node's distance to the goal.
+
+Two GAT layers with edge features (the 16-number relative pose of each edge), node
+dimension 512, dropout 0.6; each node's output is concatenated with the goal's feature and
+fed to an MLP 1024-256-1 with ReLU and a sigmoid. The output is the label
+``1 - min(d, D) / D`` (D = `distance_cap` metres); `label_to_distance` inverts it, and both
+training and inference use these two functions only. Unexplored nodes carry zero features in
+training and at inference alike.
+"""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+from torch import nn
+from torch.nn import functional as F
+from torch_geometric.nn import GATConv
+from torch_geometric.utils import scatter
+
+EDGE_DIM = 16
+
+
+def distance_to_label(distance: torch.Tensor, cap: float) -> torch.Tensor:
+    return 1.0 - distance.clamp(min=0.0, max=cap) / cap
+
+
+def label_to_distance(label: torch.Tensor, cap: float) -> torch.Tensor:
+    return (1.0 - label.clamp(0.0, 1.0)) * cap
+
+
+class DistanceNetwork(nn.Module):
+    """GAT x2 (edge_dim 16) -> concat goal feature -> MLP -> sigmoid, one value per node."""
+
+    def __init__(self, feature_dim: int = 512, hidden_dim: int = 512, dropout: float = 0.6):
+        super().__init__()
+        self.dropout = dropout
+        self.gat1 = GATConv(feature_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout)
+        self.gat2 = GATConv(hidden_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout)
+        self.head = nn.Sequential(nn.Linear(hidden_dim + feature_dim, 256), nn.ReLU(), nn.Linear(256, 1), nn.Sigmoid())
+
+    def forward(self, x, edge_index, edge_attr, goal, batch):
+        h = F.dropout(x, self.dropout, self.training)
+        h = F.elu(self.gat1(h, edge_index, edge_attr))
+        h = F.dropout(h, self.dropout, self.training)
+        h = F.elu(self.gat2(h, edge_index, edge_attr))
+        return self.head(torch.cat([h, goal[batch]], dim=1)).squeeze(1)
+
+
+def frontier_ranking(predicted: torch.Tensor, true: torch.Tensor, frontier: torch.Tensor, batch: torch.Tensor, graphs: int):
+    """Per graph: is the frontier node with the lowest predicted distance a truly closest
+    one? Returns (hits, chance): chance is the share of truly-closest nodes among the
+    frontier (what a random pick scores)."""
+    inf = torch.tensor(float("inf"), device=predicted.device)
+    pred = torch.where(frontier, predicted, inf)
+    truth = torch.where(frontier, true, inf)
+    best_pred = scatter(pred, batch, dim=0, dim_size=graphs, reduce="min")
+    best_true = scatter(truth, batch, dim=0, dim_size=graphs, reduce="min")
+    picked = frontier & (pred == best_pred[batch])
+    picked_true = scatter(torch.where(picked, truth, inf), batch, dim=0, dim_size=graphs, reduce="min")
+    hits = (picked_true <= best_true + 1e-6).float()
+    closest = (frontier & (truth <= best_true[batch] + 1e-6)).float()
+    chance = scatter(closest, batch, dim=0, dim_size=graphs, reduce="sum") / scatter(frontier.float(), batch, dim=0, dim_size=graphs, reduce="sum")
+    return hits, chance
+
+
+class DistanceModule(L.LightningModule):
+    """Trains a `DistanceNetwork`: MSE on frontier nodes only, Adam.
+
+    Args:
+        network: the plain network (default: the paper's).
+        lr: Adam learning rate.
+        distance_cap: D in metres (paper: 30 steps of 0.25 m).
+    """
+
+    monitor = ("val/rank_acc", "max")
+
+    def __init__(self, network: DistanceNetwork | None = None, lr: float = 1e-4, distance_cap: float = 7.5):
+        super().__init__()
+        self.save_hyperparameters(ignore=["network"])
+        self.network = network if network is not None else DistanceNetwork()
+        self.lr = lr
+        self.distance_cap = distance_cap
+
+    def forward(self, batch):
+        return self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch)
+
+    def _step(self, batch, stage: str):
+        label = self(batch)
+        target = distance_to_label(batch.distance, self.distance_cap)
+        loss = F.mse_loss(label[batch.frontier], target[batch.frontier])
+        size = batch.num_graphs
+        self.log(f"{stage}/loss", loss, batch_size=size, prog_bar=stage == "train", sync_dist=stage != "train")
+        if stage != "train":
+            predicted = label_to_distance(label, self.distance_cap)
+            hits, chance = frontier_ranking(predicted, batch.distance, batch.frontier, batch.batch, size)
+            error = (predicted - batch.distance.clamp(max=self.distance_cap)).abs()[batch.frontier].mean()
+            self.log(f"{stage}/rank_acc", hits.mean(), batch_size=size, prog_bar=True, sync_dist=True)
+            self.log(f"{stage}/rank_chance", chance.mean(), batch_size=size, sync_dist=True)
+            self.log(f"{stage}/distance_error_m", error, batch_size=size, sync_dist=True)
+        return loss
+
+    def training_step(self, batch, batch_idx):
+        return self._step(batch, "train")
+
+    def validation_step(self, batch, batch_idx):
+        self._step(batch, "val")
+
+    def test_step(self, batch, batch_idx):
+        self._step(batch, "test")
+
+    def predict_step(self, batch, batch_idx):
+        """Predicted distance (metres) of every node, split per graph."""
+        predicted = label_to_distance(self(batch), self.distance_cap)
+        return [predicted[batch.batch == g] for g in range(batch.num_graphs)]
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.lr)

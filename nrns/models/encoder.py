@@ -1,0 +1,125 @@
+"""The image encoder: a ResNet18 trunk giving 512-d features, as in the paper.
+
+The paper uses a frozen Places365 ResNet18. Weights cannot be downloaded here, so the
+encoder starts random (seeded), loads any torchvision-format ResNet18 checkpoint a user has
+(the Places365 one included: its ``module.`` prefix and 365-class head are handled), or
+loads our own self-supervised checkpoint, which is written in that same format.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import torch
+import torchvision
+from jsonargparse.typing import NonNegativeInt, PositiveInt
+from torch import nn
+from torch.nn import functional as F
+
+FEATURE_DIM = 512
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+@dataclass
+class EncoderConfig:
+    """Which encoder weights, and at what input resolution.
+
+    Args:
+        checkpoint: torchvision-format ResNet18 state dict file; None starts from a
+            random initialisation drawn from ``seed``.
+        seed: seed of the random initialisation.
+        input_height: frames are resized to this many rows before the trunk.
+        input_width: and this many columns.
+    """
+
+    checkpoint: Optional[Path] = None
+    seed: NonNegativeInt = 0
+    input_height: PositiveInt = 96
+    input_width: PositiveInt = 128
+
+
+class ResNetEncoder(nn.Module):
+    """ResNet18 without its classifier: RGB in, 512-d globally pooled features out."""
+
+    def __init__(self, input_height: int = 96, input_width: int = 128):
+        super().__init__()
+        self.input_size = (input_height, input_width)
+        self.trunk = torchvision.models.resnet18(weights=None)
+        self.trunk.fc = nn.Identity()
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+
+    def preprocess(self, rgb: torch.Tensor) -> torch.Tensor:
+        """uint8 (B, H, W, 3) frames to normalised float (B, 3, h, w) at the input size."""
+        x = rgb.permute(0, 3, 1, 2).float() / 255.0
+        if tuple(x.shape[-2:]) != self.input_size:
+            x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False, antialias=True)
+        return (x - self.mean) / self.std
+
+    def forward(self, rgb: torch.Tensor) -> torch.Tensor:
+        return self.trunk(self.preprocess(rgb))
+
+
+def trunk_state_dict(state: dict) -> dict:
+    """Keys of a torchvision ResNet18 trunk from a checkpoint: unwraps ``state_dict``,
+    strips ``module.`` (DataParallel) and drops the ``fc`` classifier (365 Places classes)."""
+    if "state_dict" in state and isinstance(state["state_dict"], dict):
+        state = state["state_dict"]
+    cleaned = {}
+    for key, value in state.items():
+        key = key.removeprefix("module.")
+        if not key.startswith("fc."):
+            cleaned[key] = value
+    return cleaned
+
+
+def load_trunk(encoder: ResNetEncoder, path: Path) -> None:
+    """Load a torchvision-format ResNet18 checkpoint into ``encoder``'s trunk."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: encoder checkpoint does not exist")
+    state = trunk_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+    missing, unexpected = encoder.trunk.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise ValueError(f"{path}: not a ResNet18 checkpoint (missing keys {missing[:3]}..., unexpected keys {unexpected[:3]}...)")
+
+
+def build_encoder(config: EncoderConfig) -> ResNetEncoder:
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(config.seed)
+        encoder = ResNetEncoder(config.input_height, config.input_width)
+    if config.checkpoint is not None:
+        load_trunk(encoder, config.checkpoint)
+    return encoder.eval()
+
+
+def encoder_key(config: EncoderConfig) -> str:
+    """What cached features are keyed by: the checkpoint's hash (or the random seed) and
+    the input resolution."""
+    if config.checkpoint is not None:
+        digest = hashlib.sha256(Path(config.checkpoint).read_bytes()).hexdigest()[:16]
+        source = f"ckpt-{digest}"
+    else:
+        source = f"random-{config.seed}"
+    return f"{source}-{config.input_height}x{config.input_width}"
+
+
+def save_trunk(encoder: ResNetEncoder, path: Path) -> None:
+    """Write the trunk as a torchvision-format ResNet18 state dict (no classifier)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save({k: v.detach().cpu() for k, v in encoder.trunk.state_dict().items()}, tmp)
+    tmp.replace(path)
+
+
+@torch.no_grad()
+def encode_frames(encoder: ResNetEncoder, rgb, batch_size: int = 64) -> torch.Tensor:
+    """(T, 512) features of uint8 frames (T, H, W, 3), in batches."""
+    frames = torch.as_tensor(rgb)
+    outputs = [encoder(frames[i : i + batch_size]) for i in range(0, len(frames), batch_size)]
+    return torch.cat(outputs) if outputs else torch.zeros(0, FEATURE_DIM)

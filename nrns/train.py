@@ -1,0 +1,89 @@
+"""`nrns train {fit,validate,test,predict}`: the Lightning CLI over our models and data.
+
+Configs live in ``conf/train/``. A run's folder is ``trainer.default_root_dir`` (under
+``runs/``): CSV logs, the resolved ``config.yaml`` and ``run.json`` go to a new
+``logs/version_N`` for each run, so two runs never collide; checkpoints go to
+``checkpoints/`` of the run folder (``last.ckpt`` for ``--ckpt_path last``, the best by the
+module's monitored metric), and ``checkpoints/network.pt`` holds the plain network's state
+dict after every epoch, loadable with ``torch.load(..., weights_only=True)``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.cli import LightningCLI
+from lightning.pytorch.loggers import CSVLogger
+from lightning.pytorch.utilities import rank_zero_only
+
+DEFAULT_ROOT = Path("runs/train")
+
+
+class RunInfo(L.Callback):
+    """Writes package versions and the git commit beside the run's config.yaml."""
+
+    @rank_zero_only
+    def setup(self, trainer, pl_module, stage):
+        import json
+
+        from nrns.runinfo import atomic_write_text, git_commit, package_versions
+
+        folder = Path(trainer.log_dir or trainer.default_root_dir)
+        info = {"stage": stage, "git": git_commit(), "packages": package_versions(), "devices": trainer.num_devices, "strategy": type(trainer.strategy).__name__}
+        atomic_write_text(folder / "run.json", json.dumps(info, indent=2) + "\n")
+
+
+class ExportNetwork(L.Callback):
+    """Saves ``pl_module.network.state_dict()`` to ``folder/network.pt`` after every epoch."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+
+    @rank_zero_only
+    def on_train_epoch_end(self, trainer, pl_module):
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self.folder / "network.pt"
+        tmp = path.with_name(f".network.pt.{os.getpid()}.tmp")
+        torch.save({k: v.detach().cpu() for k, v in pl_module.network.state_dict().items()}, tmp)
+        tmp.replace(path)
+
+
+class NRNSCLI(LightningCLI):
+    """LightningCLI whose logger, checkpoints and exports follow the run folder."""
+
+    def instantiate_trainer(self, **kwargs):
+        trainer_config = self._get(self.config_init, "trainer", default={})
+        root = Path(trainer_config.get("default_root_dir") or DEFAULT_ROOT)
+        if trainer_config.get("logger") in (None, True):
+            kwargs["logger"] = CSVLogger(save_dir=root, name="logs")
+        monitor, mode = getattr(self.model, "monitor", (None, "min"))
+        self.trainer_defaults["callbacks"] = [
+            ModelCheckpoint(
+                dirpath=root / "checkpoints",
+                filename="epoch{epoch:03d}",
+                auto_insert_metric_name=False,
+                monitor=monitor,
+                mode=mode,
+                save_last=True,
+                save_top_k=1,
+            ),
+            ExportNetwork(root / "checkpoints"),
+            RunInfo(),
+        ]
+        return super().instantiate_trainer(**kwargs)
+
+
+def main(argv: list[str]) -> int:
+    NRNSCLI(
+        subclass_mode_model=True,
+        subclass_mode_data=True,
+        args=argv,
+        parser_kwargs={"parser_mode": "omegaconf"},
+        save_config_kwargs={"overwrite": False},
+        trainer_defaults={"default_root_dir": str(DEFAULT_ROOT)},
+    )
+    return 0

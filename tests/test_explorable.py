@@ -1,0 +1,89 @@
+"""G_EA on hand-made depth images with known answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nrns.agent.explorable import ExplorableAreaConfig, back_project, free_directions
+
+HFOV, SENSOR, H, W = 120.0, 1.25, 120, 160
+
+
+def ray_cast(planes, far=30.0):
+    """z-depth of a pinhole camera (at SENSOR height, looking along +x) in a world of
+    axis-aligned planes: ('x', value) walls ahead, ('y', value) side walls, ('z', 0) floor."""
+    focal = (W / 2) / math.tan(math.radians(HFOV) / 2)
+    u = np.arange(W) + 0.5 - W / 2
+    v = np.arange(H) + 0.5 - H / 2
+    left = -u[None, :] / focal * np.ones((H, 1))
+    up = -v[:, None] / focal * np.ones((1, W))
+    depth = np.full((H, W), far)
+    for axis, value in planes:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if axis == "x":
+                t = np.full((H, W), value)
+            elif axis == "y":
+                t = value / left
+            else:
+                t = (value - SENSOR) / up
+        t = np.where(np.isfinite(t) & (t > 0), t, np.inf)
+        depth = np.minimum(depth, t)
+    return depth.astype(np.float32)
+
+
+def degrees(angles):
+    return sorted(int(round(math.degrees(a))) for a in angles)
+
+
+def test_back_projection_of_a_wall():
+    points = back_project(np.full((H, W), 2.0, np.float32), HFOV, SENSOR)
+    assert np.allclose(points[:, 0], 2.0)
+    assert points[:, 1].max() == pytest.approx(2.0 * math.tan(math.radians(60)) * (W - 1) / W, rel=1e-3)
+    assert points[:, 2].min() < 0 < SENSOR < points[:, 2].max()
+
+
+def test_wall_two_metres_ahead_blocks_straight_ahead():
+    free = degrees(free_directions(ray_cast([("x", 2.0), ("z", 0.0)]), HFOV, SENSOR))
+    assert 0 not in free and 15 not in free and -15 not in free
+    # The wall is 2 / cos(60) = 4 m away along the outermost rays: more than 3 m.
+    assert 60 in free and -60 in free
+
+
+def test_open_space_leaves_every_direction_free():
+    free = degrees(free_directions(ray_cast([("z", 0.0)]), HFOV, SENSOR))
+    assert free == [-60, -45, -30, -15, 0, 15, 30, 45, 60]
+
+
+def test_open_corridor_is_free_ahead_only():
+    corridor = ray_cast([("y", 0.6), ("y", -0.6), ("z", 0.0), ("x", 15.0)])
+    free = degrees(free_directions(corridor, HFOV, SENSOR))
+    assert free == [0]
+
+
+def test_low_obstacle_blocks_but_overhang_does_not():
+    config = ExplorableAreaConfig()
+    # A box 0.5 m high from 1.5 m ahead: seen on its face below eye level.
+    face = ray_cast([("z", 0.0)])
+    focal = (W / 2) / math.tan(math.radians(HFOV) / 2)
+    v = np.arange(H) + 0.5 - H / 2
+    height_at_box = SENSOR - v / focal * 1.5
+    rows = (height_at_box > 0) & (height_at_box < 0.5)
+    face[rows, :] = np.minimum(face[rows, :], 1.5)
+    assert 0 not in degrees(free_directions(face, HFOV, SENSOR, config))
+    # Something only above max_height (a lintel at 2 m) leaves the way free.
+    lintel = ray_cast([("z", 0.0)])
+    high = (SENSOR - v / focal * 1.5) > 2.0
+    lintel[high, :] = np.minimum(lintel[high, :], 1.5)
+    assert 0 in degrees(free_directions(lintel, HFOV, SENSOR, config))
+
+
+def test_on_a_real_render(apartment_sim):
+    from nrns.geometry import Pose2
+    from nrns.sim.embedded.building import Building, Room
+
+    room = Building("apartment", 0, 2.6, (Room("office", 0.0, 0.0, 8.0, 4.0),), (), (), ())
+    facing_wall = apartment_sim.reset(room, Pose2(6.5, 2.0, 0.0)).depth
+    along_room = apartment_sim.reset(room, Pose2(1.0, 2.0, 0.0)).depth
+    assert 0 not in degrees(free_directions(facing_wall, HFOV, SENSOR))
+    assert 0 in degrees(free_directions(along_room, HFOV, SENSOR))
