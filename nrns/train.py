@@ -26,13 +26,14 @@ DEFAULT_ROOT = Path("runs/train")
 class RunInfo(L.Callback):
     """Writes package versions and the git commit beside the run's config.yaml."""
 
-    @rank_zero_only
     def setup(self, trainer, pl_module, stage):
         import json
 
         from nrns.runinfo import atomic_write_text, git_commit, package_versions
 
-        folder = Path(trainer.log_dir or trainer.default_root_dir)
+        folder = Path(trainer.log_dir or trainer.default_root_dir)  # a collective: every rank asks
+        if not trainer.is_global_zero:
+            return
         info = {"stage": stage, "git": git_commit(), "packages": package_versions(), "devices": trainer.num_devices, "strategy": type(trainer.strategy).__name__}
         atomic_write_text(folder / "run.json", json.dumps(info, indent=2) + "\n")
 

@@ -29,3 +29,21 @@ def apartment_sim(apartment_config):
     sim = EmbeddedSimulator(apartment_config)
     yield sim
     sim.close()
+
+
+@pytest.fixture(scope="session")
+def tiny_graphs(tmp_path_factory):
+    """Graph folders of two tiny generated datasets: training scenes and held-out scenes."""
+    from nrns.data.graphs import GraphConfig, build_graphs
+    from nrns.data.videos import VideoGenerationConfig, generate_videos
+    from nrns.models.encoder import EncoderConfig
+    from nrns.sim.config import CameraConfig
+
+    world = WorldConfig(camera=CameraConfig(height=60, width=80))
+    encoder = EncoderConfig(input_height=48, input_width=64)
+    folders = {}
+    for split in ("train", "val"):
+        root = tmp_path_factory.mktemp(f"videos_{split}")
+        generate_videos(world, VideoGenerationConfig(split=split, scenes=2, videos_per_scene=3, points=(3, 4)), root, workers=1, progress=False)
+        folders[split] = build_graphs(root, encoder, GraphConfig(), progress=False)
+    return folders

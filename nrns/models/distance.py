@@ -1,9 +1,11 @@
 """G_D, the distance network: a graph attention network over the topological map that
 predicts each frontier node's distance to the goal.
 
-Two GAT layers with edge features (the 16-number relative pose of each edge), node
-dimension 512, dropout 0.6; each node's output is concatenated with the goal's feature and
-fed to an MLP 1024-256-1 with ReLU and a sigmoid. The output is the label
+Two GAT layers (PyG `GATConv`, attention dropout 0.6) with edge features (the 16-number
+relative pose of each edge), node dimension 512; every node also attends to itself through
+a self-loop whose edge feature is the identity transform (a node's pose relative to itself).
+ReLU follows each layer. Each node's output is concatenated with the goal's feature and fed
+to an MLP 1024-256-1 with ReLU and a sigmoid. The output is the label
 ``1 - min(d, D) / D`` (D = `distance_cap` metres); `label_to_distance` inverts it, and both
 training and inference use these two functions only. Unexplored nodes carry zero features in
 training and at inference alike.
@@ -16,9 +18,10 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 from torch_geometric.nn import GATConv
-from torch_geometric.utils import scatter
+from torch_geometric.utils import add_self_loops, scatter
 
 EDGE_DIM = 16
+IDENTITY_EDGE = torch.eye(4).flatten()
 
 
 def distance_to_label(distance: torch.Tensor, cap: float) -> torch.Tensor:
@@ -30,21 +33,28 @@ def label_to_distance(label: torch.Tensor, cap: float) -> torch.Tensor:
 
 
 class DistanceNetwork(nn.Module):
-    """GAT x2 (edge_dim 16) -> concat goal feature -> MLP -> sigmoid, one value per node."""
+    """GAT x2 (edge_dim 16, ReLU) -> concat goal feature -> MLP -> sigmoid, one value per node."""
 
     def __init__(self, feature_dim: int = 512, hidden_dim: int = 512, dropout: float = 0.6):
         super().__init__()
-        self.dropout = dropout
-        self.gat1 = GATConv(feature_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout)
-        self.gat2 = GATConv(hidden_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout)
-        self.head = nn.Sequential(nn.Linear(hidden_dim + feature_dim, 256), nn.ReLU(), nn.Linear(256, 1), nn.Sigmoid())
+        self.gat1 = GATConv(feature_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False)
+        self.gat2 = GATConv(hidden_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False)
+        self.hidden_dim = hidden_dim
+        self.joint = nn.Linear(hidden_dim + feature_dim, 256)
+        self.out = nn.Linear(256, 1)
 
-    def forward(self, x, edge_index, edge_attr, goal, batch):
-        h = F.dropout(x, self.dropout, self.training)
-        h = F.elu(self.gat1(h, edge_index, edge_attr))
-        h = F.dropout(h, self.dropout, self.training)
-        h = F.elu(self.gat2(h, edge_index, edge_attr))
-        return self.head(torch.cat([h, goal[batch]], dim=1)).squeeze(1)
+    def forward(self, x, edge_index, edge_attr, goal, batch, nodes=None):
+        """Predicted label of every node, or of ``nodes`` (an index or mask) only: the MLP
+        runs on those alone. The first MLP layer acts on [node output, goal feature]; its
+        goal half is applied once per graph, not once per node."""
+        edge_index, edge_attr = add_self_loops(edge_index, edge_attr, fill_value=IDENTITY_EDGE.to(edge_attr), num_nodes=x.shape[0])
+        h = F.relu(self.gat1(x, edge_index, edge_attr))
+        h = F.relu(self.gat2(h, edge_index, edge_attr))
+        if nodes is not None:
+            h, batch = h[nodes], batch[nodes]
+        weight_node, weight_goal = self.joint.weight[:, : self.hidden_dim], self.joint.weight[:, self.hidden_dim :]
+        joint = F.linear(h, weight_node, self.joint.bias) + F.linear(goal, weight_goal)[batch]
+        return torch.sigmoid(self.out(F.relu(joint))).squeeze(1)
 
 
 def frontier_ranking(predicted: torch.Tensor, true: torch.Tensor, frontier: torch.Tensor, batch: torch.Tensor, graphs: int):
@@ -82,13 +92,16 @@ class DistanceModule(L.LightningModule):
         self.lr = lr
         self.distance_cap = distance_cap
 
-    def forward(self, batch):
-        return self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch)
+    def forward(self, batch, nodes=None):
+        return self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch, nodes)
 
     def _step(self, batch, stage: str):
-        label = self(batch)
-        target = distance_to_label(batch.distance, self.distance_cap)
-        loss = F.mse_loss(label[batch.frontier], target[batch.frontier])
+        if stage == "train":
+            label = self(batch, batch.frontier)
+            loss = F.mse_loss(label, distance_to_label(batch.distance[batch.frontier], self.distance_cap))
+        else:
+            label = self(batch)
+            loss = F.mse_loss(label[batch.frontier], distance_to_label(batch.distance[batch.frontier], self.distance_cap))
         size = batch.num_graphs
         self.log(f"{stage}/loss", loss, batch_size=size, prog_bar=stage == "train", sync_dist=stage != "train")
         if stage != "train":
