@@ -25,6 +25,7 @@ COMMANDS = {
         "graphs": ("nrns.data.commands", "graphs"),
         "info": ("nrns.data.commands", "info"),
     },
+    "eval": {"place-recognition": ("nrns.eval.commands", "place_recognition")},
 }
 
 

@@ -149,3 +149,16 @@ def test_one_epoch_with_ddp_over_two_cpu_processes(tiny_graphs, tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     assert "DDPStrategy" in (tmp_path / "logs" / "version_0" / "run.json").read_text()
     assert (tmp_path / "checkpoints" / "last.ckpt").is_file()
+
+
+def test_encoder_pretraining_fast_dev_run_exports_a_loadable_encoder(tiny_graphs, tmp_path):
+    from nrns.models.encoder import EncoderConfig, build_encoder
+
+    datasets = {split: folder.parent.parent for split, folder in tiny_graphs.items()}
+    status = cli([
+        "train", "fit", "--config", str(ROOT / "conf/train/encoder.yaml"), "--trainer.fast_dev_run=true",
+        f"--data.init_args.train_dataset={datasets['train']}", f"--data.init_args.val_dataset={datasets['val']}",
+        "--data.init_args.batch_size=8", f"--trainer.default_root_dir={tmp_path}", "--trainer.accelerator=cpu",
+    ])
+    assert status == 0
+    build_encoder(EncoderConfig(checkpoint=tmp_path / "checkpoints" / "network.pt", input_height=48, input_width=64))

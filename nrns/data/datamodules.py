@@ -1,4 +1,5 @@
-"""Lightning DataModules for G_D and G_T, reading graph folders made by `nrns data graphs`.
+"""Lightning DataModules: G_D and G_T samples from graph folders made by `nrns data graphs`,
+and positive frame pairs for self-supervised encoder pretraining.
 
 Train and validation graphs come from different datasets (train and val scene splits), so
 validation measures held-out scenes. Samples are drawn once per setup, per scene, uniformly
@@ -7,6 +8,7 @@ without replacement, from a seeded generator.
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from pathlib import Path
 from typing import Optional
@@ -192,3 +194,90 @@ class TargetData(_GraphFolderData):
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         return _TargetPairs(load_graphs(folder), self.hparams.samples_per_scene, seed, self.hparams.positive_distance)
+
+
+def pose_positive_pairs(odometry: np.ndarray, max_distance: float, max_heading_deg: float, min_gap: int = 2) -> np.ndarray:
+    """(P, 2) frame index pairs of one video that are close in pose but at least
+    ``min_gap`` frames apart (so that a pair is more than two copies of one view)."""
+    xy, heading = odometry[:, :2], odometry[:, 2]
+    distance = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    turn = np.abs(np.angle(np.exp(1j * (heading[:, None] - heading[None]))))
+    frames = np.arange(len(odometry))
+    gap = np.abs(frames[:, None] - frames[None])
+    close = (distance <= max_distance) & (turn <= math.radians(max_heading_deg)) & (gap >= min_gap)
+    return np.argwhere(np.triu(close))
+
+
+class _FramePairs(Dataset):
+    def __init__(self, root: Path, pairs_per_video: int, max_distance: float, max_heading_deg: float, seed: int):
+        from nrns.data.shards import VideoDataset
+
+        dataset = VideoDataset(root)
+        rng = np.random.default_rng(seed)
+        self.frames, self.pairs = [], []
+        offset = 0
+        for video in dataset:
+            pairs = pose_positive_pairs(video.odometry, max_distance, max_heading_deg)
+            if len(pairs):
+                picks = pairs[rng.choice(len(pairs), size=min(pairs_per_video, len(pairs)), replace=False)]
+                self.pairs.append(picks + offset)
+            self.frames.append(torch.from_numpy(video.rgb))
+            offset += video.frames
+        self.frames = torch.cat(self.frames)
+        self.pairs = torch.from_numpy(np.concatenate(self.pairs)) if self.pairs else torch.zeros(0, 2, dtype=torch.long)
+
+    def __len__(self):
+        return len(self.pairs)
+
+    def __getitem__(self, index):
+        a, b = self.pairs[index]
+        return self.frames[a], self.frames[b]
+
+
+class FramePairData(L.LightningDataModule):
+    """Positive frame pairs from passive videos (frames held in memory as uint8).
+
+    Args:
+        train_dataset: dataset folder of training scenes.
+        val_dataset: dataset folder of held-out scenes.
+        pairs_per_video: positive pairs drawn per video.
+        max_distance: metres between the two frames of a positive pair.
+        max_heading_deg: degrees between their headings.
+        batch_size: pairs per batch (the other pairs are the negatives).
+        num_workers: DataLoader workers.
+        seed: seed of the pair sampling.
+    """
+
+    def __init__(
+        self,
+        train_dataset: Path = Path("runs/data/apartment_videos"),
+        val_dataset: Path = Path("runs/data/apartment_videos_val"),
+        pairs_per_video: int = 20,
+        max_distance: float = 0.5,
+        max_heading_deg: float = 20.0,
+        batch_size: int = 64,
+        num_workers: int = 0,
+        seed: int = 0,
+    ):
+        super().__init__()
+        self.save_hyperparameters()
+        self.datasets: dict[str, _FramePairs] = {}
+
+    def setup(self, stage: str) -> None:
+        h = self.hparams
+        wanted = {"fit": {"train": h.train_dataset, "val": h.val_dataset}, "validate": {"val": h.val_dataset}}.get(stage, {"val": h.val_dataset})
+        for split, root in wanted.items():
+            if split not in self.datasets:
+                pairs = _FramePairs(Path(root), h.pairs_per_video, h.max_distance, h.max_heading_deg, h.seed + (split == "val"))
+                if len(pairs) == 0:
+                    raise ValueError(f"{root}: no two frames of a video are close enough in pose to make a positive pair")
+                self.datasets[split] = pairs
+
+    def train_dataloader(self):
+        return DataLoader(self.datasets["train"], batch_size=self.hparams.batch_size, shuffle=True, drop_last=True, num_workers=self.hparams.num_workers)
+
+    def val_dataloader(self):
+        return DataLoader(self.datasets["val"], batch_size=self.hparams.batch_size, shuffle=False, drop_last=True, num_workers=self.hparams.num_workers)
+
+    def test_dataloader(self):
+        return self.val_dataloader()

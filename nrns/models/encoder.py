@@ -66,12 +66,13 @@ class ResNetEncoder(nn.Module):
 
 def trunk_state_dict(state: dict) -> dict:
     """Keys of a torchvision ResNet18 trunk from a checkpoint: unwraps ``state_dict``,
-    strips ``module.`` (DataParallel) and drops the ``fc`` classifier (365 Places classes)."""
+    strips ``module.`` (DataParallel) and ``trunk.`` (a saved `ResNetEncoder`), and drops
+    the ``fc`` classifier (365 Places classes)."""
     if "state_dict" in state and isinstance(state["state_dict"], dict):
         state = state["state_dict"]
     cleaned = {}
     for key, value in state.items():
-        key = key.removeprefix("module.")
+        key = key.removeprefix("module.").removeprefix("trunk.")
         if not key.startswith("fc."):
             cleaned[key] = value
     return cleaned

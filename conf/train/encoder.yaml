@@ -1,0 +1,34 @@
+# Self-supervised encoder pretraining on passive frames: pose-contrastive InfoNCE (frames of a
+# video within 0.5 m and 20 degrees are positives). Exports checkpoints/network.pt, a
+# torchvision-format ResNet18 for `--encoder.checkpoint`. Input resolution is small so that
+# CPU runs stay fast; raise it on a GPU.
+seed_everything: 0
+trainer:
+  default_root_dir: runs/train/encoder
+  accelerator: auto
+  devices: 1
+  strategy: auto
+  max_epochs: 5
+  log_every_n_steps: 10
+model:
+  class_path: nrns.models.pretrain.ContrastivePretraining
+  init_args:
+    projection_dim: 128
+    temperature: 0.1
+    lr: 3.0e-4
+    network:
+      class_path: nrns.models.encoder.ResNetEncoder
+      init_args:
+        input_height: 48
+        input_width: 64
+data:
+  class_path: nrns.data.datamodules.FramePairData
+  init_args:
+    train_dataset: runs/data/apartment_videos
+    val_dataset: runs/data/apartment_videos_val
+    pairs_per_video: 20
+    max_distance: 0.5
+    max_heading_deg: 20.0
+    batch_size: 64
+    num_workers: 0
+    seed: 0

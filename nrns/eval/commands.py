@@ -1,0 +1,29 @@
+"""`nrns eval ...` commands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from jsonargparse.typing import PositiveInt
+
+from nrns.models.encoder import EncoderConfig
+
+
+def place_recognition(dataset: Path = Path("runs/data/apartment_videos_val"), encoder: EncoderConfig = EncoderConfig(), stride: PositiveInt = 3) -> None:
+    """Print same-place retrieval recall@1 on a dataset of held-out scenes, for the given
+    encoder and for a randomly initialised one at the same resolution.
+
+    Args:
+        dataset: dataset folder (generated videos: true poses say which frames show the same place).
+        encoder: the encoder to evaluate (its checkpoint, seed and input size).
+        stride: every stride-th frame is a query.
+    """
+    from nrns.data.shards import VideoDataset
+    from nrns.eval.place_recognition import recall_at_1
+
+    data = VideoDataset(dataset)
+    random_init = EncoderConfig(checkpoint=None, seed=encoder.seed, input_height=encoder.input_height, input_width=encoder.input_width)
+    for name, config in (("random init", random_init), ("this encoder", encoder)):
+        recall, queries = recall_at_1(data, config, stride)
+        source = config.checkpoint or f"random seed {config.seed}"
+        print(f"{name:>12}: recall@1 {recall:.3f} over {queries} queries ({source}, {config.input_height}x{config.input_width})")

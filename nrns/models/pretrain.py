@@ -1,0 +1,77 @@
+"""Self-supervised encoder pretraining on passive frames only.
+
+Pose-contrastive learning: two frames of the same video whose odometry poses are close
+(within ``max_distance`` metres and ``max_heading_deg`` degrees) are a positive pair; the
+other frames of the batch are negatives (InfoNCE, symmetric). Odometry is all it needs, so
+it runs on any passive video, RealEstate10K included (pairs: `nrns.data.datamodules.FramePairData`). The encoder is exported as a
+torchvision-format ResNet18 (``checkpoints/network.pt``) that `EncoderConfig.checkpoint`
+loads.
+"""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from nrns.models.encoder import FEATURE_DIM, ResNetEncoder
+
+
+def augment(rgb: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """Photometric jitter of uint8 frames (B, H, W, 3): brightness, contrast, colour balance."""
+    x = rgb.float()
+    batch = x.shape[0]
+    brightness = torch.empty(batch, 1, 1, 1).uniform_(-25, 25, generator=generator)
+    contrast = torch.empty(batch, 1, 1, 1).uniform_(0.7, 1.3, generator=generator)
+    balance = torch.empty(batch, 1, 1, 3).uniform_(0.9, 1.1, generator=generator)
+    mean = x.mean(dim=(1, 2, 3), keepdim=True)
+    x = ((x - mean) * contrast + mean + brightness) * balance
+    return x.clamp(0, 255).to(torch.uint8)
+
+
+class ContrastivePretraining(L.LightningModule):
+    """Trains a `ResNetEncoder` (``network``) with a projection head by symmetric InfoNCE.
+
+    Args:
+        network: the encoder (default: ResNet18 at 96x128 input).
+        projection_dim: output size of the projection head.
+        temperature: InfoNCE temperature.
+        lr: Adam learning rate.
+    """
+
+    monitor = ("val/pair_acc", "max")
+
+    def __init__(self, network: ResNetEncoder | None = None, projection_dim: int = 128, temperature: float = 0.1, lr: float = 3e-4):
+        super().__init__()
+        self.save_hyperparameters(ignore=["network"])
+        self.network = network if network is not None else ResNetEncoder()
+        self.projection = nn.Sequential(nn.Linear(FEATURE_DIM, 512), nn.ReLU(), nn.Linear(512, projection_dim))
+        self.temperature = temperature
+        self.lr = lr
+
+    def _step(self, batch, stage: str):
+        first, second = batch
+        if stage == "train":
+            first, second = augment(first), augment(second)
+        z = F.normalize(self.projection(self.network(torch.cat([first, second]))), dim=1)
+        za, zb = z.chunk(2)
+        logits = za @ zb.T / self.temperature
+        labels = torch.arange(len(za), device=z.device)
+        loss = (F.cross_entropy(logits, labels) + F.cross_entropy(logits.T, labels)) / 2
+        accuracy = (logits.argmax(dim=1) == labels).float().mean()
+        self.log(f"{stage}/loss", loss, prog_bar=True, sync_dist=stage != "train", batch_size=len(za))
+        self.log(f"{stage}/pair_acc", accuracy, prog_bar=stage != "train", sync_dist=stage != "train", batch_size=len(za))
+        return loss
+
+    def training_step(self, batch, batch_idx):
+        return self._step(batch, "train")
+
+    def validation_step(self, batch, batch_idx):
+        self._step(batch, "val")
+
+    def test_step(self, batch, batch_idx):
+        self._step(batch, "test")
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.lr)

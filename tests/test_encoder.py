@@ -1,0 +1,81 @@
+"""Encoder checkpoints, the feature cache, pose-contrastive pairs, place recognition."""
+
+import numpy as np
+import pytest
+import torch
+import torchvision
+
+from nrns.data.datamodules import pose_positive_pairs
+from nrns.eval.place_recognition import retrieval_hits
+from nrns.models.encoder import EncoderConfig, ResNetEncoder, build_encoder, encode_frames, encoder_key, load_trunk, save_trunk
+
+
+def test_places365_style_checkpoint_loads(tmp_path):
+    torch.manual_seed(1)
+    places = torchvision.models.resnet18(weights=None, num_classes=365)
+    state = {"state_dict": {f"module.{k}": v for k, v in places.state_dict().items()}}
+    torch.save(state, tmp_path / "resnet18_places365.pth.tar")
+    encoder = build_encoder(EncoderConfig(checkpoint=tmp_path / "resnet18_places365.pth.tar"))
+    torch.testing.assert_close(encoder.trunk.conv1.weight, places.conv1.weight)
+    torch.testing.assert_close(encoder.trunk.layer4[1].bn2.running_var, places.layer4[1].bn2.running_var)
+
+
+def test_own_checkpoint_round_trip_and_features(tmp_path):
+    encoder = build_encoder(EncoderConfig(seed=3, input_height=48, input_width=64))
+    save_trunk(encoder, tmp_path / "mine.pt")
+    loaded = build_encoder(EncoderConfig(checkpoint=tmp_path / "mine.pt", seed=99, input_height=48, input_width=64))
+    frames = torch.randint(0, 256, (5, 60, 80, 3), dtype=torch.uint8)
+    torch.testing.assert_close(encode_frames(encoder, frames), encode_frames(loaded, frames))
+    assert encode_frames(encoder, frames).shape == (5, 512)
+    # A saved ResNetEncoder (keys "trunk.*", as train's network.pt) loads too.
+    torch.save(encoder.state_dict(), tmp_path / "network.pt")
+    load_trunk(ResNetEncoder(48, 64), tmp_path / "network.pt")
+
+
+def test_bad_checkpoints_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nope.pt"):
+        build_encoder(EncoderConfig(checkpoint=tmp_path / "nope.pt"))
+    torch.save({"weight": torch.zeros(3)}, tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="other.pt: not a ResNet18 checkpoint"):
+        build_encoder(EncoderConfig(checkpoint=tmp_path / "other.pt"))
+
+
+def test_encoder_key_follows_weights_and_resolution(tmp_path):
+    assert encoder_key(EncoderConfig(seed=2)) != encoder_key(EncoderConfig(seed=3))
+    assert encoder_key(EncoderConfig(input_height=48)) != encoder_key(EncoderConfig())
+    encoder = build_encoder(EncoderConfig())
+    save_trunk(encoder, tmp_path / "a.pt")
+    key = encoder_key(EncoderConfig(checkpoint=tmp_path / "a.pt"))
+    with torch.no_grad():
+        encoder.trunk.conv1.weight.add_(1.0)
+    save_trunk(encoder, tmp_path / "a.pt")
+    assert encoder_key(EncoderConfig(checkpoint=tmp_path / "a.pt")) != key
+
+
+def test_features_are_cached_beside_the_dataset(tmp_path):
+    from tests.test_shards import make_dataset, tiny_video
+    from nrns.data.features import FeatureStore
+    from nrns.data.shards import VideoDataset
+
+    make_dataset(tmp_path, [tiny_video(video_id="toy_v0000"), tiny_video(video_id="toy_v0001", frames=3)])
+    store = FeatureStore(VideoDataset(tmp_path), EncoderConfig(input_height=32, input_width=32)).compute(progress=False)
+    assert store.folder == tmp_path / "features" / "random-0-32x32"
+    assert store.get("toy_v0001").shape == (3, 512)
+    stamps = {p: p.stat().st_mtime_ns for p in store.folder.glob("*.npy")}
+    store.compute(progress=False)
+    assert {p: p.stat().st_mtime_ns for p in store.folder.glob("*.npy")} == stamps
+
+
+def test_pose_positive_pairs():
+    odometry = np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [3.0, 0, 0], [0.25, 0, np.pi]])
+    pairs = {tuple(p) for p in pose_positive_pairs(odometry, max_distance=0.5, max_heading_deg=20)}
+    assert pairs == {(0, 2)}  # (0, 1) too few frames apart, 3 too far, 4 faces the other way
+
+
+def test_retrieval_on_hand_made_features():
+    poses = np.array([[0, 0, 0], [5, 0, 0], [0.2, 0, 0], [5.1, 0, 0]], dtype=float)
+    video = np.array([0, 0, 1, 1])
+    right = np.array([[1, 0], [0, 1], [1, 0.1], [0.1, 1]], dtype=float)
+    assert retrieval_hits(right, poses, video, 1, 1.0, 30.0) == (4, 4)
+    swapped = np.array([[1, 0], [0, 1], [0.1, 1], [1, 0.1]], dtype=float)
+    assert retrieval_hits(swapped, poses, video, 1, 1.0, 30.0) == (0, 4)
