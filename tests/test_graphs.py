@@ -1,13 +1,12 @@
 """Video to topological graph, on tiny hand-made videos with known answers."""
 
-import math
 
 import numpy as np
 import pytest
 
 from nrns.data.graphs import GraphConfig, VideoGraph, build_graph, cluster_frames
 from nrns.data.shards import Video
-from nrns.geometry import Pose2, pose_to_matrix, relative_transform
+from nrns.geometry import Pose2, relative_transform
 
 OPEN = 30.0  # depth of a frame that sees nothing within range
 WALL = 0.8  # depth of a frame facing a wall close by
@@ -110,3 +109,22 @@ def test_save_and_load(tmp_path):
     back = VideoGraph.load(tmp_path / "g.npz")
     assert back.video_id == "toy_v0000" and back.nodes == graph.nodes
     np.testing.assert_array_equal(back.edge_index, graph.edge_index)
+
+
+def test_graphs_command_builds_resumes_and_refuses_other_settings(tmp_path, capsys):
+    from nrns.cli import main
+    from nrns.data.graphs import load_graphs
+    from tests.test_shards import make_dataset, tiny_video
+
+    make_dataset(tmp_path, [tiny_video(video_id="toy_v0000", frames=6), tiny_video(video_id="toy_v0001", frames=4)])
+    args = ["data", "graphs", f"--dataset={tmp_path}", "--encoder.input_height=32", "--encoder.input_width=32"]
+    assert main(args) == 0
+    folder = tmp_path / "graphs" / "random-0-32x32"
+    graphs = load_graphs(folder)
+    assert [g.video_id for g in graphs] == ["toy_v0000", "toy_v0001"]
+    assert (folder / "config.yaml").is_file() and (folder / "run.json").is_file()
+    stamp = (folder / "toy_v0000.npz").stat().st_mtime_ns
+    assert main(args) == 0
+    assert (folder / "toy_v0000.npz").stat().st_mtime_ns == stamp
+    assert main(args + ["--graph.merge_radius=0.3"]) == 1
+    assert "graphs.json: these graphs were built with other settings" in capsys.readouterr().err

@@ -78,8 +78,11 @@ def test_frontier_ranking_on_known_predictions():
     frontier = torch.tensor([False, True, True, False, True, True])
     batch = torch.tensor([0, 0, 0, 1, 1, 1])
     hits, chance = frontier_ranking(predicted, true, frontier, batch, 2)
-    assert hits.tolist() == [0.0, 1.0]  # graph 0 picks node 1 (true 2, best is 1); graph 1 ties
+    assert hits.tolist() == [0.0, 1.0]  # graph 0 picks node 1 (true 2, best is 1); graph 1: both closest
     assert chance.tolist() == [0.5, 1.0]
+    constant = torch.ones(6)
+    hits, chance = frontier_ranking(constant, true, frontier, batch, 2)
+    assert hits.tolist() == chance.tolist() == [0.5, 1.0], "a constant prediction scores chance"
 
 
 def test_networks_shapes_and_head_on_selected_nodes():

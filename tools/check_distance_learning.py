@@ -29,6 +29,7 @@ def main() -> None:
     parser.add_argument("--videos-per-scene", type=int, default=8)
     parser.add_argument("--epochs", type=int, default=8)
     parser.add_argument("--samples-per-scene", type=int, default=1000)
+    parser.add_argument("--lr", type=float, default=1e-4)
     parser.add_argument("--out", type=Path, default=Path("runs/check_distance"))
     args = parser.parse_args()
 
@@ -42,13 +43,13 @@ def main() -> None:
 
     L.seed_everything(0)
     data = DistanceData(train_graphs=folders["train"], val_graphs=folders["val"], samples_per_scene=args.samples_per_scene, batch_size=32)
-    module = DistanceModule()
+    module = DistanceModule(lr=args.lr)
     trainer = L.Trainer(max_epochs=args.epochs, accelerator="cpu", default_root_dir=args.out / "train", logger=False, enable_checkpointing=False, enable_progress_bar=False)
     before = trainer.validate(module, datamodule=data, verbose=False)[0]
     trainer.fit(module, datamodule=data)
     after = trainer.validate(module, datamodule=data, verbose=False)[0]
     samples = {split: len(data.datasets[split]) for split in ("train", "val")}
-    print(f"G_D on held-out scenes ({samples['val']} samples from {args.val_scenes} val scenes; trained on {samples['train']} from {args.train_scenes} train scenes, {args.epochs} epochs)")
+    print(f"G_D on held-out scenes ({samples['val']} samples from {args.val_scenes} val scenes; trained on {samples['train']} from {args.train_scenes} train scenes, {args.epochs} epochs, lr {args.lr:g})")
     print(f"  chance (random frontier node):  {after['val/rank_chance']:.3f}")
     print(f"  before training:  rank acc {before['val/rank_acc']:.3f}, distance error {before['val/distance_error_m']:.2f} m, MSE {before['val/loss']:.4f}")
     print(f"  after training:   rank acc {after['val/rank_acc']:.3f}, distance error {after['val/distance_error_m']:.2f} m, MSE {after['val/loss']:.4f}")

@@ -4,6 +4,11 @@ predicts each frontier node's distance to the goal.
 Two GAT layers (PyG `GATConv`, attention dropout 0.6) with edge features (the 16-number
 relative pose of each edge), node dimension 512; every node also attends to itself through
 a self-loop whose edge feature is the identity transform (a node's pose relative to itself).
+Image features (of explored nodes and of the goal) are first standardised per dimension with
+running statistics learnt in training (a BatchNorm without affine terms, saved with the
+network): frozen ResNet features share a large common component (random-init ones have a
+cosine similarity near 0.99 between any two frames), which would otherwise drown the
+differences G_D needs. Unexplored nodes' features stay zero.
 ReLU follows each layer. Each node's output is concatenated with the goal's feature and fed
 to an MLP 1024-256-1 with ReLU and a sigmoid. The output is the label
 ``1 - min(d, D) / D`` (D = `distance_cap` metres); `label_to_distance` inverts it, and both
@@ -13,12 +18,13 @@ training and at inference alike.
 
 from __future__ import annotations
 
-import lightning as L
 import torch
 from torch import nn
 from torch.nn import functional as F
 from torch_geometric.nn import GATConv
 from torch_geometric.utils import add_self_loops, scatter
+
+from nrns.models.staged import StagedModule
 
 EDGE_DIM = 16
 IDENTITY_EDGE = torch.eye(4).flatten()
@@ -40,6 +46,7 @@ class DistanceNetwork(nn.Module):
         self.gat1 = GATConv(feature_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False)
         self.gat2 = GATConv(hidden_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False)
         self.hidden_dim = hidden_dim
+        self.standardize = nn.BatchNorm1d(feature_dim, affine=False)
         self.joint = nn.Linear(hidden_dim + feature_dim, 256)
         self.out = nn.Linear(256, 1)
 
@@ -47,6 +54,7 @@ class DistanceNetwork(nn.Module):
         """Predicted label of every node, or of ``nodes`` (an index or mask) only: the MLP
         runs on those alone. The first MLP layer acts on [node output, goal feature]; its
         goal half is applied once per graph, not once per node."""
+        x, goal = self._standardize(x, goal)
         edge_index, edge_attr = add_self_loops(edge_index, edge_attr, fill_value=IDENTITY_EDGE.to(edge_attr), num_nodes=x.shape[0])
         h = F.relu(self.gat1(x, edge_index, edge_attr))
         h = F.relu(self.gat2(h, edge_index, edge_attr))
@@ -56,25 +64,37 @@ class DistanceNetwork(nn.Module):
         joint = F.linear(h, weight_node, self.joint.bias) + F.linear(goal, weight_goal)[batch]
         return torch.sigmoid(self.out(F.relu(joint))).squeeze(1)
 
+    def _standardize(self, x, goal):
+        """Standardise the features of observed nodes (non-zero rows) and of the goals."""
+        observed = x.abs().amax(dim=1) > 0
+        images = self.standardize(torch.cat([x[observed], goal]))
+        out = torch.zeros_like(x)
+        out[observed] = images[: int(observed.sum())]
+        return out, images[int(observed.sum()) :]
+
 
 def frontier_ranking(predicted: torch.Tensor, true: torch.Tensor, frontier: torch.Tensor, batch: torch.Tensor, graphs: int):
     """Per graph: is the frontier node with the lowest predicted distance a truly closest
-    one? Returns (hits, chance): chance is the share of truly-closest nodes among the
-    frontier (what a random pick scores)."""
+    one? Nodes tied for the lowest prediction share the pick (the expected score of breaking
+    the tie at random), so a constant prediction scores chance. Returns (hits, chance):
+    chance is the share of truly-closest nodes among the frontier."""
     inf = torch.tensor(float("inf"), device=predicted.device)
     pred = torch.where(frontier, predicted, inf)
     truth = torch.where(frontier, true, inf)
     best_pred = scatter(pred, batch, dim=0, dim_size=graphs, reduce="min")
     best_true = scatter(truth, batch, dim=0, dim_size=graphs, reduce="min")
-    picked = frontier & (pred == best_pred[batch])
-    picked_true = scatter(torch.where(picked, truth, inf), batch, dim=0, dim_size=graphs, reduce="min")
-    hits = (picked_true <= best_true + 1e-6).float()
-    closest = (frontier & (truth <= best_true[batch] + 1e-6)).float()
-    chance = scatter(closest, batch, dim=0, dim_size=graphs, reduce="sum") / scatter(frontier.float(), batch, dim=0, dim_size=graphs, reduce="sum")
+    closest = frontier & (truth <= best_true[batch] + 1e-6)
+    picked = frontier & (pred <= best_pred[batch])
+
+    def per_graph(mask):
+        return scatter(mask.float(), batch, dim=0, dim_size=graphs, reduce="sum")
+
+    hits = per_graph(picked & closest) / per_graph(picked)
+    chance = per_graph(closest) / per_graph(frontier)
     return hits, chance
 
 
-class DistanceModule(L.LightningModule):
+class DistanceModule(StagedModule):
     """Trains a `DistanceNetwork`: MSE on frontier nodes only, Adam.
 
     Args:
@@ -113,19 +133,8 @@ class DistanceModule(L.LightningModule):
             self.log(f"{stage}/distance_error_m", error, batch_size=size, sync_dist=True)
         return loss
 
-    def training_step(self, batch, batch_idx):
-        return self._step(batch, "train")
-
-    def validation_step(self, batch, batch_idx):
-        self._step(batch, "val")
-
-    def test_step(self, batch, batch_idx):
-        self._step(batch, "test")
 
     def predict_step(self, batch, batch_idx):
         """Predicted distance (metres) of every node, split per graph."""
         predicted = label_to_distance(self(batch), self.distance_cap)
-        return [predicted[batch.batch == g] for g in range(batch.num_graphs)]
-
-    def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.lr)
+        return list(predicted.split(torch.bincount(batch.batch, minlength=batch.num_graphs).tolist()))

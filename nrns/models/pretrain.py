@@ -10,12 +10,12 @@ loads.
 
 from __future__ import annotations
 
-import lightning as L
 import torch
 from torch import nn
 from torch.nn import functional as F
 
 from nrns.models.encoder import FEATURE_DIM, ResNetEncoder
+from nrns.models.staged import StagedModule
 
 
 def augment(rgb: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
@@ -30,7 +30,7 @@ def augment(rgb: torch.Tensor, generator: torch.Generator | None = None) -> torc
     return x.clamp(0, 255).to(torch.uint8)
 
 
-class ContrastivePretraining(L.LightningModule):
+class ContrastivePretraining(StagedModule):
     """Trains a `ResNetEncoder` (``network``) with a projection head by symmetric InfoNCE.
 
     Args:
@@ -63,15 +63,3 @@ class ContrastivePretraining(L.LightningModule):
         self.log(f"{stage}/loss", loss, prog_bar=True, sync_dist=stage != "train", batch_size=len(za))
         self.log(f"{stage}/pair_acc", accuracy, prog_bar=stage != "train", sync_dist=stage != "train", batch_size=len(za))
         return loss
-
-    def training_step(self, batch, batch_idx):
-        return self._step(batch, "train")
-
-    def validation_step(self, batch, batch_idx):
-        self._step(batch, "val")
-
-    def test_step(self, batch, batch_idx):
-        self._step(batch, "test")
-
-    def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.lr)

@@ -7,11 +7,12 @@ smooth-L1 on distance and bearing (positive pairs only), BCE on the switch; Xavi
 
 from __future__ import annotations
 
-import lightning as L
 import torch
 from torch import nn
 from torch.nn import functional as F
 from torchmetrics.classification import BinaryAccuracy, BinaryAUROC
+
+from nrns.models.staged import StagedModule
 
 
 class TargetNetwork(nn.Module):
@@ -42,7 +43,7 @@ class TargetNetwork(nn.Module):
         return torch.sigmoid(self(current, goal)["switch_logit"])
 
 
-class TargetModule(L.LightningModule):
+class TargetModule(StagedModule):
     """Trains a `TargetNetwork`.
 
     Args:
@@ -84,18 +85,7 @@ class TargetModule(L.LightningModule):
                 self.log(f"{stage}/bearing_error_deg", torch.rad2deg((out["bearing"] - batch["bearing"]).abs()[positive]).mean(), batch_size=size, sync_dist=True)
         return loss
 
-    def training_step(self, batch, batch_idx):
-        return self._step(batch, "train")
-
-    def validation_step(self, batch, batch_idx):
-        self._step(batch, "val")
-
-    def test_step(self, batch, batch_idx):
-        self._step(batch, "test")
 
     def predict_step(self, batch, batch_idx):
         out = self.network(batch["current"], batch["goal"])
         return {"switch": torch.sigmoid(out["switch_logit"]), "distance": out["distance"], "bearing": out["bearing"]}
-
-    def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.lr)
