@@ -27,6 +27,7 @@ test: install
 bench: install
 	$(BIN)/python tools/bench_sim.py
 	$(BIN)/python tools/bench_data.py
+	$(BIN)/python tools/bench_train.py
 
 clean:
 	rm -rf $(VENV) runs

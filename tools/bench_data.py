@@ -2,7 +2,7 @@
 with 2 worker processes (same dataset, byte-identical output), bytes per frame on disk, and
 peak memory of the main process and of the workers for two dataset sizes.
 
-    python tools/bench_data.py [--scenes 6] [--videos-per-scene 6]
+    python tools/bench_data.py [--scenes 10] [--videos-per-scene 9]
 """
 
 from __future__ import annotations
@@ -51,8 +51,8 @@ def digest(root: Path) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenes", type=int, default=6)
-    parser.add_argument("--videos-per-scene", type=int, default=6)
+    parser.add_argument("--scenes", type=int, default=10)
+    parser.add_argument("--videos-per-scene", type=int, default=9)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

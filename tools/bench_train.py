@@ -5,7 +5,7 @@ nodes merged; 16-d edge features, 512-d node features.
 One step is a full optimisation step (forward, MSE on frontier nodes, backward, Adam),
 through `DistanceModule.training_step`.
 
-    python tools/bench_train.py [--nodes 40] [--rounds 5] [--seconds 1.5]
+    python tools/bench_train.py [--nodes 40] [--rounds 7] [--seconds 1.5]
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ class Stepper:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--nodes", type=int, default=40)
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--seconds", type=float, default=1.5, help="per batch size and round")
     args = parser.parse_args()
     torch.manual_seed(0)
