@@ -79,6 +79,11 @@ class NRNSCLI(LightningCLI):
 
 
 def main(argv: list[str]) -> int:
+    import warnings
+
+    # The `nrns train` arguments arrive as `args`; sys.argv keeps the full command line so
+    # that DDP can relaunch it. Lightning warns about having both; that is intended here.
+    warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended to run from within Python")
     NRNSCLI(
         subclass_mode_model=True,
         subclass_mode_data=True,
