@@ -25,7 +25,10 @@ COMMANDS = {
         "graphs": ("nrns.data.commands", "graphs"),
         "info": ("nrns.data.commands", "info"),
     },
-    "eval": {"place-recognition": ("nrns.eval.commands", "place_recognition")},
+    "eval": {
+        "episodes": ("nrns.eval.commands", "episodes"),
+        "place-recognition": ("nrns.eval.commands", "place_recognition"),
+    },
 }
 
 

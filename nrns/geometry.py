@@ -111,3 +111,30 @@ def horizontal_to_vertical_fov(hfov_deg: float, height: int, width: int) -> floa
     """Vertical field of view (degrees) of a pinhole camera with square pixels."""
     half = math.radians(hfov_deg) / 2.0
     return math.degrees(2.0 * math.atan(math.tan(half) * height / width))
+
+
+# Habitat's frame: metres, y up, the agent facing -z at the identity rotation; quaternions
+# are (x, y, z, w). Ours maps to it as x -> x, y -> -z, z -> y.
+
+
+def to_habitat_position(x: float, y: float, height: float = 0.0) -> list[float]:
+    return [float(x), float(height), float(-y)]
+
+
+def from_habitat_position(position) -> np.ndarray:
+    """Planar (x, y) of a Habitat position [x, up, z]."""
+    return np.array([float(position[0]), -float(position[2])])
+
+
+def heading_to_habitat_rotation(heading: float) -> list[float]:
+    """Quaternion (x, y, z, w) about Habitat's up axis that faces our ``heading``."""
+    angle = heading - math.pi / 2
+    return [0.0, math.sin(angle / 2), 0.0, math.cos(angle / 2)]
+
+
+def habitat_rotation_to_heading(rotation) -> float:
+    """Our heading of a Habitat quaternion (x, y, z, w), from its forward (-z) axis."""
+    x, y, z, w = (float(v) for v in rotation)
+    forward_x = -2.0 * (x * z + w * y)
+    forward_z = -(1.0 - 2.0 * (x * x + y * y))
+    return wrap_angle(math.atan2(-forward_z, forward_x))

@@ -58,3 +58,17 @@ def test_vertical_fov_of_the_paper_camera():
     # 120 degrees horizontal on a 4:3 image.
     assert horizontal_to_vertical_fov(120.0, 480, 640) == pytest.approx(104.82, abs=0.01)
     assert horizontal_to_vertical_fov(90.0, 100, 100) == pytest.approx(90.0)
+
+
+def test_habitat_frame_conversions():
+    from nrns.geometry import from_habitat_position, habitat_rotation_to_heading, heading_to_habitat_rotation, to_habitat_position
+
+    # Facing +y (north) is Habitat's identity rotation, which faces -z.
+    assert heading_to_habitat_rotation(math.pi / 2) == pytest.approx([0.0, 0.0, 0.0, 1.0])
+    assert to_habitat_position(1.0, 2.0, 0.5) == [1.0, 0.5, -2.0]
+    np.testing.assert_allclose(from_habitat_position([1.0, 0.5, -2.0]), [1.0, 2.0])
+    for heading in np.linspace(-3.1, 3.1, 13):
+        assert habitat_rotation_to_heading(heading_to_habitat_rotation(heading)) == pytest.approx(heading, abs=1e-9)
+    # A quaternion turning 90 degrees left (about +y) from identity faces -x in Habitat: west.
+    q = [0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)]
+    assert abs(habitat_rotation_to_heading(q)) == pytest.approx(math.pi)

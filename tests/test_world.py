@@ -112,3 +112,21 @@ def test_bad_start_pose_and_scene_are_rejected(apartment_sim):
     with pytest.raises(ValueError, match="unknown action"):
         apartment_sim.reset("apartment_00003")
         apartment_sim.step("jump")
+
+
+def test_torch_imports_after_the_renderer_started():
+    """Mesa's llvmpipe and triton's LLVM must not both initialise (a segfault)."""
+    import subprocess
+    import sys
+
+    code = (
+        "from nrns.sim import make_simulator\n"
+        "from nrns.sim.config import WorldConfig\n"
+        "make_simulator(WorldConfig()).reset('apartment_00001')\n"
+        "import torch, torchvision, torch_geometric\n"
+        "from nrns.models.distance import DistanceNetwork\n"
+        "DistanceNetwork()\n"
+        "print('survived')\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0 and "survived" in result.stdout, result.stderr[-2000:]

@@ -6,7 +6,33 @@ from pathlib import Path
 
 from jsonargparse.typing import PositiveInt
 
+from nrns.eval.episodes import EpisodeGenerationConfig
 from nrns.models.encoder import EncoderConfig
+from nrns.sim.config import WorldConfig
+
+
+def episodes(world: WorldConfig = WorldConfig(), episodes: EpisodeGenerationConfig = EpisodeGenerationConfig(), out: Path = Path("runs/episodes/apartment_test")) -> None:
+    """Generate image-goal test episodes (straight/curved x easy/medium/hard) into
+    OUT/episodes.json.gz, in the layout of Habitat episode datasets.
+
+    Args:
+        world: the world whose scenes the episodes are in.
+        episodes: split, scenes, episodes per setting, seed.
+        out: output folder.
+    """
+    from collections import Counter
+
+    from nrns.eval.episodes import generate_episodes, save_episodes
+    from nrns.sim import make_simulator
+
+    sim = make_simulator(world)
+    made = generate_episodes(sim, episodes)
+    sim.close()
+    save_episodes(Path(out) / "episodes.json.gz", made)
+    counts = Counter(e.setting for e in made)
+    print(f"{Path(out) / 'episodes.json.gz'}: {len(made)} episodes in {len({e.scene_id for e in made})} scenes")
+    for (path_type, difficulty), count in sorted(counts.items()):
+        print(f"  {path_type:>8} {difficulty:<6} {count}")
 
 
 def place_recognition(dataset: Path = Path("runs/data/apartment_videos_val"), encoder: EncoderConfig = EncoderConfig(), stride: PositiveInt = 3) -> None:
