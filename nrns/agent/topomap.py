@@ -1,0 +1,139 @@
+"""The agent's topological map: explored nodes (pose, feature, RGB-D), unexplored nodes (pose
+only), edges between them, node merging, and travel cost over the graph.
+
+Poses are the agent's own estimates (odometry), never ground truth. The map turns into the
+tensors G_D reads exactly as the passive video graphs do: zero features on unexplored nodes,
+16-number relative poses on directed edges.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from nrns.geometry import Pose2, compose, relative_transform, wrap_angle
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """Merging thresholds of the topological map.
+
+    Args:
+        merge_distance: metres within which a new node is an existing one.
+        merge_heading_deg: an explored node merges only with explored nodes facing within
+            this many degrees (a place seen in another direction is another view).
+        frontier_distance: metres from a node to the unexplored nodes G_EA adds.
+    """
+
+    merge_distance: float = 0.5
+    merge_heading_deg: float = 45.0
+    frontier_distance: float = 1.0
+
+
+@dataclass
+class Node:
+    pose: Pose2
+    explored: bool
+    feature: np.ndarray | None = None
+    rgb: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    parent: int = -1
+
+
+@dataclass
+class TopologicalMap:
+    config: MapConfig = field(default_factory=MapConfig)
+    nodes: list[Node] = field(default_factory=list)
+    edges: set[tuple[int, int]] = field(default_factory=set)
+
+    def __len__(self) -> int:
+        return len(self.nodes)
+
+    @property
+    def explored(self) -> np.ndarray:
+        return np.array([n.explored for n in self.nodes], dtype=bool)
+
+    @property
+    def positions(self) -> np.ndarray:
+        return np.array([[n.pose.x, n.pose.y] for n in self.nodes]).reshape(-1, 2)
+
+    def connect(self, a: int, b: int) -> None:
+        if a != b:
+            self.edges.add((min(a, b), max(a, b)))
+
+    def _nearest(self, position: np.ndarray, candidates: np.ndarray) -> int | None:
+        if not candidates.any():
+            return None
+        distance = np.linalg.norm(self.positions - position, axis=1)
+        distance[~candidates] = np.inf
+        index = int(np.argmin(distance))
+        return index if distance[index] <= self.config.merge_distance else None
+
+    def add_explored(self, pose: Pose2, feature: np.ndarray, rgb: np.ndarray | None = None, depth: np.ndarray | None = None, previous: int | None = None) -> int:
+        """Record the agent's current place. It merges into an explored node close by and
+        facing alike, or turns an unexplored node close by into an explored one, or becomes
+        a new node; ``previous`` (the node the agent came from) is connected to it."""
+        node = None
+        if len(self):
+            headings = np.array([n.pose.heading for n in self.nodes])
+            alike = self.explored & (np.abs(np.angle(np.exp(1j * (headings - pose.heading)))) <= math.radians(self.config.merge_heading_deg))
+            node = self._nearest(pose.xy, alike)
+            if node is None:
+                node = self._nearest(pose.xy, ~self.explored)
+        if node is None:
+            self.nodes.append(Node(pose, True, feature, rgb, depth))
+            node = len(self.nodes) - 1
+        elif not self.nodes[node].explored:
+            self.nodes[node] = Node(pose, True, feature, rgb, depth)
+        if previous is not None:
+            self.connect(previous, node)
+        return node
+
+    def add_frontier(self, parent: int, bearing: float) -> int:
+        """An unexplored node ``frontier_distance`` away from ``parent`` at ``bearing``
+        (radians, left positive, from the parent's heading), or only an edge to a node that
+        is already there."""
+        d = self.config.frontier_distance
+        spot = compose(self.nodes[parent].pose, Pose2(d * math.cos(bearing), d * math.sin(bearing), bearing))
+        others = np.ones(len(self), dtype=bool)
+        others[parent] = False
+        node = self._nearest(spot.xy, others)
+        if node is None:
+            self.nodes.append(Node(spot, False, parent=parent))
+            node = len(self.nodes) - 1
+        self.connect(parent, node)
+        return node
+
+    def travel_costs(self, source: int) -> np.ndarray:
+        """Shortest path length (metres, along edges) from ``source`` to every node; inf
+        where unconnected."""
+        count = len(self)
+        if not self.edges:
+            costs = np.full(count, np.inf)
+            costs[source] = 0.0
+            return costs
+        a, b = np.array(sorted(self.edges)).T
+        length = np.linalg.norm(self.positions[a] - self.positions[b], axis=1)
+        graph = csr_matrix((np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(count, count))
+        return dijkstra(graph, directed=True, indices=source)
+
+    def graph_arrays(self, feature_dim: int = 512) -> dict[str, np.ndarray]:
+        """x (zeros on unexplored nodes), edge_index and edge_attr (both directions) as G_D
+        reads them."""
+        x = np.zeros((len(self), feature_dim), dtype=np.float32)
+        for i, node in enumerate(self.nodes):
+            if node.explored and node.feature is not None:
+                x[i] = node.feature
+        pairs = sorted(self.edges) + sorted((b, a) for a, b in self.edges)
+        edge_index = np.array(pairs, dtype=np.int64).T.reshape(2, -1)
+        edge_attr = np.array([relative_transform(self.nodes[a].pose, self.nodes[b].pose).ravel() for a, b in pairs], dtype=np.float32).reshape(-1, 16)
+        return {"x": x, "edge_index": edge_index, "edge_attr": edge_attr}
+
+    def heading_to(self, source: int, target: int) -> float:
+        """Bearing of ``target`` from ``source``'s pose (radians, left positive)."""
+        s, t = self.nodes[source].pose, self.nodes[target].pose
+        return wrap_angle(math.atan2(t.y - s.y, t.x - s.x) - s.heading)
