@@ -1,0 +1,63 @@
+"""G_LP in the embedded world: reach sub-goals, go around obstacles, never read ground truth."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nrns.agent.local_policy import LocalPolicy, LocalPolicyConfig
+from nrns.geometry import Pose2, relative_pose
+from nrns.sim.config import AgentConfig
+from nrns.sim.embedded.building import Building, Furniture, Part, Room
+from nrns.sim.protocol import Action
+
+
+def room_with_a_block():
+    """An 8 x 6 m room with a 1.6 x 1.6 m block, 1 m high, in the middle."""
+    block = Furniture("block", 0, (3.2, 2.2, 4.8, 3.8), 1.0, (Part((3.2, 4.8), (2.2, 3.8), (0.0, 1.0), (0.6, 0.2, 0.2)),))
+    return Building("apartment", 0, 2.6, (Room("living_room", 0.0, 0.0, 8.0, 6.0),), (), (block,), ())
+
+
+def drive(sim, policy, start, rho, phi, limit=120):
+    obs = sim.reset(room_with_a_block() if start is not None else sim.building, start)
+    policy.start(obs.odometry, rho, phi)
+    collisions, poses = 0, [sim.true_pose]
+    for _ in range(limit):
+        action = policy.act(obs.odometry, obs.depth)
+        if action == Action.STOP:
+            break
+        obs = sim.step(action)
+        collisions += obs.collided
+        poses.append(sim.true_pose)
+    return collisions, poses
+
+
+@pytest.fixture
+def policy():
+    return LocalPolicy(LocalPolicyConfig(max_steps=100), AgentConfig(), hfov_deg=120.0, sensor_height=1.25)
+
+
+def test_reaches_a_sub_goal_around_an_obstacle(apartment_sim, policy):
+    start = Pose2(1.5, 3.0, 0.0)
+    goal = np.array([6.5, 3.0])  # straight ahead, behind the block
+    rel = relative_pose(start, Pose2(goal[0], goal[1], 0.0))
+    collisions, poses = drive(apartment_sim, policy, start, math.hypot(rel.x, rel.y), math.atan2(rel.y, rel.x))
+    assert policy.reached
+    assert np.linalg.norm(poses[-1].xy - goal) <= 0.3
+    assert collisions == 0
+    # It went around: some pose left the block's rows.
+    assert max(abs(p.y - 3.0) for p in poses) > 0.9
+
+
+def test_reaches_a_sub_goal_behind_it(apartment_sim, policy):
+    start = Pose2(6.5, 1.0, 0.0)
+    collisions, poses = drive(apartment_sim, policy, start, 1.0, math.pi)  # 1 m behind
+    assert policy.reached and collisions == 0
+    assert np.linalg.norm(poses[-1].xy - np.array([5.5, 1.0])) <= 0.3
+
+
+def test_gives_up_on_a_sub_goal_inside_an_obstacle(apartment_sim, policy):
+    start = Pose2(1.5, 3.0, 0.0)
+    collisions, poses = drive(apartment_sim, policy, start, 2.5, 0.0)  # the block's centre
+    assert collisions == 0
+    assert np.linalg.norm(poses[-1].xy - np.array([4.0, 3.0])) > 0.5
