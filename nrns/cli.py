@@ -27,6 +27,7 @@ COMMANDS = {
     },
     "eval": {
         "episodes": ("nrns.eval.commands", "episodes"),
+        "run": ("nrns.eval.commands", "run"),
         "place-recognition": ("nrns.eval.commands", "place_recognition"),
     },
 }

@@ -40,6 +40,8 @@ class LocalPolicyConfig:
         max_steps: actions allowed per sub-goal.
         planning_margin: metres of clearance kept beyond the agent radius, for corners the
             camera saw only partly.
+        goal_snap: a sub-goal inside an (inflated) obstacle moves to the nearest free cell
+            when that is at most this far; farther, the sub-goal is given up.
     """
 
     map_size: float = 12.0
@@ -51,6 +53,7 @@ class LocalPolicyConfig:
     goal_tolerance: float = 0.25
     max_steps: int = 60
     planning_margin: float = 0.1
+    goal_snap: float = 0.5
 
 
 class LocalPolicy:
@@ -116,7 +119,8 @@ class LocalPolicy:
         return occupied
 
     def _plan_goal(self, navmap: NavMap) -> np.ndarray | None:
-        """The sub-goal, or the navigable cell nearest to it when it lies in an obstacle."""
+        """The sub-goal, or the navigable cell nearest to it (within ``goal_snap``) when it
+        lies in an obstacle."""
         if navmap.is_navigable(self.goal):
             return self.goal
         cells = np.argwhere(navmap.navigable)
@@ -124,7 +128,7 @@ class LocalPolicy:
             return None
         centres = navmap.cell_center(cells)
         nearest = centres[np.argmin(np.linalg.norm(centres - self.goal, axis=1))]
-        return nearest if np.linalg.norm(nearest - self.goal) < 1.0 else None
+        return nearest if np.linalg.norm(nearest - self.goal) <= self.config.goal_snap else None
 
     def act(self, odometry: Pose2, depth: np.ndarray) -> Action:
         pose = self.local_pose(odometry)

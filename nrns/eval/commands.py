@@ -3,12 +3,38 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 from jsonargparse.typing import PositiveInt
 
+from nrns.agent.nrns_agent import AgentSpec
 from nrns.eval.episodes import EpisodeGenerationConfig
+from nrns.eval.runner import EvalConfig
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
+
+
+def run(
+    world: WorldConfig = WorldConfig(),
+    agent: AgentSpec = AgentSpec(),
+    evaluation: EvalConfig = EvalConfig(),
+    out: Path = Path("runs/eval/nrns"),
+    workers: Optional[PositiveInt] = None,
+) -> None:
+    """Run an agent over an episode file (resumable: rerun to finish) and write
+    OUT/episodes.jsonl, OUT/results.md and OUT/results.csv.
+
+    Args:
+        world: the world (noise and sliding are stated above the results).
+        agent: modules (learned, oracle, random) and checkpoints.
+        evaluation: episode file, step limit, episodes per setting, seed.
+        out: run folder.
+        workers: worker processes; None uses every core.
+    """
+    from nrns.eval.runner import run_evaluation
+
+    run_evaluation(world, agent, evaluation, out, workers=workers)
+    print((Path(out) / "results.md").read_text())
 
 
 def episodes(world: WorldConfig = WorldConfig(), episodes: EpisodeGenerationConfig = EpisodeGenerationConfig(), out: Path = Path("runs/episodes/apartment_test")) -> None:

@@ -123,11 +123,16 @@ class NavMap:
         distance = np.hypot(x - goal[0], y - goal[1])
         phi = np.where(distance < 3.0 * radius, distance - radius, 1.0)
         phi = np.ma.MaskedArray(phi, mask=~self.navigable)
-        if slow_near_obstacles:
-            speed = np.clip((self.clearance - self.agent_radius) / _PLANNING_MARGIN, 0.05, 1.0)
-            travelled = skfmm.travel_time(phi, speed, dx=self.cell_size, order=1)
-        else:
-            travelled = skfmm.distance(phi, dx=self.cell_size, order=2)
+        try:
+            if slow_near_obstacles:
+                speed = np.clip((self.clearance - self.agent_radius) / _PLANNING_MARGIN, 0.05, 1.0)
+                travelled = skfmm.travel_time(phi, speed, dx=self.cell_size, order=1)
+            else:
+                travelled = skfmm.distance(phi, dx=self.cell_size, order=2)
+        except ValueError:
+            # No free cell borders the goal's own (an isolated navigable cell): only the
+            # goal itself is reachable.
+            travelled = np.ma.MaskedArray(np.full(self.shape, np.nan), mask=True)
         field = np.ma.filled(travelled.astype(float), np.nan) + radius
         field[~self.navigable] = np.nan
         return np.where(phi.data < 0, distance, field)

@@ -67,6 +67,10 @@ class Simulator(Protocol):
     def step(self, action: Action | int | str) -> Observation:
         """Execute one action; ``stop`` leaves the agent where it is."""
 
+    def render(self, pose: Pose2) -> tuple[np.ndarray, np.ndarray]:
+        """RGB and depth seen from any pose of the current scene (goal images), without
+        moving the agent."""
+
     @property
     def true_pose(self) -> Pose2:
         """The agent's true pose in the world frame (ground truth)."""

@@ -1,0 +1,193 @@
+"""The NRNS agent (Algorithm 1 of the paper) behind the two-method agent interface.
+
+At the start and at every sub-goal reached, the agent expands its topological map: the
+current place becomes an explored node (with its image feature), G_EA adds unexplored nodes
+in the free directions. Then G_T looks for the goal: past the switch threshold the agent
+drives to the predicted goal position with G_LP and stops. Otherwise G_D scores the
+unexplored nodes and the one with the least predicted distance plus travel cost from the
+current node becomes the next sub-goal, reached with G_LP. A sub-goal G_LP gives up on is
+not chosen again.
+
+The camera sees 120 degrees, so the frontier in view may lead nowhere: at the start, and
+whenever the best unexplored node is predicted no closer to the goal than the place the
+agent stands at, the agent first turns a quarter turn and looks again (up to three times per
+place), which adds the frontier of the new view.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, Optional, Protocol
+
+import numpy as np
+
+from nrns.agent.explorable import ExplorableAreaConfig
+from nrns.agent.local_policy import LocalPolicy, LocalPolicyConfig
+from nrns.agent.modules import DISTANCE, EXPLORABLE, TARGET, GroundTruth
+from nrns.agent.topomap import MapConfig, TopologicalMap
+from nrns.geometry import relative_pose
+from nrns.models.encoder import EncoderConfig
+from nrns.sim.config import AgentConfig, CameraConfig
+from nrns.sim.protocol import Action, Observation
+
+
+class Agent(Protocol):
+    """What the evaluator runs: NRNS, its oracle variants and the baselines alike."""
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        """Start an episode whose goal is the place ``goal_image`` (RGB) was taken from."""
+
+    def act(self, observation: Observation) -> Action:
+        """The next action."""
+
+
+@dataclass
+class AgentSpec:
+    """Which modules the agent uses, and their settings.
+
+    Args:
+        explorable: G_EA, ``learned`` (depth heuristic) or ``oracle`` (navigation map).
+        target: G_T, ``learned`` or ``oracle`` (true goal position and visibility).
+        distance: G_D, ``learned``, ``oracle`` (true geodesics) or ``random`` (the
+            random-frontier baseline).
+        distance_checkpoint: network.pt of a trained G_D (for ``distance: learned``).
+        target_checkpoint: network.pt of a trained G_T (for ``target: learned``).
+        encoder: the image encoder the checkpoints were trained with.
+        switch_threshold: G_T switch probability at which the agent heads for the goal.
+        look_around: turn to look again where the frontier in view leads nowhere closer.
+        map: topological map merging thresholds.
+        local_policy: G_LP settings.
+        explorable_area: G_EA settings.
+    """
+
+    explorable: Literal["learned", "oracle"] = "learned"
+    target: Literal["learned", "oracle"] = "learned"
+    distance: Literal["learned", "oracle", "random"] = "learned"
+    distance_checkpoint: Optional[Path] = None
+    target_checkpoint: Optional[Path] = None
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    switch_threshold: float = 0.5
+    map: MapConfig = field(default_factory=MapConfig)
+    local_policy: LocalPolicyConfig = field(default_factory=LocalPolicyConfig)
+    explorable_area: ExplorableAreaConfig = field(default_factory=ExplorableAreaConfig)
+    look_around: bool = True
+
+    @property
+    def uses_ground_truth(self) -> bool:
+        return "oracle" in (self.explorable, self.target, self.distance)
+
+    @property
+    def label(self) -> str:
+        return f"G_EA {self.explorable}, G_T {self.target}, G_D {self.distance}"
+
+
+class NRNSAgent:
+    def __init__(self, spec: AgentSpec, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0):
+        if spec.uses_ground_truth and truth is None:
+            raise ValueError(f"agent '{spec.label}' has oracle modules and needs ground truth")
+        self.spec = spec
+        self.body = body
+        self.explorable = EXPLORABLE[spec.explorable](camera.hfov_deg, camera.sensor_height, spec.explorable_area, frontier_distance=spec.map.frontier_distance, truth=truth)
+        self.target = TARGET[spec.target](spec.target_checkpoint, truth=truth)
+        self.distance = DISTANCE[spec.distance](spec.distance_checkpoint, truth=truth) if spec.distance != "random" else DISTANCE["random"](truth=truth, seed=seed)
+        self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
+        self._encoder = None
+        self.map = TopologicalMap(spec.map)
+        self.goal_feature = np.zeros(512, np.float32)
+        self.current: int | None = None
+        self.subgoal: int | None = None
+        self.failed: set[int] = set()
+        self.heading_for_goal = False
+        self.navigating = False
+        self.turns_left = 0
+        self.looks = 0
+        self.expected = math.inf
+        self.log: list[str] = []
+
+    def _encode(self, rgb: np.ndarray) -> np.ndarray:
+        import torch
+
+        from nrns.models.encoder import build_encoder, encode_frames
+
+        if self._encoder is None:
+            self._encoder = build_encoder(self.spec.encoder)
+        with torch.inference_mode():
+            return encode_frames(self._encoder, rgb[None]).numpy()[0]
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        self.goal_feature = self._encode(goal_image)
+        self.map = TopologicalMap(self.spec.map)
+        self.current = self.subgoal = None
+        self.failed = set()
+        self.heading_for_goal = self.navigating = False
+        self.turns_left, self.looks, self.expected = 0, 0, math.inf
+        self.log = []
+
+    def act(self, observation: Observation) -> Action:
+        if self.turns_left:
+            self.turns_left -= 1
+            if self.turns_left:
+                return Action.TURN_LEFT
+            return self._expand_and_decide(observation)
+        if self.navigating:
+            action = self.local.act(observation.odometry, observation.depth)
+            if action != Action.STOP:
+                return action
+            self.navigating = False
+            if self.heading_for_goal:
+                if self.local.reached:
+                    self.log.append("reached the predicted goal position: stop")
+                    return Action.STOP
+                self.heading_for_goal = False
+                self.log.append("could not reach the predicted goal position: explore on")
+            elif not self.local.reached and self.subgoal is not None:
+                self.failed.add(self.subgoal)
+                self.log.append(f"gave up on sub-goal {self.subgoal}")
+        return self._expand_and_decide(observation)
+
+    def _expand_and_decide(self, observation: Observation) -> Action:
+        pose = observation.odometry
+        feature = self._encode(observation.rgb)
+        node = self.map.add_explored(pose, feature, previous=self.current)
+        self.current = node
+        for bearing in self.explorable(observation):
+            self.map.add_frontier(node, float(bearing))
+        estimate = self.target(feature, self.goal_feature, observation)
+        if estimate.switch >= self.spec.switch_threshold:
+            self.heading_for_goal = True
+            self.log.append(f"goal in sight (switch {estimate.switch:.2f}): drive {estimate.distance:.2f} m at {math.degrees(estimate.bearing):.0f} deg")
+            return self._navigate(observation, estimate.distance, estimate.bearing)
+        candidates = [i for i, n in enumerate(self.map.nodes) if not n.explored and i not in self.failed]
+        if not candidates:
+            self.log.append("no unexplored node left: turn to look elsewhere")
+            return Action.TURN_LEFT
+        predicted = self.distance(self.map, self.goal_feature)
+        travel = self.map.travel_costs(node)
+        score = np.array([predicted[i] + travel[i] for i in candidates])
+        best = candidates[int(np.argmin(score))]
+        if self.spec.look_around and self.looks < 3 and predicted[best] >= self.expected - 0.1:
+            self.looks += 1
+            self.turns_left = int(round(90.0 / self.body.turn_deg))
+            self.log.append(f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than here ({self.expected:.2f} m): look around")
+            self.turns_left -= 1
+            return Action.TURN_LEFT
+        self.subgoal = best
+        self.looks, self.expected = 0, float(predicted[best])
+        target = relative_pose(pose, self.map.nodes[self.subgoal].pose)
+        self.log.append(f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m")
+        return self._navigate(observation, math.hypot(target.x, target.y), math.atan2(target.y, target.x))
+
+    def _navigate(self, observation: Observation, distance: float, bearing: float) -> Action:
+        self.local.start(observation.odometry, distance, bearing)
+        self.navigating = True
+        action = self.local.act(observation.odometry, observation.depth)
+        if action == Action.STOP:
+            self.navigating = False
+            if self.heading_for_goal:
+                return Action.STOP
+            if self.subgoal is not None and not self.local.reached:
+                self.failed.add(self.subgoal)
+            return Action.TURN_LEFT
+        return action

@@ -1,0 +1,217 @@
+"""The evaluation runner: an agent over an episode file, resumable, in worker processes.
+
+Each finished episode is one JSON line in ``OUT/episodes.jsonl`` (metrics, settings, seed,
+timings), flushed as it lands; a rerun skips the episodes already there, so a killed
+evaluation resumes and ends with the same results. Every episode's randomness (noise,
+random baselines) derives from the run seed and its id, so results do not depend on the
+worker count. At the end ``results.md`` and ``results.csv`` give Success and SPL per path
+type x difficulty in the layout of the paper's tables, with the settings above.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import multiprocessing
+import os
+import time
+import zlib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+from jsonargparse.typing import NonNegativeInt, PositiveInt
+
+from nrns.agent.modules import GroundTruth
+from nrns.agent.nrns_agent import AgentSpec, NRNSAgent
+from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
+from nrns.eval.metrics import EpisodeTrace, evaluate
+from nrns.runinfo import atomic_write_text
+from nrns.sim.config import WorldConfig
+from nrns.sim.protocol import Action
+
+RESULTS = "episodes.jsonl"
+
+
+@dataclass
+class EvalConfig:
+    """What to evaluate on.
+
+    Args:
+        episodes: an episode file from `nrns eval episodes` (episodes.json.gz).
+        max_steps: steps per episode (paper: 500).
+        per_setting: evaluate only the first this many episodes of each setting; None: all.
+        seed: run seed; each episode's seed derives from it and the episode id.
+    """
+
+    episodes: Path = Path("runs/episodes/apartment_test/episodes.json.gz")
+    max_steps: PositiveInt = 500
+    per_setting: Optional[PositiveInt] = None
+    seed: NonNegativeInt = 0
+
+
+def episode_seed(run_seed: int, episode_id: str) -> int:
+    return zlib.crc32(f"{run_seed}:{episode_id}".encode())
+
+
+def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed: int, max_steps: int) -> dict:
+    """One episode: reset at the start pose, render the goal image, act until stop or
+    ``max_steps``; returns the episode's record."""
+    began = time.perf_counter()
+    obs = sim.reset(episode.scene_id, episode.start, seed=seed)
+    goal_rgb, _ = sim.render(episode.goal)
+    truth = GroundTruth(sim, episode.start, episode.goal) if spec.uses_ground_truth else None
+    agent = NRNSAgent(spec, world.camera, world.agent, truth=truth, seed=seed)
+    agent.reset(goal_rgb)
+    positions, collisions, called_stop = [sim.true_pose.xy], 0, False
+    for _ in range(max_steps):
+        action = agent.act(obs)
+        if action == Action.STOP:
+            called_stop = True
+            break
+        obs = sim.step(action)
+        positions.append(sim.true_pose.xy)
+        collisions += obs.collided
+    goal = episode.goal.xy
+    trace = EpisodeTrace(np.array(positions), goal, episode.geodesic_distance, called_stop, collisions, lambda p: sim.geodesic_distance(p, goal))
+    return {
+        "episode_id": episode.episode_id,
+        "scene_id": episode.scene_id,
+        "path_type": episode.path_type,
+        "difficulty": episode.difficulty,
+        "seed": seed,
+        "metrics": {k: round(v, 6) for k, v in evaluate(trace).items()},
+        "seconds": round(time.perf_counter() - began, 3),
+    }
+
+
+_worker: dict = {}
+
+
+def _init_worker(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> None:
+    from nrns.sim import make_simulator
+
+    _worker.update(sim=make_simulator(world), world=world, spec=spec, config=config)
+
+
+def _run(episode: Episode) -> dict:
+    w = _worker
+    return run_episode(w["sim"], w["spec"], w["world"], episode, episode_seed(w["config"].seed, episode.episode_id), w["config"].max_steps)
+
+
+def select_episodes(config: EvalConfig) -> list[Episode]:
+    episodes = load_episodes(config.episodes)
+    if config.per_setting is None:
+        return episodes
+    taken: dict[tuple, int] = {}
+    chosen = []
+    for episode in episodes:
+        if taken.get(episode.setting, 0) < config.per_setting:
+            taken[episode.setting] = taken.get(episode.setting, 0) + 1
+            chosen.append(episode)
+    return chosen
+
+
+def finished_records(path: Path) -> dict[str, dict]:
+    """Records of a results journal; a line cut short by a kill is dropped (redone)."""
+    records = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(record, dict) and "episode_id" in record and "metrics" in record:
+                records[record["episode_id"]] = record
+    return records
+
+
+def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True) -> list[dict]:
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    episodes = select_episodes(config)
+    journal = out / RESULTS
+    done = {k: v for k, v in finished_records(journal).items() if k in {e.episode_id for e in episodes}}
+    atomic_write_text(journal, "".join(json.dumps(done[k], sort_keys=True) + "\n" for k in sorted(done)))
+    pending = [e for e in episodes if e.episode_id not in done]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(pending) or 1))
+    bar = tqdm(total=len(episodes), initial=len(done), unit="episode", disable=not progress, desc=f"eval -> {out}")
+    with open(journal, "a") as handle:
+
+        def finish(record: dict) -> None:
+            handle.write(json.dumps(record, sort_keys=True) + "\n")
+            handle.flush()
+            os.fsync(handle.fileno())
+            done[record["episode_id"]] = record
+            bar.update(1)
+            bar.set_postfix(success=f"{np.mean([r['metrics']['success'] for r in done.values()]):.2f}")
+
+        if workers == 1:
+            _init_worker(world, spec, config)
+            for episode in pending:
+                finish(_run(episode))
+        elif pending:
+            with multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(world, spec, config)) as pool:
+                for record in pool.imap_unordered(_run, pending, chunksize=1):
+                    finish(record)
+    bar.close()
+    records = [done[e.episode_id] for e in episodes]
+    write_tables(out, records, settings_lines(world, spec, config))
+    return records
+
+
+def settings_lines(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> list[str]:
+    noise = world.noise
+    return [
+        f"agent: {spec.label}; switch threshold {spec.switch_threshold}",
+        f"checkpoints: G_D {spec.distance_checkpoint if spec.distance == 'learned' else '-'}, G_T {spec.target_checkpoint if spec.target == 'learned' else '-'}, encoder {spec.encoder.checkpoint or f'random seed {spec.encoder.seed}'} ({spec.encoder.input_height}x{spec.encoder.input_width})",
+        f"world: {world.building.family}, {world.camera.height}x{world.camera.width}, actuation noise {'on' if noise.actuation else 'off'}, sensor noise {'on' if noise.sensor else 'off'}, sliding {'on' if world.agent.allow_sliding else 'off'}",
+        f"episodes: {config.episodes}, max {config.max_steps} steps, seed {config.seed}",
+    ]
+
+
+def summarise(records: list[dict]) -> dict[tuple[str, str], dict[str, float]]:
+    table = {}
+    for path_type in PATH_TYPES:
+        for difficulty in DIFFICULTIES:
+            rows = [r["metrics"] for r in records if r["path_type"] == path_type and r["difficulty"] == difficulty]
+            if rows:
+                table[(path_type, difficulty)] = {"episodes": len(rows), **{k: float(np.mean([m[k] for m in rows])) for k in rows[0]}}
+    return table
+
+
+def write_tables(out: Path, records: list[dict], settings: list[str]) -> None:
+    table = summarise(records)
+    header = "| Path | " + " | ".join(f"{d.capitalize()} Succ | {d.capitalize()} SPL" for d in DIFFICULTIES) + " |"
+    rule = "|---|" + "---|---|" * len(DIFFICULTIES)
+
+    def rows(success: str, spl: str) -> list[str]:
+        lines = []
+        for path_type in PATH_TYPES:
+            cells = []
+            for difficulty in DIFFICULTIES:
+                entry = table.get((path_type, difficulty))
+                cells.append(f"{100 * entry[success]:.2f} | {100 * entry[spl]:.2f}" if entry else "- | -")
+            lines.append(f"| {path_type.capitalize()} | " + " | ".join(cells) + " |")
+        return lines
+
+    counts = ", ".join(f"{p}/{d} {e['episodes']}" for (p, d), e in table.items())
+    markdown = ["# Results", "", *[f"- {line}" for line in settings], f"- episodes per setting: {counts}", "",
+                "## Success and SPL (%), NRNS rule: within 1 m at the end, no stop needed", "", header, rule, *rows("success", "spl"), "",
+                "## Success and SPL (%), Habitat rule: stop called within 1 m (geodesic)", "", header, rule, *rows("habitat_success", "habitat_spl"), ""]
+    atomic_write_text(out / "results.md", "\n".join(markdown))
+    buffer = io.StringIO()
+    fields = ["path_type", "difficulty", "episodes", "success", "spl", "habitat_success", "habitat_spl", "distance_to_goal", "steps", "collisions"]
+    writer = csv.DictWriter(buffer, fieldnames=fields)
+    writer.writeheader()
+    for (path_type, difficulty), entry in table.items():
+        writer.writerow({"path_type": path_type, "difficulty": difficulty, **{k: round(entry[k], 6) for k in fields[2:]}})
+    atomic_write_text(out / "results.csv", buffer.getvalue())
+
+
+def spec_dict(spec: AgentSpec) -> dict:
+    return json.loads(json.dumps(asdict(spec), default=str))

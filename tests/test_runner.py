@@ -1,0 +1,94 @@
+"""The NRNS agent with oracles, and the resumable evaluation runner."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from nrns.agent.nrns_agent import AgentSpec, NRNSAgent
+from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, save_episodes
+from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation
+from nrns.geometry import Pose2
+from nrns.sim.config import WorldConfig
+
+ORACLES = AgentSpec(explorable="oracle", target="oracle", distance="oracle")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_oracle_agent_reaches_a_goal_behind_a_block(apartment_sim):
+    from tests.test_local_policy import room_with_a_block
+
+    room = room_with_a_block()
+    episode = Episode("room_ep0000", "room", Pose2(1.2, 3.0, 0.0), Pose2(6.8, 3.0, 0.0), 6.0, 5.6, "curved", "hard")
+    apartment_sim.load(room)
+    record = run_episode(_RoomSim(apartment_sim, room), ORACLES, WorldConfig(), episode, seed=0, max_steps=300)
+    assert record["metrics"]["success"] == 1.0 and record["metrics"]["habitat_success"] == 1.0
+    assert record["metrics"]["collisions"] <= 1
+
+
+class _RoomSim:
+    """The shared simulator, resetting into a hand-made room whatever scene id it is given."""
+
+    def __init__(self, sim, room):
+        self._sim, self._room = sim, room
+
+    def reset(self, scene, pose=None, seed=0):
+        return self._sim.reset(self._room, pose, seed)
+
+    def __getattr__(self, name):
+        return getattr(self._sim, name)
+
+
+def test_agents_with_oracles_need_ground_truth():
+    with pytest.raises(ValueError, match="needs ground truth"):
+        NRNSAgent(ORACLES, WorldConfig().camera, WorldConfig().agent)
+    with pytest.raises(ValueError, match="distance_checkpoint"):
+        from nrns.agent.modules import LearnedDistance
+
+        LearnedDistance(None)
+
+
+@pytest.fixture(scope="module")
+def episode_file(tmp_path_factory, apartment_sim):
+    path = tmp_path_factory.mktemp("episodes") / "episodes.json.gz"
+    save_episodes(path, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=2, per_setting=1, seed=3)))
+    return path
+
+
+def metrics_by_episode(folder: Path) -> dict:
+    records = [json.loads(line) for line in (folder / RESULTS).read_text().splitlines()]
+    return {r["episode_id"]: r["metrics"] for r in records}
+
+
+def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
+    config = EvalConfig(episodes=episode_file, max_steps=120, seed=1)
+    reference = tmp_path / "reference"
+    run_evaluation(WorldConfig(), ORACLES, config, reference, workers=1, progress=False)
+    killed = tmp_path / "killed"
+    args = [
+        sys.executable, "-m", "nrns.cli", "eval", "run", f"--out={killed}", "--workers=1",
+        "--agent.explorable=oracle", "--agent.target=oracle", "--agent.distance=oracle",
+        f"--evaluation.episodes={episode_file}", "--evaluation.max_steps=120", "--evaluation.seed=1",
+    ]
+    process = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and process.poll() is None:
+        if (killed / RESULTS).exists() and (killed / RESULTS).read_text().count("\n") >= 2:
+            break
+        time.sleep(0.05)
+    assert process.poll() is None, "the evaluation finished before it could be killed"
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    assert not (killed / "results.md").exists()
+    with open(killed / RESULTS, "a") as handle:
+        handle.write('{"episode_id": "apartm')  # a line cut short by the kill
+    run_evaluation(WorldConfig(), ORACLES, config, killed, workers=1, progress=False)
+    assert metrics_by_episode(killed) == metrics_by_episode(reference)
+    assert (killed / "results.csv").read_text() == (reference / "results.csv").read_text()
+    table = (killed / "results.md").read_text()
+    assert "| Straight |" in table and "G_EA oracle, G_T oracle, G_D oracle" in table and "sliding on" in table
