@@ -74,6 +74,7 @@ class LocalPolicy:
         self.reached = False
         self._navmap: NavMap | None = None
         self._occupied: np.ndarray | None = None
+        self._goal: np.ndarray | None = None
 
     def start(self, odometry: Pose2, rho: float, phi: float) -> None:
         """A new sub-goal ``rho`` metres away at bearing ``phi`` from the current pose
@@ -118,6 +119,15 @@ class LocalPolicy:
         occupied[r0:r1, c0:c1][footprint] = False
         return occupied
 
+    def _planner(self, occupied: np.ndarray, pose: Pose2, margin: float) -> tuple[NavMap, np.ndarray | None]:
+        """The local navigation map with obstacles inflated by radius + ``margin``, and the
+        goal to plan to (None when there is no path from ``pose``)."""
+        navmap = NavMap(occupied, self.origin, self.config.cell_size, self.agent.radius + margin)
+        goal = self._plan_goal(navmap)
+        if goal is None or not math.isfinite(navmap.field_value(navmap.planning_field(goal), pose.xy)):
+            return navmap, None
+        return navmap, goal
+
     def _plan_goal(self, navmap: NavMap) -> np.ndarray | None:
         """The sub-goal, or the navigable cell nearest to it (within ``goal_snap``) when it
         lies in an obstacle."""
@@ -140,10 +150,15 @@ class LocalPolicy:
         self.observe(pose, depth)
         occupied = self.occupied(pose)
         if self._navmap is None or not np.array_equal(occupied, self._occupied):
-            self._navmap = NavMap(occupied, self.origin, self.config.cell_size, self.agent.radius + self.config.planning_margin)
             self._occupied = occupied
-        goal = self._plan_goal(self._navmap)
-        if goal is None or not math.isfinite(self._navmap.field_value(self._navmap.planning_field(goal), pose.xy)):
+            self._navmap, goal = self._planner(occupied, pose, self.config.planning_margin)
+            if goal is None:
+                # No path with the extra margin: try with the agent radius alone (a narrow
+                # passage), before giving up.
+                self._navmap, goal = self._planner(occupied, pose, 0.0)
+            self._goal = goal
+        goal = self._goal
+        if goal is None:
             return Action.STOP
         self.steps += 1
         action = next_action(self._navmap, pose, goal, self.agent, self.config.goal_tolerance)

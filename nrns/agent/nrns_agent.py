@@ -183,11 +183,14 @@ class NRNSAgent:
         self.local.start(observation.odometry, distance, bearing)
         self.navigating = True
         action = self.local.act(observation.odometry, observation.depth)
-        if action == Action.STOP:
-            self.navigating = False
-            if self.heading_for_goal:
+        if action != Action.STOP:
+            return action
+        self.navigating = False
+        if self.heading_for_goal:
+            if self.local.reached:
                 return Action.STOP
-            if self.subgoal is not None and not self.local.reached:
-                self.failed.add(self.subgoal)
-            return Action.TURN_LEFT
-        return action
+            self.heading_for_goal = False
+            self.log.append("no path to the predicted goal position: explore on")
+        elif self.subgoal is not None and not self.local.reached:
+            self.failed.add(self.subgoal)
+        return Action.TURN_LEFT
