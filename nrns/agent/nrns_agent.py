@@ -132,19 +132,9 @@ class NRNSAgent:
                 return Action.TURN_LEFT
             return self._expand_and_decide(observation)
         if self.navigating:
-            action = self.local.act(observation.odometry, observation.depth)
-            if action != Action.STOP:
+            action = self._local_step(observation)
+            if action is not None:
                 return action
-            self.navigating = False
-            if self.heading_for_goal:
-                if self.local.reached:
-                    self.log.append("reached the predicted goal position: stop")
-                    return Action.STOP
-                self.heading_for_goal = False
-                self.log.append("could not reach the predicted goal position: explore on")
-            elif not self.local.reached and self.subgoal is not None:
-                self.failed.add(self.subgoal)
-                self.log.append(f"gave up on sub-goal {self.subgoal}")
         return self._expand_and_decide(observation)
 
     def _expand_and_decide(self, observation: Observation) -> Action:
@@ -182,15 +172,23 @@ class NRNSAgent:
     def _navigate(self, observation: Observation, distance: float, bearing: float) -> Action:
         self.local.start(observation.odometry, distance, bearing)
         self.navigating = True
+        action = self._local_step(observation)
+        return Action.TURN_LEFT if action is None else action
+
+    def _local_step(self, observation: Observation) -> Action | None:
+        """G_LP's next action; when it stops: STOP if that was the goal and it got there,
+        otherwise None (time to expand and decide again), remembering sub-goals given up."""
         action = self.local.act(observation.odometry, observation.depth)
         if action != Action.STOP:
             return action
         self.navigating = False
         if self.heading_for_goal:
             if self.local.reached:
+                self.log.append("reached the predicted goal position: stop")
                 return Action.STOP
             self.heading_for_goal = False
-            self.log.append("no path to the predicted goal position: explore on")
+            self.log.append("could not reach the predicted goal position: explore on")
         elif self.subgoal is not None and not self.local.reached:
             self.failed.add(self.subgoal)
-        return Action.TURN_LEFT
+            self.log.append(f"gave up on sub-goal {self.subgoal}")
+        return None
