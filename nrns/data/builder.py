@@ -12,8 +12,6 @@ other settings is refused instead of mixing two datasets.
 from __future__ import annotations
 
 import json
-import multiprocessing
-import os
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -26,6 +24,7 @@ from nrns.data.shards import (
     parse_manifest_line,
     read_shard,
 )
+from nrns.journal import run_journaled
 from nrns.runinfo import atomic_write_text
 
 JOURNAL = "manifest.partial.jsonl"
@@ -113,28 +112,14 @@ def build_dataset(
     pending = [video_id for video_id in planned if video_id not in done]
     journal_path = root / JOURNAL
     atomic_write_text(journal_path, manifest_text(list(done.values())))
-    workers = max(1, min(workers or os.cpu_count() or 1, len(pending) or 1))
     bar = tqdm(total=len(planned), initial=len(done), unit="video", disable=not progress, desc=f"{desc} -> {root}")
-    with open(journal_path, "a") as journal:
 
-        def finish(entry: dict) -> None:
-            journal.write(json.dumps(entry, sort_keys=True) + "\n")
-            journal.flush()
-            os.fsync(journal.fileno())
-            done[entry["video_id"]] = entry
-            bar.update(1)
-            bar.set_postfix(frames=sum(e["frames"] for e in done.values()))
+    def finished(entry: dict) -> None:
+        done[entry["video_id"]] = entry
+        bar.update(1)
+        bar.set_postfix(frames=sum(e["frames"] for e in done.values()))
 
-        if workers == 1:
-            if initializer is not None:
-                initializer(*initargs)
-            for video_id in pending:
-                finish(make(video_id))
-        elif pending:
-            context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, initializer=initializer, initargs=tuple(initargs)) as pool:
-                for entry in pool.imap_unordered(make, pending, chunksize=1):
-                    finish(entry)
+    run_journaled(journal_path, pending, make, workers, initializer, initargs, finished)
     bar.close()
     entries = sorted(done.values(), key=lambda e: e["video_id"])
     atomic_write_text(root / MANIFEST, manifest_text(entries))

@@ -13,8 +13,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import multiprocessing
-import os
 import time
 import zlib
 from dataclasses import asdict, dataclass
@@ -28,6 +26,7 @@ from nrns.agent.modules import GroundTruth
 from nrns.agent.nrns_agent import AgentSpec, NRNSAgent
 from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
+from nrns.journal import run_journaled
 from nrns.runinfo import atomic_write_text
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
@@ -138,26 +137,14 @@ def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out:
     done = {k: v for k, v in finished_records(journal).items() if k in {e.episode_id for e in episodes}}
     atomic_write_text(journal, "".join(json.dumps(done[k], sort_keys=True) + "\n" for k in sorted(done)))
     pending = [e for e in episodes if e.episode_id not in done]
-    workers = max(1, min(workers or os.cpu_count() or 1, len(pending) or 1))
     bar = tqdm(total=len(episodes), initial=len(done), unit="episode", disable=not progress, desc=f"eval -> {out}")
-    with open(journal, "a") as handle:
 
-        def finish(record: dict) -> None:
-            handle.write(json.dumps(record, sort_keys=True) + "\n")
-            handle.flush()
-            os.fsync(handle.fileno())
-            done[record["episode_id"]] = record
-            bar.update(1)
-            bar.set_postfix(success=f"{np.mean([r['metrics']['success'] for r in done.values()]):.2f}")
+    def finished(record: dict) -> None:
+        done[record["episode_id"]] = record
+        bar.update(1)
+        bar.set_postfix(success=f"{np.mean([r['metrics']['success'] for r in done.values()]):.2f}")
 
-        if workers == 1:
-            _init_worker(world, spec, config)
-            for episode in pending:
-                finish(_run(episode))
-        elif pending:
-            with multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(world, spec, config)) as pool:
-                for record in pool.imap_unordered(_run, pending, chunksize=1):
-                    finish(record)
+    run_journaled(journal, pending, _run, workers, _init_worker, (world, spec, config), finished)
     bar.close()
     records = [done[e.episode_id] for e in episodes]
     write_tables(out, records, settings_lines(world, spec, config))
