@@ -58,3 +58,14 @@ def test_graph_arrays_for_g_d():
     forward = [i for i, (s, t) in enumerate(arrays["edge_index"].T) if (s, t) == (a, b)][0]
     assert arrays["edge_attr"][forward].reshape(4, 4)[0, 3] == pytest.approx(1.0)
     assert m.heading_to(a, left) == pytest.approx(math.pi / 2)
+
+
+def test_frontier_bearings_count_from_the_pose_they_were_seen_from():
+    m, (a, b, c, left, ahead) = corridor_map()
+    # The agent stands at node 2's place but has turned 30 degrees left: it merges into
+    # node 2 (recorded facing 0), and a frontier straight ahead of its view lies at 30 deg.
+    turned = Pose2(2.0, 0.0, math.radians(30))
+    assert m.add_explored(turned, FEATURE) == c
+    node = m.add_frontier(c, 0.0, seen_from=turned)
+    assert m.nodes[node].pose.x == pytest.approx(2.0 + math.cos(math.radians(30)))
+    assert m.nodes[node].pose.y == pytest.approx(math.sin(math.radians(30)))

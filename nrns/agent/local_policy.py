@@ -1,13 +1,19 @@
 """G_LP, the local policy: drive to a sub-goal (rho, phi) with a metric map built from depth
 and the pose estimate, and a fast-marching planner.
 
-At the start of each sub-goal the map is empty and its frame is the current pose estimate.
-Every step the depth image is back-projected (as G_EA does), points between the height
-bounds are counted into the map, the agent's own footprint is cleared (it stands there), and
-when the obstacles changed the planner is rebuilt: a `NavMap` of the local grid (obstacles
-inflated by the agent radius, unknown space free) and the shortest-path follower's own
-decision rule (`nrns.sim.follower.next_action`) on it. The map is dropped at the next
-sub-goal. Nothing here reads ground truth.
+At the start of each sub-goal the map is empty, its frame is the current pose estimate, and
+it covers the start and the sub-goal with ``map_padding`` around them. Every step the depth
+image is back-projected (as G_EA does), points between the height bounds are counted into
+the map, and the agent's own footprint is cleared (it stands there). A forward step that
+collided marks the cells just ahead as obstacles: low furniture closer than the camera's
+lower edge reaches is not in the depth image (the map is new at each sub-goal). A plan is a `NavMap` of
+the local grid (obstacles inflated by the agent radius plus a margin, unknown space free),
+its planning field to the goal, and the path down that field; actions follow the
+shortest-path follower's own rule (`nrns.sim.follower.next_action`). Unknown space only ever
+turns into obstacles, so the plan is remade only when a new obstacle comes within the
+inflation radius of the path still ahead. A goal inside an obstacle, or cut off from the
+agent, moves to the nearest cell the agent can reach, when that is close enough. The map is
+dropped at the next sub-goal. Nothing here reads ground truth.
 """
 
 from __future__ import annotations
@@ -16,11 +22,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from nrns.agent.explorable import back_project
 from nrns.geometry import Pose2, body_to_world, polar_to_body, relative_pose
 from nrns.sim.config import AgentConfig
-from nrns.sim.follower import next_action
+from nrns.sim.follower import descent_path, next_action
 from nrns.sim.navmap import NavMap
 from nrns.sim.protocol import Action
 
@@ -30,7 +37,7 @@ class LocalPolicyConfig:
     """Parameters of G_LP.
 
     Args:
-        map_size: side of the square local map in metres, centred on the sub-goal's start.
+        map_padding: metres of map beyond the start and the sub-goal on every side.
         cell_size: metres per map cell.
         min_height: points lower than this are floor.
         max_height: points higher than this do not block.
@@ -39,12 +46,13 @@ class LocalPolicyConfig:
         goal_tolerance: metres from the sub-goal at which it counts as reached.
         max_steps: actions allowed per sub-goal.
         planning_margin: metres of clearance kept beyond the agent radius, for corners the
-            camera saw only partly.
-        goal_snap: a sub-goal inside an (inflated) obstacle moves to the nearest free cell
-            when that is at most this far; farther, the sub-goal is given up.
+            camera saw only partly; dropped when no path keeps it (a narrow passage).
+        goal_snap: a sub-goal inside an (inflated) obstacle, or cut off from the agent,
+            moves to the nearest reachable cell when that is at most this far; farther,
+            the sub-goal is given up.
     """
 
-    map_size: float = 12.0
+    map_padding: float = 2.0
     cell_size: float = 0.05
     min_height: float = 0.1
     max_height: float = 1.6
@@ -56,6 +64,17 @@ class LocalPolicyConfig:
     goal_snap: float = 0.5
 
 
+@dataclass
+class LocalPlan:
+    """A plan: the map it was made on, the goal it leads to, and the path there."""
+
+    navmap: NavMap
+    goal: np.ndarray
+    path: np.ndarray
+    occupied: np.ndarray
+    inflation: float
+
+
 class LocalPolicy:
     """Steers toward one sub-goal at a time; `act` returns STOP when it is reached, or when
     ``max_steps`` ran out or no path is left (then `reached` is False)."""
@@ -65,49 +84,65 @@ class LocalPolicy:
         self.agent = agent
         self.hfov_deg = hfov_deg
         self.sensor_height = sensor_height
-        cells = int(round(config.map_size / config.cell_size))
-        self.origin = (-config.map_size / 2, -config.map_size / 2)
-        self.counts = np.zeros((cells, cells), dtype=np.int32)
+        self.origin = np.zeros(2)
+        self.counts = np.zeros((1, 1), dtype=np.int32)
         self.frame = Pose2(0.0, 0.0, 0.0)
         self.goal = np.zeros(2)
         self.steps = 0
         self.reached = False
-        self._navmap: NavMap | None = None
-        self._occupied: np.ndarray | None = None
-        self._goal: np.ndarray | None = None
+        self.plan: LocalPlan | None = None
+        self.replans = 0
+        self.last_action: Action | None = None
 
     def start(self, odometry: Pose2, rho: float, phi: float) -> None:
         """A new sub-goal ``rho`` metres away at bearing ``phi`` from the current pose
-        estimate: a fresh map in that pose's frame."""
+        estimate: a fresh map in that pose's frame, around the start and the sub-goal."""
         self.frame = odometry
         self.goal = polar_to_body(rho, phi)
-        self.counts[:] = 0
+        cell, pad = self.config.cell_size, self.config.map_padding
+        low = np.floor((np.minimum(self.goal, 0.0) - pad) / cell) * cell
+        high = np.maximum(self.goal, 0.0) + pad
+        cols, rows = np.ceil((high - low) / cell).astype(int)
+        self.origin = low
+        self.counts = np.zeros((rows, cols), dtype=np.int32)
         self.steps = 0
         self.reached = False
-        self._navmap = None
-        self._occupied = None
+        self.plan = None
+        self.replans = 0
+        self.last_action = None
 
     def local_pose(self, odometry: Pose2) -> Pose2:
         return relative_pose(self.frame, odometry)
-
-    def _cells(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        cols = np.floor((points[:, 0] - self.origin[0]) / self.config.cell_size).astype(int)
-        rows = np.floor((points[:, 1] - self.origin[1]) / self.config.cell_size).astype(int)
-        inside = (rows >= 0) & (rows < self.counts.shape[0]) & (cols >= 0) & (cols < self.counts.shape[1])
-        return rows[inside], cols[inside]
 
     def observe(self, pose: Pose2, depth: np.ndarray) -> None:
         """Count the obstacle points of a depth image (taken at local ``pose``) into the map."""
         points = back_project(depth, self.hfov_deg, self.sensor_height, self.config.pixel_stride)
         obstacle = (points[:, 2] > self.config.min_height) & (points[:, 2] < self.config.max_height)
-        rows, cols = self._cells(body_to_world(pose, points[obstacle, :2]))
-        np.add.at(self.counts, (rows, cols), 1)
+        np.add.at(self.counts, self._cells(body_to_world(pose, points[obstacle, :2])), 1)
+
+    def mark_collision(self, pose: Pose2) -> None:
+        """Obstacles in a strip just ahead of the agent's footprint (a forward step hit
+        something there)."""
+        cell, radius = self.config.cell_size, self.agent.radius
+        ahead = np.arange(radius + cell, radius + 2 * cell + 0.1, cell / 2)
+        across = np.arange(-radius, radius + cell / 2, cell / 2)
+        strip = np.stack(np.meshgrid(ahead, across, indexing="ij"), axis=-1).reshape(-1, 2)
+        cells = self._cells(body_to_world(pose, strip))
+        self.counts[cells] = np.maximum(self.counts[cells], self.config.min_points)
+
+    def _cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of the map cells holding local points (N, 2); points outside dropped."""
+        cols = np.floor((xy[:, 0] - self.origin[0]) / self.config.cell_size).astype(int)
+        rows = np.floor((xy[:, 1] - self.origin[1]) / self.config.cell_size).astype(int)
+        inside = (rows >= 0) & (rows < self.counts.shape[0]) & (cols >= 0) & (cols < self.counts.shape[1])
+        return rows[inside], cols[inside]
 
     def occupied(self, pose: Pose2) -> np.ndarray:
-        """Obstacle cells, with the agent's own footprint cleared (it is standing there)."""
+        """Obstacle cells, with the agent's own footprint (and half a cell of slack)
+        cleared: it is standing there."""
         occupied = self.counts >= self.config.min_points
         cell = self.config.cell_size
-        reach = self.agent.radius + self.config.planning_margin + cell
+        reach = self.agent.radius + cell / 2
         rows, cols = occupied.shape
         r0 = max(0, int(math.floor((pose.y - reach - self.origin[1]) / cell)))
         r1 = min(rows, int(math.ceil((pose.y + reach - self.origin[1]) / cell)) + 1)
@@ -119,28 +154,64 @@ class LocalPolicy:
         occupied[r0:r1, c0:c1][footprint] = False
         return occupied
 
-    def _planner(self, occupied: np.ndarray, pose: Pose2, margin: float) -> tuple[NavMap, np.ndarray | None]:
-        """The local navigation map with obstacles inflated by radius + ``margin``, and the
-        goal to plan to (None when there is no path from ``pose``)."""
-        navmap = NavMap(occupied, self.origin, self.config.cell_size, self.agent.radius + margin)
-        goal = self._plan_goal(navmap)
-        if goal is None or not math.isfinite(navmap.field_value(navmap.planning_field(goal), pose.xy)):
-            return navmap, None
-        return navmap, goal
+    def _make_plan(self, occupied: np.ndarray, pose: Pose2) -> LocalPlan | None:
+        """A plan from ``pose``, keeping the planning margin where a path does, else with
+        the bare agent radius; None when the goal cannot be reached even so."""
+        for margin in (self.config.planning_margin, 0.0):
+            inflation = self.agent.radius + margin
+            try:
+                navmap = NavMap(occupied, tuple(self.origin), self.config.cell_size, inflation)
+            except ValueError:
+                continue
+            goal = self._reachable_goal(navmap, pose)
+            if goal is not None:
+                field = navmap.planning_field(goal)
+                path = descent_path(navmap, field, pose.xy, self._span)
+                return LocalPlan(navmap, goal, np.vstack([pose.xy, path]), occupied, inflation)
+        return None
 
-    def _plan_goal(self, navmap: NavMap) -> np.ndarray | None:
-        """The sub-goal, or the navigable cell nearest to it (within ``goal_snap``) when it
-        lies in an obstacle."""
-        if navmap.is_navigable(self.goal):
-            return self.goal
-        cells = np.argwhere(navmap.navigable)
-        if len(cells) == 0:
+    @property
+    def _span(self) -> float:
+        return float(np.hypot(*self.counts.shape)) * self.config.cell_size
+
+    def _reachable_goal(self, navmap: NavMap, pose: Pose2) -> np.ndarray | None:
+        """The sub-goal, or the cell nearest to it (within ``goal_snap``) among those the
+        agent can reach from ``pose``."""
+        labels, _ = ndimage.label(navmap.navigable)
+        own = labels[tuple(navmap.to_cell(pose.xy)[0])]
+        if own == 0:
             return None
-        centres = navmap.cell_center(cells)
+        row, col = navmap.to_cell(self.goal)[0]
+        if 0 <= row < labels.shape[0] and 0 <= col < labels.shape[1] and labels[row, col] == own:
+            return self.goal
+        centres = navmap.cell_center(np.argwhere(labels == own))
         nearest = centres[np.argmin(np.linalg.norm(centres - self.goal, axis=1))]
         return nearest if np.linalg.norm(nearest - self.goal) <= self.config.goal_snap else None
 
-    def act(self, odometry: Pose2, depth: np.ndarray) -> Action:
+    def _plan_is_stale(self, occupied: np.ndarray, pose: Pose2) -> bool:
+        """Whether the agent stands where the plan's map is not navigable (it slid there),
+        or an obstacle seen since the last step lies within the inflation radius of the path
+        still ahead (the path is re-walked when the agent left it)."""
+        plan = self.plan
+        if not plan.navmap.is_navigable(pose.xy):
+            return True
+        cell = self.config.cell_size
+        ahead = np.linalg.norm(plan.path - pose.xy, axis=1)
+        nearest = int(np.argmin(ahead))
+        if ahead[nearest] > 2 * cell:
+            plan.path = np.vstack([pose.xy, descent_path(plan.navmap, plan.navmap.planning_field(plan.goal), pose.xy, self._span)])
+            nearest = 0
+        new = np.argwhere(occupied & ~plan.occupied)
+        plan.occupied = occupied
+        if not len(new):
+            return False
+        centres = plan.navmap.cell_center(new)
+        gaps = np.linalg.norm(centres[:, None, :] - plan.path[None, nearest:, :], axis=2)
+        return bool((gaps <= plan.inflation + cell).any())
+
+    def act(self, odometry: Pose2, depth: np.ndarray, collided: bool = False) -> Action:
+        """The next action toward the sub-goal; ``collided`` tells whether the last step
+        (this policy's own, when it was FORWARD) hit something."""
         pose = self.local_pose(odometry)
         if np.linalg.norm(pose.xy - self.goal) <= self.config.goal_tolerance:
             self.reached = True
@@ -148,20 +219,17 @@ class LocalPolicy:
         if self.steps >= self.config.max_steps:
             return Action.STOP
         self.observe(pose, depth)
+        if collided and self.last_action == Action.FORWARD:
+            self.mark_collision(pose)
         occupied = self.occupied(pose)
-        if self._navmap is None or not np.array_equal(occupied, self._occupied):
-            self._occupied = occupied
-            self._navmap, goal = self._planner(occupied, pose, self.config.planning_margin)
-            if goal is None:
-                # No path with the extra margin: try with the agent radius alone (a narrow
-                # passage), before giving up.
-                self._navmap, goal = self._planner(occupied, pose, 0.0)
-            self._goal = goal
-        goal = self._goal
-        if goal is None:
+        if self.plan is None or self._plan_is_stale(occupied, pose):
+            self.plan = self._make_plan(occupied, pose)
+            self.replans += 1
+        if self.plan is None:
             return Action.STOP
         self.steps += 1
-        action = next_action(self._navmap, pose, goal, self.agent, self.config.goal_tolerance)
+        action = next_action(self.plan.navmap, pose, self.plan.goal, self.agent, self.config.goal_tolerance)
         if action == Action.STOP:
             self.reached = True
+        self.last_action = action
         return action

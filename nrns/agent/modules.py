@@ -56,20 +56,21 @@ class DepthExplorableArea:
 
 class OracleExplorableArea:
     """G_EA from the world's navigation map: a direction is explorable when the spot where
-    its unexplored node would go (``frontier_distance`` ahead) can be walked to in a
-    straight line from the true pose."""
+    its unexplored node would go (``frontier_distance`` ahead of the true pose) is
+    navigable and at most ``detour`` times that far to walk to."""
 
-    def __init__(self, hfov_deg: float, sensor_height: float, config: ExplorableAreaConfig = ExplorableAreaConfig(), frontier_distance: float = 1.0, truth: GroundTruth | None = None):
+    def __init__(self, hfov_deg: float, sensor_height: float, config: ExplorableAreaConfig = ExplorableAreaConfig(), frontier_distance: float = 1.0, truth: GroundTruth | None = None, detour: float = 1.5):
         if truth is None:
             raise ValueError("the explorable-area oracle needs ground truth")
-        self.truth, self.reach = truth, frontier_distance
+        self.truth, self.reach, self.detour = truth, frontier_distance, detour
 
     def __call__(self, observation: Observation) -> np.ndarray:
-        pose = self.truth.sim.true_pose
+        sim = self.truth.sim
+        pose = sim.true_pose
         free = []
         for angle in np.radians(DIRECTIONS_DEG):
-            end = compose(pose, Pose2(self.reach * math.cos(angle), self.reach * math.sin(angle), 0.0))
-            if self.truth.line_is_free(pose.xy, end.xy):
+            spot = compose(pose, Pose2(self.reach * math.cos(angle), self.reach * math.sin(angle), 0.0)).xy
+            if sim.is_navigable(spot) and sim.geodesic_distance(spot, pose.xy) <= self.detour * self.reach:
                 free.append(angle)
         return np.array(free)
 

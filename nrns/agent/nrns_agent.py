@@ -3,10 +3,12 @@
 At the start and at every sub-goal reached, the agent expands its topological map: the
 current place becomes an explored node (with its image feature), G_EA adds unexplored nodes
 in the free directions. Then G_T looks for the goal: past the switch threshold the agent
-drives to the predicted goal position with G_LP and stops. Otherwise G_D scores the
+drives to the predicted goal position with G_LP and stops (when it cannot get there, G_T is
+not heeded again before the agent has moved to another node). Otherwise G_D scores the
 unexplored nodes and the one with the least predicted distance plus travel cost from the
-current node becomes the next sub-goal, reached with G_LP. A sub-goal G_LP gives up on is
-not chosen again.
+current node becomes the next sub-goal, reached with G_LP. A sub-goal that did not become an
+explored node (G_LP gave up, or stopped at a spot that merged elsewhere) is not chosen again;
+nor is an unexplored node predicted infinitely far (an oracle's unwalkable spot).
 
 The camera sees 120 degrees, so the frontier in view may lead nowhere: at the start, and
 whenever the best unexplored node is predicted no closer to the goal than the place the
@@ -79,6 +81,11 @@ class AgentSpec:
         return "oracle" in (self.explorable, self.target, self.distance)
 
     @property
+    def needs_features(self) -> bool:
+        """Whether any module reads image features (oracles do not, so they skip the encoder)."""
+        return "learned" in (self.target, self.distance)
+
+    @property
     def label(self) -> str:
         return f"G_EA {self.explorable}, G_T {self.target}, G_D {self.distance}"
 
@@ -95,18 +102,21 @@ class NRNSAgent:
         self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
         self._encoder = None
         self.map = TopologicalMap(spec.map)
-        self.goal_feature = np.zeros(512, np.float32)
+        self.goal_feature: np.ndarray | None = None
         self.current: int | None = None
         self.subgoal: int | None = None
         self.failed: set[int] = set()
         self.heading_for_goal = False
+        self.goal_unreachable_from: int | None = None
         self.navigating = False
         self.turns_left = 0
         self.looks = 0
         self.expected = math.inf
         self.log: list[str] = []
 
-    def _encode(self, rgb: np.ndarray) -> np.ndarray:
+    def _encode(self, rgb: np.ndarray) -> np.ndarray | None:
+        if not self.spec.needs_features:
+            return None
         import torch
 
         from nrns.models.encoder import build_encoder, encode_frames
@@ -122,6 +132,7 @@ class NRNSAgent:
         self.current = self.subgoal = None
         self.failed = set()
         self.heading_for_goal = self.navigating = False
+        self.goal_unreachable_from = None
         self.turns_left, self.looks, self.expected = 0, 0, math.inf
         self.log = []
 
@@ -142,18 +153,22 @@ class NRNSAgent:
         feature = self._encode(observation.rgb)
         node = self.map.add_explored(pose, feature, previous=self.current)
         self.current = node
+        if self.subgoal is not None and not self.map.nodes[self.subgoal].explored:
+            # G_LP stopped short of it (or at a snapped spot that merged elsewhere): tried.
+            self.failed.add(self.subgoal)
+        self.subgoal = None
         for bearing in self.explorable(observation):
-            self.map.add_frontier(node, float(bearing))
+            self.map.add_frontier(node, float(bearing), seen_from=pose)
         estimate = self.target(feature, self.goal_feature, observation)
-        if estimate.switch >= self.spec.switch_threshold:
+        if estimate.switch >= self.spec.switch_threshold and node != self.goal_unreachable_from:
             self.heading_for_goal = True
             self.log.append(f"goal in sight (switch {estimate.switch:.2f}): drive {estimate.distance:.2f} m at {math.degrees(estimate.bearing):.0f} deg")
             return self._navigate(observation, estimate.distance, estimate.bearing)
-        candidates = [i for i, n in enumerate(self.map.nodes) if not n.explored and i not in self.failed]
+        predicted = self.distance(self.map, self.goal_feature)
+        candidates = [i for i, n in enumerate(self.map.nodes) if not n.explored and i not in self.failed and math.isfinite(predicted[i])]
         if not candidates:
             self.log.append("no unexplored node left: turn to look elsewhere")
             return Action.TURN_LEFT
-        predicted = self.distance(self.map, self.goal_feature)
         travel = self.map.travel_costs(node)
         score = np.array([predicted[i] + travel[i] for i in candidates])
         best = candidates[int(np.argmin(score))]
@@ -178,7 +193,7 @@ class NRNSAgent:
     def _local_step(self, observation: Observation) -> Action | None:
         """G_LP's next action; when it stops: STOP if that was the goal and it got there,
         otherwise None (time to expand and decide again), remembering sub-goals given up."""
-        action = self.local.act(observation.odometry, observation.depth)
+        action = self.local.act(observation.odometry, observation.depth, observation.collided)
         if action != Action.STOP:
             return action
         self.navigating = False
@@ -187,8 +202,8 @@ class NRNSAgent:
                 self.log.append("reached the predicted goal position: stop")
                 return Action.STOP
             self.heading_for_goal = False
+            self.goal_unreachable_from = self.current
             self.log.append("could not reach the predicted goal position: explore on")
         elif self.subgoal is not None and not self.local.reached:
-            self.failed.add(self.subgoal)
             self.log.append(f"gave up on sub-goal {self.subgoal}")
         return None

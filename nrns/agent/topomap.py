@@ -93,12 +93,14 @@ class TopologicalMap:
             self.connect(previous, node)
         return node
 
-    def add_frontier(self, parent: int, bearing: float) -> int:
-        """An unexplored node ``frontier_distance`` away from ``parent`` at ``bearing``
-        (radians, left positive, from the parent's heading), or only an edge to a node that
-        is already there."""
+    def add_frontier(self, parent: int, bearing: float, seen_from: Pose2 | None = None) -> int:
+        """An unexplored node ``frontier_distance`` away at ``bearing`` (radians, left
+        positive) from the pose ``seen_from`` (default: the parent's; it differs when the
+        agent's place merged into a node recorded facing elsewhere), linked to ``parent``,
+        or only an edge to a node that is already there."""
         d = self.config.frontier_distance
-        spot = compose(self.nodes[parent].pose, Pose2(d * math.cos(bearing), d * math.sin(bearing), bearing))
+        origin = self.nodes[parent].pose if seen_from is None else seen_from
+        spot = compose(origin, Pose2(d * math.cos(bearing), d * math.sin(bearing), bearing))
         others = np.ones(len(self), dtype=bool)
         others[parent] = False
         node = self._nearest(spot.xy, others)

@@ -25,12 +25,13 @@ class NoPathError(RuntimeError):
     """Raised when the goal cannot be reached from the start."""
 
 
-def _lookahead_point(navmap: NavMap, field: np.ndarray, position: np.ndarray, distance: float) -> np.ndarray:
-    """The farthest cell centre, walking downhill from ``position`` up to ``distance``
-    along the path, that is in straight free sight of ``position``."""
+def descent_path(navmap: NavMap, field: np.ndarray, position: np.ndarray, distance: float) -> np.ndarray:
+    """Cell centres (N, 2) met walking downhill on ``field`` from ``position``, to the
+    goal or until one lies farther than ``distance`` from ``position`` (that one excluded)."""
     cell = navmap.to_cell(position)[0]
-    target = navmap.cell_center(cell)[0]
     rows, cols = field.shape
+    position = np.asarray(position, dtype=float)
+    path = []
     for _ in range(int(4 * distance / navmap.cell_size) + 4):
         best, best_value = None, field[cell[0], cell[1]]
         for dr, dc in _NEIGHBOURS:
@@ -43,9 +44,16 @@ def _lookahead_point(navmap: NavMap, field: np.ndarray, position: np.ndarray, di
         point = navmap.cell_center(cell)[0]
         if np.linalg.norm(point - position) > distance:
             break
-        if navmap.segment_is_free(position, point):
-            target = point
-    return target
+        path.append(point)
+    return np.array(path).reshape(-1, 2)
+
+
+def _lookahead_point(navmap: NavMap, field: np.ndarray, position: np.ndarray, distance: float) -> np.ndarray:
+    """The farthest cell centre, walking downhill from ``position`` up to ``distance``
+    along the path, that is in straight free sight of ``position``."""
+    path = descent_path(navmap, field, position, distance)
+    free = np.flatnonzero(navmap.segments_are_free(position, path))
+    return path[free[-1]] if len(free) else navmap.cell_center(navmap.to_cell(position))[0]
 
 
 def next_action(navmap: NavMap, pose: Pose2, goal: np.ndarray, agent: AgentConfig, success_distance: float = 0.25, lookahead: float = 1.0) -> Action:

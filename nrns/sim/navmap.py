@@ -77,11 +77,20 @@ class NavMap:
 
     def segment_is_free(self, start: np.ndarray, end: np.ndarray) -> bool:
         """Whether every point of the straight segment is navigable (sampled at half a cell)."""
-        start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
-        length = float(np.linalg.norm(end - start))
-        count = max(2, int(np.ceil(length / (0.5 * self.cell_size))) + 1)
-        t = np.linspace(0.0, 1.0, count)[:, None]
-        return bool(self.navigable_at(start + t * (end - start)).all())
+        return bool(self.segments_are_free(start, np.asarray(end, dtype=float).reshape(1, 2))[0])
+
+    def segments_are_free(self, start: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Per end point (N, 2): whether the segment from ``start`` is free, each sampled
+        at half a cell, all in one lookup."""
+        start = np.asarray(start, dtype=float).reshape(2)
+        ends = np.asarray(ends, dtype=float).reshape(-1, 2)
+        lengths = np.linalg.norm(ends - start, axis=1)
+        counts = np.maximum(2, np.ceil(lengths / (0.5 * self.cell_size)).astype(int) + 1)
+        segment = np.repeat(np.arange(len(ends)), counts)
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        t = ((np.arange(counts.sum()) - first) / (counts[segment] - 1))[:, None]
+        free = self.navigable_at(start + t * (ends[segment] - start))
+        return np.logical_and.reduceat(free, np.cumsum(counts) - counts) if len(ends) else np.zeros(0, dtype=bool)
 
     def sample_point(self, rng: np.random.Generator) -> np.ndarray:
         """A point uniform over the reachable region."""
