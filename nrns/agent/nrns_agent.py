@@ -10,10 +10,12 @@ current node becomes the next sub-goal, reached with G_LP. A sub-goal that did n
 explored node (G_LP gave up, or stopped at a spot that merged elsewhere) is not chosen again;
 nor is an unexplored node predicted infinitely far (an oracle's unwalkable spot).
 
-The camera sees 120 degrees, so the frontier in view may lead nowhere: at the start, and
-whenever the best unexplored node is predicted no closer to the goal than the place the
-agent stands at, the agent first turns a quarter turn and looks again (up to three times per
-place), which adds the frontier of the new view.
+The camera sees 120 degrees, so the frontier in view may lead nowhere: where nothing is
+expected yet (the start, a place revisited), and whenever the best unexplored node is
+predicted no closer to the goal than the sub-goal that brought the agent here, the agent
+first turns a quarter turn and looks again (up to three times per place), which adds the
+frontier of the new view. When no unexplored node is left after a
+full look around, it goes back to the nearest explored node not yet looked all around from.
 """
 
 from __future__ import annotations
@@ -111,6 +113,7 @@ class NRNSAgent:
         self.navigating = False
         self.turns_left = 0
         self.looks = 0
+        self.surveyed: list[np.ndarray] = []
         self.expected = math.inf
         self.log: list[str] = []
 
@@ -134,6 +137,7 @@ class NRNSAgent:
         self.heading_for_goal = self.navigating = False
         self.goal_unreachable_from = None
         self.turns_left, self.looks, self.expected = 0, 0, math.inf
+        self.surveyed = []
         self.log = []
 
     def act(self, observation: Observation) -> Action:
@@ -166,22 +170,46 @@ class NRNSAgent:
             return self._navigate(observation, estimate.distance, estimate.bearing)
         predicted = self.distance(self.map, self.goal_feature)
         candidates = [i for i, n in enumerate(self.map.nodes) if not n.explored and i not in self.failed and math.isfinite(predicted[i])]
-        if not candidates:
-            self.log.append("no unexplored node left: turn to look elsewhere")
-            return Action.TURN_LEFT
         travel = self.map.travel_costs(node)
+        if not candidates:
+            if self.looks < 3:
+                return self._look_around(pose, "no unexplored node left")
+            return self._revisit(observation, travel)
         score = np.array([predicted[i] + travel[i] for i in candidates])
         best = candidates[int(np.argmin(score))]
-        if self.spec.look_around and self.looks < 3 and predicted[best] >= self.expected - 0.1:
-            self.looks += 1
-            self.turns_left = int(round(90.0 / self.body.turn_deg))
-            self.log.append(f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than here ({self.expected:.2f} m): look around")
-            self.turns_left -= 1
-            return Action.TURN_LEFT
+        if self.spec.look_around and self.looks < 3 and (math.isinf(self.expected) or predicted[best] >= self.expected - 0.1):
+            return self._look_around(pose, f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than expected here ({self.expected:.2f} m)")
         self.subgoal = best
         self.looks, self.expected = 0, float(predicted[best])
-        target = relative_pose(pose, self.map.nodes[self.subgoal].pose)
         self.log.append(f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m")
+        return self._navigate_to(observation, self.subgoal)
+
+    def _look_around(self, pose, reason: str) -> Action:
+        """Turn a quarter turn to the left, then expand and decide again; after the third,
+        the place counts as surveyed."""
+        self.looks += 1
+        if self.looks == 3:
+            self.surveyed.append(pose.xy)
+        self.turns_left = int(round(90.0 / self.body.turn_deg)) - 1
+        self.log.append(f"{reason}: look around")
+        return Action.TURN_LEFT
+
+    def _revisit(self, observation: Observation, travel: np.ndarray) -> Action:
+        """Nothing left to explore from here, all around: go back to the nearest explored
+        node (along the graph) whose place was not looked all around yet."""
+        radius = self.spec.map.merge_distance
+        unsurveyed = [i for i, n in enumerate(self.map.nodes) if n.explored and math.isfinite(travel[i]) and i != self.current
+                      and all(np.linalg.norm(n.pose.xy - p) > radius for p in self.surveyed)]
+        if not unsurveyed:
+            self.log.append("no unexplored node left anywhere: turn")
+            return Action.TURN_LEFT
+        node = min(unsurveyed, key=lambda i: travel[i])
+        self.looks, self.expected = 0, math.inf
+        self.log.append(f"no unexplored node left here: back to node {node} ({travel[node]:.2f} m) to look around there")
+        return self._navigate_to(observation, node)
+
+    def _navigate_to(self, observation: Observation, node: int) -> Action:
+        target = relative_pose(observation.odometry, self.map.nodes[node].pose)
         return self._navigate(observation, math.hypot(target.x, target.y), math.atan2(target.y, target.x))
 
     def _navigate(self, observation: Observation, distance: float, bearing: float) -> Action:
