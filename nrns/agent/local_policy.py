@@ -114,6 +114,10 @@ class LocalPolicy:
     def local_pose(self, odometry: Pose2) -> Pose2:
         return relative_pose(self.frame, odometry)
 
+    def remaining(self, odometry: Pose2) -> float:
+        """Metres from the pose estimate ``odometry`` to the sub-goal."""
+        return float(np.linalg.norm(self.local_pose(odometry).xy - self.goal))
+
     def observe(self, pose: Pose2, depth: np.ndarray) -> None:
         """Count the obstacle points of a depth image (taken at local ``pose``) into the map."""
         points = back_project(depth, self.hfov_deg, self.sensor_height, self.config.pixel_stride)

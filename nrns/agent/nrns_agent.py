@@ -60,6 +60,8 @@ class AgentSpec:
         target_checkpoint: network.pt of a trained G_T (for ``target: learned``).
         encoder: the image encoder the checkpoints were trained with.
         switch_threshold: G_T switch probability at which the agent heads for the goal.
+        stop_radius: when G_LP gives up on the predicted goal position this close to it,
+            the agent stops there anyway (success counts within 1 m).
         look_around: turn to look again where the frontier in view leads nowhere closer.
         map: topological map merging thresholds.
         local_policy: G_LP settings.
@@ -73,6 +75,7 @@ class AgentSpec:
     target_checkpoint: Optional[Path] = None
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     switch_threshold: float = 0.5
+    stop_radius: float = 0.75
     map: MapConfig = field(default_factory=MapConfig)
     local_policy: LocalPolicyConfig = field(default_factory=LocalPolicyConfig)
     explorable_area: ExplorableAreaConfig = field(default_factory=ExplorableAreaConfig)
@@ -228,6 +231,9 @@ class NRNSAgent:
         if self.heading_for_goal:
             if self.local.reached:
                 self.log.append("reached the predicted goal position: stop")
+                return Action.STOP
+            if self.local.remaining(observation.odometry) <= self.spec.stop_radius:
+                self.log.append(f"stuck {self.local.remaining(observation.odometry):.2f} m from the predicted goal position, within the stop radius: stop")
                 return Action.STOP
             self.heading_for_goal = False
             self.goal_unreachable_from = self.current
