@@ -30,15 +30,16 @@ COMMANDS = {
         "run": ("nrns.eval.commands", "run"),
         "place-recognition": ("nrns.eval.commands", "place_recognition"),
     },
+    "sweep": ("nrns.eval.commands", "sweep"),
 }
 
 
 def _usage() -> str:
     lines = ["usage: nrns <group> <command> [--config FILE] [--key=value ...]", "", "commands:"]
     for group, commands in COMMANDS.items():
-        for name, (module, attribute) in commands.items():
+        for name, (module, attribute) in (commands.items() if isinstance(commands, dict) else [("", commands)]):
             doc = (getattr(importlib.import_module(module), attribute).__doc__ or "").strip().splitlines()[0]
-            lines.append(f"  {f'nrns {group} {name}':<29} {doc}")
+            lines.append(f"  {f'nrns {group} {name}'.rstrip():<29} {doc}")
     lines.append(f"  {'nrns train fit|validate|test|predict':<29} Lightning CLI: train and evaluate G_D, G_T (configs in conf/train/)")
     lines.append("")
     lines.append("run 'nrns <group> <command> --help' for a command's options")
@@ -55,16 +56,17 @@ def main(argv: list[str] | None = None) -> int:
         from nrns.train import main as train
 
         return train(argv[1:])
-    if group not in COMMANDS or len(argv) < 2 or argv[1] not in COMMANDS[group]:
+    if isinstance(COMMANDS.get(group), tuple):
+        (module, attribute), prog, options = COMMANDS[group], f"nrns {group}", argv[1:]
+    elif group in COMMANDS and len(argv) >= 2 and argv[1] in COMMANDS[group]:
+        (module, attribute), prog, options = COMMANDS[group][argv[1]], f"nrns {group} {argv[1]}", argv[2:]
+    else:
         given = " ".join(argv[:2])
         print(f"nrns: unknown command {given!r}\n\n{_usage()}", file=sys.stderr)
         return 2
-    name = argv[1]
-    module, attribute = COMMANDS[group][name]
     function = getattr(importlib.import_module(module), attribute)
-    prog = f"nrns {group} {name}"
     try:
-        parsed = parse_command(prog, function, argv[2:])
+        parsed = parse_command(prog, function, options)
     except ConfigError as error:
         print(error, file=sys.stderr)
         return 2

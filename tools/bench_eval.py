@@ -43,7 +43,7 @@ def run_episodes(task: tuple) -> dict:
     """Run episodes in this process; returns summed seconds per module and the step count."""
     import torch
 
-    from nrns.agent.nrns_agent import AgentSpec, NRNSAgent
+    from nrns.agent.nrns_agent import NRNSAgent
     from nrns.sim import make_simulator
     from nrns.sim.protocol import Action
 

@@ -49,15 +49,18 @@ class Agent(Protocol):
 
 @dataclass
 class AgentSpec:
-    """Which modules the agent uses, and their settings.
+    """Which agent, which modules it uses, and their settings.
 
     Args:
+        policy: ``nrns`` (Algorithm 1 with the modules below) or ``bc`` (the BC w/ ResNet +
+            GRU baseline; it uses only ``bc_checkpoint`` and ``encoder``).
         explorable: G_EA, ``learned`` (depth heuristic) or ``oracle`` (navigation map).
         target: G_T, ``learned`` or ``oracle`` (true goal position and visibility).
         distance: G_D, ``learned``, ``oracle`` (true geodesics) or ``random`` (the
             random-frontier baseline).
         distance_checkpoint: network.pt of a trained G_D (for ``distance: learned``).
         target_checkpoint: network.pt of a trained G_T (for ``target: learned``).
+        bc_checkpoint: network.pt of a trained BC network (for ``policy: bc``).
         encoder: the image encoder the checkpoints were trained with.
         switch_threshold: G_T switch probability at which the agent heads for the goal.
         stop_radius: when G_LP gives up on the predicted goal position this close to it,
@@ -68,11 +71,13 @@ class AgentSpec:
         explorable_area: G_EA settings.
     """
 
+    policy: Literal["nrns", "bc"] = "nrns"
     explorable: Literal["learned", "oracle"] = "learned"
     target: Literal["learned", "oracle"] = "learned"
     distance: Literal["learned", "oracle", "random"] = "learned"
     distance_checkpoint: Optional[Path] = None
     target_checkpoint: Optional[Path] = None
+    bc_checkpoint: Optional[Path] = None
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     switch_threshold: float = 0.5
     stop_radius: float = 0.75
@@ -83,7 +88,7 @@ class AgentSpec:
 
     @property
     def uses_ground_truth(self) -> bool:
-        return "oracle" in (self.explorable, self.target, self.distance)
+        return self.policy == "nrns" and "oracle" in (self.explorable, self.target, self.distance)
 
     @property
     def needs_features(self) -> bool:
@@ -92,7 +97,18 @@ class AgentSpec:
 
     @property
     def label(self) -> str:
+        if self.policy == "bc":
+            return f"BC w/ ResNet + GRU ({self.bc_checkpoint})"
         return f"G_EA {self.explorable}, G_T {self.target}, G_D {self.distance}"
+
+
+def make_agent(spec: AgentSpec, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0) -> Agent:
+    """The agent ``spec`` describes, ready for `Agent.reset`."""
+    if spec.policy == "bc":
+        from nrns.agent.behavior import BehaviorCloningAgent
+
+        return BehaviorCloningAgent(spec.bc_checkpoint, spec.encoder)
+    return NRNSAgent(spec, camera, body, truth=truth, seed=seed)
 
 
 class NRNSAgent:

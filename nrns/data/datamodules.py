@@ -1,5 +1,6 @@
 """Lightning DataModules: G_D and G_T samples from graph folders made by `nrns data graphs`,
-and positive frame pairs for self-supervised encoder pretraining.
+positive frame pairs for self-supervised encoder pretraining, and action sequences for the
+behaviour-cloning baseline.
 
 Train and validation graphs come from different datasets (train and val scene splits), so
 validation measures held-out scenes. Samples are drawn once per setup, per scene, uniformly
@@ -20,6 +21,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from nrns.data.graphs import VideoGraph, load_graphs
 from nrns.data.samples import distance_candidates, distance_sample, sample_per_scene, target_pairs
+from nrns.models.encoder import EncoderConfig
 
 
 class _DistanceSamples(Dataset):
@@ -281,3 +283,100 @@ class FramePairData(L.LightningDataModule):
 
     def test_dataloader(self):
         return self.val_dataloader()
+
+
+class _ActionSequences(Dataset):
+    """Segments of passive videos with known actions: features of frames ``start..end``,
+    the goal (frame ``end``'s feature), the video's actions, and STOP at ``end``."""
+
+    def __init__(self, root: Path, encoder, sequences_per_video: int, max_length: int, seed: int):
+        from nrns.data.features import FeatureStore
+        from nrns.data.shards import VideoDataset
+
+        dataset = VideoDataset(root)
+        store = FeatureStore(dataset, encoder).compute(progress=False)
+        rng = np.random.default_rng(seed)
+        self.max_length = max_length
+        self.features, self.actions, self.segments = [], [], []
+        for video_id in dataset.video_ids:
+            actions = dataset.load(video_id).action
+            if len(actions) < 2 or (actions < 0).any():
+                continue  # no actions recorded (real-world video): nothing to clone
+            index = len(self.features)
+            self.features.append(torch.from_numpy(store.get(video_id)))
+            self.actions.append(torch.from_numpy(actions.astype(np.int64)))
+            for _ in range(sequences_per_video):
+                end = int(rng.integers(1, len(actions)))
+                start = max(0, end - int(rng.integers(1, max_length)))
+                self.segments.append((index, start, end))
+
+    def __len__(self):
+        return len(self.segments)
+
+    def __getitem__(self, index):
+        video, start, end = self.segments[index]
+        length = end - start + 1
+        current = torch.zeros(self.max_length, self.features[video].shape[1])
+        current[:length] = self.features[video][start : end + 1]
+        action = torch.zeros(self.max_length, dtype=torch.long)
+        action[: length - 1] = self.actions[video][start:end]
+        mask = torch.zeros(self.max_length, dtype=torch.bool)
+        mask[:length] = True
+        return {"current": current, "goal": self.features[video][end], "action": action, "mask": mask}
+
+
+class BehaviorData(L.LightningDataModule):
+    """Action sequences from passive videos for the behaviour-cloning baseline (frame
+    features cached per dataset and encoder, as graph building does).
+
+    Args:
+        train_dataset: dataset folder of training scenes.
+        val_dataset: dataset folder of held-out scenes.
+        encoder: the frozen image encoder.
+        sequences_per_video: segments drawn per video.
+        max_length: frames per segment at most (the last one is the goal).
+        batch_size: segments per batch.
+        num_workers: DataLoader workers.
+        seed: seed of the segment sampling.
+    """
+
+    def __init__(
+        self,
+        train_dataset: Path = Path("runs/data/apartment_videos"),
+        val_dataset: Path = Path("runs/data/apartment_videos_val"),
+        encoder: EncoderConfig = EncoderConfig(),
+        sequences_per_video: int = 50,
+        max_length: int = 40,
+        batch_size: int = 32,
+        num_workers: int = 0,
+        seed: int = 0,
+    ):
+        super().__init__()
+        self.save_hyperparameters()
+        self.encoder = encoder  # hparams hold it as a plain dict
+        self.datasets: dict[str, _ActionSequences] = {}
+
+    def setup(self, stage: str) -> None:
+        h = self.hparams
+        wanted = {"fit": {"train": h.train_dataset, "val": h.val_dataset}}.get(stage, {"val": h.val_dataset})
+        for split, root in wanted.items():
+            if split not in self.datasets:
+                sequences = _ActionSequences(Path(root), self.encoder, h.sequences_per_video, h.max_length, h.seed + (split == "val"))
+                if len(sequences) == 0:
+                    raise ValueError(f"{root}: no video with recorded actions to clone")
+                self.datasets[split] = sequences
+
+    def _loader(self, split: str, shuffle: bool):
+        return DataLoader(self.datasets[split], batch_size=self.hparams.batch_size, shuffle=shuffle, num_workers=self.hparams.num_workers)
+
+    def train_dataloader(self):
+        return self._loader("train", True)
+
+    def val_dataloader(self):
+        return self._loader("val", False)
+
+    def test_dataloader(self):
+        return self._loader("val", False)
+
+    def predict_dataloader(self):
+        return self._loader("val", False)

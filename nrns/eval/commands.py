@@ -10,6 +10,7 @@ from jsonargparse.typing import PositiveInt
 from nrns.agent.nrns_agent import AgentSpec
 from nrns.eval.episodes import EpisodeGenerationConfig
 from nrns.eval.runner import EvalConfig
+from nrns.eval.sweep import TABLE3_ROWS, SweepRow
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
 
@@ -34,6 +35,31 @@ def run(
     from nrns.eval.runner import run_evaluation
 
     run_evaluation(world, agent, evaluation, out, workers=workers)
+    print((Path(out) / "results.md").read_text())
+
+
+def sweep(
+    world: WorldConfig = WorldConfig(),
+    agent: AgentSpec = AgentSpec(),
+    rows: list[SweepRow] = TABLE3_ROWS,
+    evaluation: EvalConfig = EvalConfig(),
+    out: Path = Path("runs/sweep/ablation"),
+    workers: Optional[PositiveInt] = None,
+) -> None:
+    """Evaluate a grid of agents (the paper's Table 3 by default) over all six settings
+    and write one table, OUT/results.md and OUT/results.csv (resumable: rerun to finish).
+
+    Args:
+        world: the world (noise and sliding are stated above the results).
+        agent: the base agent: checkpoints and settings every row starts from.
+        rows: the grid; each row names the modules it swaps.
+        evaluation: episode file, step limit, episodes per setting, seed.
+        out: sweep folder; each row runs in OUT/<row name>/.
+        workers: worker processes; None uses every core.
+    """
+    from nrns.eval.sweep import run_sweep
+
+    run_sweep(world, agent, rows, evaluation, out, workers=workers)
     print((Path(out) / "results.md").read_text())
 
 

@@ -23,7 +23,7 @@ import numpy as np
 from jsonargparse.typing import NonNegativeInt, PositiveInt
 
 from nrns.agent.modules import GroundTruth
-from nrns.agent.nrns_agent import AgentSpec, NRNSAgent
+from nrns.agent.nrns_agent import AgentSpec, make_agent
 from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
 from nrns.journal import run_journaled
@@ -62,7 +62,7 @@ def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed
     obs = sim.reset(episode.scene_id, episode.start, seed=seed)
     goal_rgb, _ = sim.render(episode.goal)
     truth = GroundTruth(sim, episode.start, episode.goal) if spec.uses_ground_truth else None
-    agent = NRNSAgent(spec, world.camera, world.agent, truth=truth, seed=seed)
+    agent = make_agent(spec, world.camera, world.agent, truth=truth, seed=seed)
     agent.reset(goal_rgb)
     positions, collisions, called_stop = [sim.true_pose.xy], 0, False
     for _ in range(max_steps):
@@ -155,7 +155,7 @@ def settings_lines(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> l
     noise = world.noise
     return [
         f"agent: {spec.label}; switch threshold {spec.switch_threshold}",
-        f"checkpoints: G_D {spec.distance_checkpoint if spec.distance == 'learned' else '-'}, G_T {spec.target_checkpoint if spec.target == 'learned' else '-'}, encoder {spec.encoder.checkpoint or f'random seed {spec.encoder.seed}'} ({spec.encoder.input_height}x{spec.encoder.input_width})",
+        f"checkpoints: G_D {spec.distance_checkpoint if spec.distance == 'learned' and spec.policy == 'nrns' else '-'}, G_T {spec.target_checkpoint if spec.target == 'learned' and spec.policy == 'nrns' else '-'}, encoder {spec.encoder.checkpoint or f'random seed {spec.encoder.seed}'} ({spec.encoder.input_height}x{spec.encoder.input_width})",
         f"world: {world.building.family}, {world.camera.height}x{world.camera.width}, actuation noise {'on' if noise.actuation else 'off'}, sensor noise {'on' if noise.sensor else 'off'}, sliding {'on' if world.agent.allow_sliding else 'off'}",
         f"episodes: {config.episodes}, max {config.max_steps} steps, seed {config.seed}",
     ]

@@ -1,0 +1,46 @@
+"""The BC w/ ResNet + GRU baseline agent: a behaviour-cloning network trained on passive
+videos (`nrns.models.behavior`, `conf/train/bc.yaml`) acting from the current and the goal
+image alone, with no map. It stops when the network says STOP."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from nrns.models.encoder import EncoderConfig
+from nrns.sim.protocol import Action, Observation
+
+
+class BehaviorCloningAgent:
+    def __init__(self, checkpoint: Path | None, encoder: EncoderConfig):
+        import torch
+
+        from nrns.models.behavior import BehaviorCloningNetwork
+        from nrns.models.encoder import build_encoder
+
+        if checkpoint is None:
+            raise ValueError("the BC agent needs agent.bc_checkpoint (a network.pt from nrns train fit --config conf/train/bc.yaml)")
+        self.network = BehaviorCloningNetwork().eval()
+        self.network.load_state_dict(torch.load(checkpoint, map_location="cpu", weights_only=True))
+        self.encoder = build_encoder(encoder)
+        self._torch = torch
+        self.goal = None
+        self.hidden = None
+        self.log: list[str] = []
+
+    def _feature(self, rgb: np.ndarray):
+        from nrns.models.encoder import encode_frames
+
+        return encode_frames(self.encoder, rgb[None])
+
+    def reset(self, goal_image: np.ndarray) -> None:
+        with self._torch.inference_mode():
+            self.goal = self._feature(goal_image)
+        self.hidden = None
+        self.log = []
+
+    def act(self, observation: Observation) -> Action:
+        with self._torch.inference_mode():
+            logits, self.hidden = self.network(self._feature(observation.rgb)[:, None], self.goal, self.hidden)
+        return Action(int(logits[0, -1].argmax()))

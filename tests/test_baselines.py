@@ -1,0 +1,114 @@
+"""The baselines: BC w/ ResNet + GRU (training data, Lightning CLI, agent in the runner) and
+the random-frontier agent; and ablation sweeps."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from nrns.agent.nrns_agent import AgentSpec
+from nrns.data.datamodules import BehaviorData
+from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
+from nrns.eval.runner import RESULTS, EvalConfig, run_evaluation
+from nrns.eval.sweep import SweepRow, run_sweep
+from nrns.models.behavior import BehaviorCloningNetwork
+from nrns.models.encoder import EncoderConfig
+from nrns.sim.config import WorldConfig
+from nrns.sim.protocol import Action
+from tests.test_training import ROOT, cli
+
+ENCODER = EncoderConfig(input_height=48, input_width=64)
+
+
+def datasets(tiny_graphs):
+    return {split: folder.parent.parent for split, folder in tiny_graphs.items()}
+
+
+def test_behavior_sequences_end_with_stop_at_the_goal_frame(tiny_graphs):
+    data = BehaviorData(train_dataset=datasets(tiny_graphs)["train"], val_dataset=datasets(tiny_graphs)["val"], encoder=ENCODER, sequences_per_video=5, max_length=12)
+    data.setup("fit")
+    sequences = data.datasets["train"]
+    assert len(sequences) == 6 * 5
+    for index in range(len(sequences)):
+        item = sequences[index]
+        video, start, end = sequences.segments[index]
+        length = int(item["mask"].sum())
+        assert length == end - start + 1 <= 12
+        assert item["action"][length - 1] == Action.STOP, "the goal frame's action is STOP"
+        torch.testing.assert_close(item["goal"], item["current"][length - 1])
+        torch.testing.assert_close(item["action"][: length - 1], sequences.actions[video][start:end])
+
+
+def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tiny_graphs, tmp_path, apartment_sim):
+    folders = datasets(tiny_graphs)
+    status = cli([
+        "train", "fit", "--config", str(ROOT / "conf/train/bc.yaml"), "--trainer.fast_dev_run=true",
+        f"--data.init_args.train_dataset={folders['train']}", f"--data.init_args.val_dataset={folders['val']}",
+        "--data.init_args.encoder.input_height=48", "--data.init_args.encoder.input_width=64",
+        f"--trainer.default_root_dir={tmp_path}", "--trainer.accelerator=cpu", "--trainer.enable_progress_bar=false",
+    ])
+    assert status == 0
+    checkpoint = tmp_path / "checkpoints" / "network.pt"
+    BehaviorCloningNetwork().load_state_dict(torch.load(checkpoint, weights_only=True))
+    episodes = tmp_path / "episodes.json.gz"
+    save_episodes(episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:2])
+    spec = AgentSpec(policy="bc", bc_checkpoint=checkpoint, encoder=ENCODER)
+    records = run_evaluation(WorldConfig(), spec, EvalConfig(episodes=episodes, max_steps=20), tmp_path / "eval", workers=1, progress=False)
+    assert len(records) == 2 and all(0 < r["metrics"]["steps"] <= 20 for r in records)
+    assert "BC w/ ResNet + GRU" in (tmp_path / "eval" / "results.md").read_text()
+
+
+def test_bc_agent_needs_a_checkpoint():
+    from nrns.agent.nrns_agent import make_agent
+
+    with pytest.raises(ValueError, match="bc_checkpoint"):
+        make_agent(AgentSpec(policy="bc"), WorldConfig().camera, WorldConfig().agent)
+
+
+@pytest.fixture(scope="module")
+def sweep_episodes(tmp_path_factory, apartment_sim):
+    path = tmp_path_factory.mktemp("sweep") / "episodes.json.gz"
+    save_episodes(path, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=2, per_setting=1, seed=7)))
+    return path
+
+
+def test_sweep_runs_every_row_into_one_table_and_resumes(sweep_episodes, tmp_path):
+    rows = [
+        SweepRow("all oracle", explorable="oracle", target="oracle", distance="oracle"),
+        SweepRow("random frontier", explorable="oracle", target="oracle", distance="random"),
+    ]
+    config = EvalConfig(episodes=sweep_episodes, max_steps=80)
+    records = run_sweep(WorldConfig(), AgentSpec(), rows, config, tmp_path, workers=1, progress=False)
+    assert set(records) == {"all oracle", "random frontier"}
+    assert all(len(r) == 6 for r in records.values())
+    table = list(csv.DictReader((tmp_path / "results.csv").open()))
+    assert {(r["agent"], r["path_type"], r["difficulty"]) for r in table} == {(a, p, d) for a in records for p in ("straight", "curved") for d in ("easy", "medium", "hard")}
+    markdown = (tmp_path / "results.md").read_text()
+    assert "| all oracle |" in markdown and "| random frontier |" in markdown and "G_D random" in markdown
+    # Resume: drop one finished episode of one row; a rerun redoes only that one, same tables.
+    journal = tmp_path / "random_frontier" / RESULTS
+    lines = journal.read_text().splitlines()
+    journal.write_text("\n".join(lines[:-1]) + "\n")
+    before = (tmp_path / "results.csv").read_text()
+    again = run_sweep(WorldConfig(), AgentSpec(), rows, config, tmp_path, workers=1, progress=False)
+    assert (tmp_path / "results.csv").read_text() == before
+    assert [r["metrics"] for r in again["random frontier"]] == [r["metrics"] for r in records["random frontier"]]
+
+
+def test_sweep_rows_need_distinct_names(tmp_path):
+    with pytest.raises(ValueError, match="distinct names"):
+        run_sweep(WorldConfig(), AgentSpec(), [SweepRow("a b"), SweepRow("a-b")], EvalConfig(), tmp_path)
+
+
+def test_random_frontier_agent_differs_from_the_oracle_distance(sweep_episodes, tmp_path):
+    oracle = AgentSpec(explorable="oracle", target="oracle", distance="oracle")
+    random = AgentSpec(explorable="oracle", target="oracle", distance="random")
+    config = EvalConfig(episodes=sweep_episodes, max_steps=80)
+    a = run_evaluation(WorldConfig(), oracle, config, tmp_path / "oracle", workers=1, progress=False)
+    b = run_evaluation(WorldConfig(), random, config, tmp_path / "random", workers=1, progress=False)
+    again = run_evaluation(WorldConfig(), random, config, tmp_path / "random_again", workers=1, progress=False)
+    assert [r["metrics"] for r in b] == [r["metrics"] for r in again], "seeded per episode"
+    assert np.mean([r["metrics"]["spl"] for r in a]) > np.mean([r["metrics"]["spl"] for r in b])
+    assert json.loads((tmp_path / "random" / RESULTS).read_text().splitlines()[0])["metrics"]
