@@ -28,6 +28,7 @@ bench: install
 	$(BIN)/python tools/bench_sim.py
 	$(BIN)/python tools/bench_data.py
 	$(BIN)/python tools/bench_train.py
+	$(BIN)/python tools/bench_eval.py
 
 clean:
 	rm -rf $(VENV) runs

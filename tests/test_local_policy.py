@@ -61,3 +61,18 @@ def test_gives_up_on_a_sub_goal_inside_an_obstacle(apartment_sim, policy):
     collisions, poses = drive(apartment_sim, policy, start, 2.5, 0.0)  # the block's centre
     assert collisions == 0
     assert np.linalg.norm(poses[-1].xy - np.array([4.0, 3.0])) > 0.5
+
+
+def test_a_collision_marks_the_strip_ahead_and_the_map_fits_the_sub_goal(policy):
+    policy.start(Pose2(0.0, 0.0, 0.0), 2.0, 0.0)
+    cell = policy.config.cell_size
+    # The map spans the start and the sub-goal, padded on every side.
+    assert policy.counts.shape[1] * cell >= 2.0 + 2 * policy.config.map_padding - cell
+    assert policy.counts.shape[0] * cell >= 2 * policy.config.map_padding - cell
+    policy.mark_collision(Pose2(0.0, 0.0, 0.0))
+    occupied = policy.occupied(Pose2(0.0, 0.0, 0.0))
+    rows, cols = np.nonzero(occupied)
+    xs = policy.origin[0] + (cols + 0.5) * cell
+    ys = policy.origin[1] + (rows + 0.5) * cell
+    assert len(xs) and xs.min() > policy.agent.radius and xs.max() < policy.agent.radius + 0.25
+    assert np.abs(ys).max() <= policy.agent.radius + cell

@@ -82,3 +82,6 @@ def test_segment_check_sees_furniture():
     navmap = navmap_of(building)
     assert not navmap.segment_is_free(np.array([1.0, 3.0]), np.array([6.0, 3.0]))
     assert navmap.segment_is_free(np.array([1.0, 1.0]), np.array([6.0, 1.0]))
+    ends = np.array([[6.0, 3.0], [6.0, 1.0], [1.0, 5.0], [3.5, 3.0], [1.0, 1.0]])
+    batched = navmap.segments_are_free(np.array([1.0, 1.0]), ends)
+    assert batched.tolist() == [navmap.segment_is_free(np.array([1.0, 1.0]), end) for end in ends] == [False, True, True, False, True]
