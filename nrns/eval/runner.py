@@ -90,7 +90,14 @@ _worker: dict = {}
 
 
 def _init_worker(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> None:
+    """One simulator per worker; torch on one thread, since the evaluator runs one worker
+    per core (several threads per worker spin against each other's cores)."""
     from nrns.sim import make_simulator
+
+    if spec.policy == "bc" or spec.needs_features:
+        import torch
+
+        torch.set_num_threads(1)
 
     _worker.update(sim=make_simulator(world), world=world, spec=spec, config=config)
 
