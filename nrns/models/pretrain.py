@@ -18,13 +18,14 @@ from nrns.models.encoder import FEATURE_DIM, ResNetEncoder
 from nrns.models.staged import StagedModule
 
 
-def augment(rgb: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-    """Photometric jitter of uint8 frames (B, H, W, 3): brightness, contrast, colour balance."""
+def augment(rgb: torch.Tensor) -> torch.Tensor:
+    """Photometric jitter of uint8 frames (B, H, W, 3): brightness, contrast, colour balance,
+    drawn on the frames' own device."""
     x = rgb.float()
     batch = x.shape[0]
-    brightness = torch.empty(batch, 1, 1, 1).uniform_(-25, 25, generator=generator)
-    contrast = torch.empty(batch, 1, 1, 1).uniform_(0.7, 1.3, generator=generator)
-    balance = torch.empty(batch, 1, 1, 3).uniform_(0.9, 1.1, generator=generator)
+    brightness = torch.empty(batch, 1, 1, 1, device=x.device).uniform_(-25, 25)
+    contrast = torch.empty(batch, 1, 1, 1, device=x.device).uniform_(0.7, 1.3)
+    balance = torch.empty(batch, 1, 1, 3, device=x.device).uniform_(0.9, 1.1)
     mean = x.mean(dim=(1, 2, 3), keepdim=True)
     x = ((x - mean) * contrast + mean + brightness) * balance
     return x.clamp(0, 255).to(torch.uint8)
