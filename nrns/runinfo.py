@@ -20,14 +20,18 @@ PACKAGES = (
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    """Write through a temporary file in the same folder and rename, so a crash never
-    leaves a half-written file behind."""
+    atomic_write_bytes(path, text.encode())
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write through a temporary file (``.NAME.*.tmp``) in the same folder and rename, so a
+    crash never leaves a half-written file behind."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
@@ -56,11 +60,11 @@ def git_commit() -> dict[str, object]:
     return {"commit": commit, "dirty": bool(dirty)}
 
 
-def write_run_info(out_dir: Path, command: str, config_yaml: str) -> None:
-    out_dir = Path(out_dir)
-    atomic_write_text(out_dir / "config.yaml", config_yaml)
-    info = {
-        "command": command,
+def run_info(**extra) -> dict:
+    """What run.json holds: the command line, time, Python, platform, git commit and
+    package versions, plus ``extra``."""
+    return {
+        **extra,
         "argv": sys.argv,
         "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "python": platform.python_version(),
@@ -68,4 +72,9 @@ def write_run_info(out_dir: Path, command: str, config_yaml: str) -> None:
         "git": git_commit(),
         "packages": package_versions(),
     }
-    atomic_write_text(out_dir / "run.json", json.dumps(info, indent=2) + "\n")
+
+
+def write_run_info(out_dir: Path, command: str, config_yaml: str) -> None:
+    out_dir = Path(out_dir)
+    atomic_write_text(out_dir / "config.yaml", config_yaml)
+    atomic_write_text(out_dir / "run.json", json.dumps(run_info(command=command), indent=2) + "\n")

@@ -10,15 +10,15 @@ dict after every epoch, loadable with ``torch.load(..., weights_only=True)``.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import lightning as L
-import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities import rank_zero_only
+
+from nrns.models.checkpoints import save_state_dict
 
 DEFAULT_ROOT = Path("runs/train")
 
@@ -29,12 +29,12 @@ class RunInfo(L.Callback):
     def setup(self, trainer, pl_module, stage):
         import json
 
-        from nrns.runinfo import atomic_write_text, git_commit, package_versions
+        from nrns.runinfo import atomic_write_text, run_info
 
         folder = Path(trainer.log_dir or trainer.default_root_dir)  # a collective: every rank asks
         if not trainer.is_global_zero:
             return
-        info = {"stage": stage, "git": git_commit(), "packages": package_versions(), "devices": trainer.num_devices, "strategy": type(trainer.strategy).__name__}
+        info = run_info(stage=stage, devices=trainer.num_devices, strategy=type(trainer.strategy).__name__)
         atomic_write_text(folder / "run.json", json.dumps(info, indent=2) + "\n")
 
 
@@ -46,11 +46,7 @@ class ExportNetwork(L.Callback):
 
     @rank_zero_only
     def on_train_epoch_end(self, trainer, pl_module):
-        self.folder.mkdir(parents=True, exist_ok=True)
-        path = self.folder / "network.pt"
-        tmp = path.with_name(f".network.pt.{os.getpid()}.tmp")
-        torch.save({k: v.detach().cpu() for k, v in pl_module.network.state_dict().items()}, tmp)
-        tmp.replace(path)
+        save_state_dict(pl_module.network, self.folder / "network.pt")
 
 
 class NRNSCLI(LightningCLI):

@@ -17,12 +17,10 @@ class BehaviorCloningAgent:
         import torch
 
         from nrns.models.behavior import BehaviorCloningNetwork
+        from nrns.models.checkpoints import load_network
         from nrns.models.encoder import build_encoder
 
-        if checkpoint is None:
-            raise ValueError("the BC agent needs agent.bc_checkpoint (a network.pt from nrns train fit --config conf/train/bc.yaml)")
-        self.network = BehaviorCloningNetwork().eval()
-        self.network.load_state_dict(torch.load(checkpoint, map_location="cpu", weights_only=True))
+        self.network = load_network(BehaviorCloningNetwork(), checkpoint, "the BC agent needs agent.bc_checkpoint (conf/train/bc.yaml)")
         self.encoder = build_encoder(encoder)
         self._torch = torch
         self.goal = None

@@ -91,12 +91,10 @@ class LearnedTarget:
     def __init__(self, checkpoint: Path | None, truth: GroundTruth | None = None):
         import torch
 
+        from nrns.models.checkpoints import load_network
         from nrns.models.target import TargetNetwork
 
-        self.network = TargetNetwork().eval()
-        if checkpoint is None:
-            raise ValueError("a learned G_T needs agent.target_checkpoint (a network.pt from nrns train fit)")
-        self.network.load_state_dict(torch.load(checkpoint, map_location="cpu", weights_only=True))
+        self.network = load_network(TargetNetwork(), checkpoint, "a learned G_T needs agent.target_checkpoint")
         self._torch = torch
 
     def __call__(self, current_feature: np.ndarray, goal_feature: np.ndarray, observation: Observation) -> TargetEstimate:
@@ -129,15 +127,13 @@ class OracleTarget:
 class LearnedDistance:
     """G_D on the topological map and the goal feature: metres per node."""
 
-    def __init__(self, checkpoint: Path | None, truth: GroundTruth | None = None, distance_cap: float = 7.5):
+    def __init__(self, checkpoint: Path | None, truth: GroundTruth | None = None, seed: int = 0, distance_cap: float = 7.5):
         import torch
 
+        from nrns.models.checkpoints import load_network
         from nrns.models.distance import DistanceNetwork
 
-        if checkpoint is None:
-            raise ValueError("a learned G_D needs agent.distance_checkpoint (a network.pt from nrns train fit)")
-        self.network = DistanceNetwork().eval()
-        self.network.load_state_dict(torch.load(checkpoint, map_location="cpu", weights_only=True))
+        self.network = load_network(DistanceNetwork(), checkpoint, "a learned G_D needs agent.distance_checkpoint")
         self.cap = distance_cap
         self._torch = torch
 
@@ -160,7 +156,7 @@ class LearnedDistance:
 class OracleDistance:
     """G_D from true geodesic distances of the nodes' (estimated) positions to the goal."""
 
-    def __init__(self, checkpoint: Path | None = None, truth: GroundTruth | None = None):
+    def __init__(self, checkpoint: Path | None = None, truth: GroundTruth | None = None, seed: int = 0):
         if truth is None:
             raise ValueError("the distance oracle needs ground truth")
         self.truth = truth

@@ -96,6 +96,14 @@ class AgentSpec:
         return "learned" in (self.target, self.distance)
 
     @property
+    def checkpoints(self) -> str:
+        """The checkpoints this agent reads, for results headers."""
+        nrns = self.policy == "nrns"
+        return (f"G_D {self.distance_checkpoint if nrns and self.distance == 'learned' else '-'}, "
+                f"G_T {self.target_checkpoint if nrns and self.target == 'learned' else '-'}, "
+                f"BC {self.bc_checkpoint if self.policy == 'bc' else '-'}, encoder {self.encoder.description}")
+
+    @property
     def label(self) -> str:
         if self.policy == "bc":
             return f"BC w/ ResNet + GRU ({self.bc_checkpoint})"
@@ -119,7 +127,7 @@ class NRNSAgent:
         self.body = body
         self.explorable = EXPLORABLE[spec.explorable](camera.hfov_deg, camera.sensor_height, spec.explorable_area, frontier_distance=spec.map.frontier_distance, truth=truth)
         self.target = TARGET[spec.target](spec.target_checkpoint, truth=truth)
-        self.distance = DISTANCE[spec.distance](spec.distance_checkpoint, truth=truth) if spec.distance != "random" else DISTANCE["random"](truth=truth, seed=seed)
+        self.distance = DISTANCE[spec.distance](spec.distance_checkpoint, truth=truth, seed=seed)
         self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
         self._encoder = None
         self.map = TopologicalMap(spec.map)

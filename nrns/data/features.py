@@ -8,15 +8,15 @@ what is missing.
 
 from __future__ import annotations
 
+import io
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from nrns.data.shards import VideoDataset
 from nrns.models.encoder import FEATURE_DIM, EncoderConfig, build_encoder, encode_frames, encoder_key
-from nrns.runinfo import atomic_write_text
+from nrns.runinfo import atomic_write_bytes, atomic_write_text
 
 
 def features_dir(dataset_root: Path, encoder: EncoderConfig) -> Path:
@@ -24,10 +24,9 @@ def features_dir(dataset_root: Path, encoder: EncoderConfig) -> Path:
 
 
 def _save(path: Path, array: np.ndarray) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as handle:
-        np.save(handle, array, allow_pickle=False)
-    os.replace(tmp, path)
+    buffer = io.BytesIO()
+    np.save(buffer, array, allow_pickle=False)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 class FeatureStore:

@@ -22,8 +22,8 @@ frames, depth and odometry; never the true pose).
 
 from __future__ import annotations
 
+import io
 import math
-import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +33,7 @@ import numpy as np
 from nrns.agent.explorable import ExplorableAreaConfig, free_directions
 from nrns.data.shards import Video
 from nrns.geometry import Pose2, compose, relative_transform
+from nrns.runinfo import atomic_write_bytes
 
 FRONTIER_DISTANCE = 1.0
 
@@ -90,14 +91,12 @@ class VideoGraph:
         return len(self.pose)
 
     def save(self, path: Path) -> None:
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "wb") as handle:
-            np.savez(handle, video_id=np.array(self.video_id), scene=np.array(self.scene), **{
-                name: getattr(self, name)
-                for name in ("pose", "explored", "feature", "edge_index", "edge_attr", "distance", "frame", "first_frame", "parent", "cluster_of_frame")
-            })
-        os.replace(tmp, path)
+        buffer = io.BytesIO()
+        np.savez(buffer, video_id=np.array(self.video_id), scene=np.array(self.scene), **{
+            name: getattr(self, name)
+            for name in ("pose", "explored", "feature", "edge_index", "edge_attr", "distance", "frame", "first_frame", "parent", "cluster_of_frame")
+        })
+        atomic_write_bytes(path, buffer.getvalue())
 
     @classmethod
     def load(cls, path: Path) -> "VideoGraph":
@@ -268,6 +267,7 @@ def build_graphs(dataset_root: Path, encoder, config: GraphConfig, progress: boo
 
     from tqdm import tqdm
 
+    from nrns.data.builder import remove_temporaries
     from nrns.data.features import FeatureStore
     from nrns.data.shards import VideoDataset
     from nrns.models.encoder import encoder_key
@@ -282,8 +282,7 @@ def build_graphs(dataset_root: Path, encoder, config: GraphConfig, progress: boo
     if info.exists() and info.read_text() != settings:
         raise ValueError(f"{info}: these graphs were built with other settings; remove the folder or use the same graph config")
     atomic_write_text(info, settings)
-    for tmp in folder.glob(".*.tmp"):
-        tmp.unlink()
+    remove_temporaries(folder)
     todo = [v for v in dataset.video_ids if not (folder / f"{v}.npz").is_file()]
     for video_id in tqdm(todo, desc=f"graphs -> {folder}", unit="video", disable=not progress):
         build_graph(dataset.load(video_id), store.get(video_id), config).save(folder / f"{video_id}.npz")

@@ -103,5 +103,4 @@ def place_recognition(dataset: Path = Path("runs/data/apartment_videos_val"), en
     random_init = EncoderConfig(checkpoint=None, seed=encoder.seed, input_height=encoder.input_height, input_width=encoder.input_width)
     for name, config in (("random init", random_init), ("this encoder", encoder)):
         recall, queries = recall_at_1(data, config, stride)
-        source = config.checkpoint or f"random seed {config.seed}"
-        print(f"{name:>12}: recall@1 {recall:.3f} over {queries} queries ({source}, {config.input_height}x{config.input_width})")
+        print(f"{name:>12}: recall@1 {recall:.3f} over {queries} queries, encoder {config.description}")

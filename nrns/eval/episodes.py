@@ -17,7 +17,6 @@ import gzip
 import io
 import json
 import math
-import os
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +33,7 @@ from nrns.geometry import (
     to_habitat_position,
     wrap_angle,
 )
+from nrns.runinfo import atomic_write_bytes
 from nrns.sim.protocol import Simulator
 
 PATH_TYPES = ("straight", "curved")
@@ -108,9 +108,7 @@ def save_episodes(path: Path, episodes: list[Episode]) -> None:
     buffer = io.BytesIO()
     with gzip.GzipFile(fileobj=buffer, mode="wb", mtime=0) as handle:
         handle.write(text.encode())
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(buffer.getvalue())
-    tmp.replace(path)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 def load_episodes(path: Path) -> list[Episode]:

@@ -15,7 +15,7 @@ import io
 import json
 import time
 import zlib
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
@@ -141,7 +141,8 @@ def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out:
     out.mkdir(parents=True, exist_ok=True)
     episodes = select_episodes(config)
     journal = out / RESULTS
-    done = {k: v for k, v in finished_records(journal).items() if k in {e.episode_id for e in episodes}}
+    wanted = {e.episode_id for e in episodes}
+    done = {k: v for k, v in finished_records(journal).items() if k in wanted}
     atomic_write_text(journal, "".join(json.dumps(done[k], sort_keys=True) + "\n" for k in sorted(done)))
     pending = [e for e in episodes if e.episode_id not in done]
     bar = tqdm(total=len(episodes), initial=len(done), unit="episode", disable=not progress, desc=f"eval -> {out}")
@@ -159,10 +160,13 @@ def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out:
 
 
 def settings_lines(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> list[str]:
+    return [f"agent: {spec.label}; switch threshold {spec.switch_threshold}", f"checkpoints: {spec.checkpoints}", *world_lines(world, config)]
+
+
+def world_lines(world: WorldConfig, config: EvalConfig) -> list[str]:
+    """The settings every agent of a run shares: world, noise, sliding, episodes."""
     noise = world.noise
     return [
-        f"agent: {spec.label}; switch threshold {spec.switch_threshold}",
-        f"checkpoints: G_D {spec.distance_checkpoint if spec.distance == 'learned' and spec.policy == 'nrns' else '-'}, G_T {spec.target_checkpoint if spec.target == 'learned' and spec.policy == 'nrns' else '-'}, encoder {spec.encoder.checkpoint or f'random seed {spec.encoder.seed}'} ({spec.encoder.input_height}x{spec.encoder.input_width})",
         f"world: {world.building.family}, {world.camera.height}x{world.camera.width}, actuation noise {'on' if noise.actuation else 'off'}, sensor noise {'on' if noise.sensor else 'off'}, sliding {'on' if world.agent.allow_sliding else 'off'}",
         f"episodes: {config.episodes}, max {config.max_steps} steps, seed {config.seed}",
     ]
@@ -178,34 +182,41 @@ def summarise(records: list[dict]) -> dict[tuple[str, str], dict[str, float]]:
     return table
 
 
-def write_tables(out: Path, records: list[dict], settings: list[str]) -> None:
-    table = summarise(records)
-    header = "| Path | " + " | ".join(f"{d.capitalize()} Succ | {d.capitalize()} SPL" for d in DIFFICULTIES) + " |"
-    rule = "|---|" + "---|---|" * len(DIFFICULTIES)
+SUCCESS_RULES = (
+    ("success", "spl", "NRNS rule: within 1 m at the end, no stop needed"),
+    ("habitat_success", "habitat_spl", "Habitat rule: stop called within 1 m (geodesic)"),
+)
 
-    def rows(success: str, spl: str) -> list[str]:
-        lines = []
-        for path_type in PATH_TYPES:
-            cells = []
-            for difficulty in DIFFICULTIES:
-                entry = table.get((path_type, difficulty))
-                cells.append(f"{100 * entry[success]:.2f} | {100 * entry[spl]:.2f}" if entry else "- | -")
-            lines.append(f"| {path_type.capitalize()} | " + " | ".join(cells) + " |")
-        return lines
 
-    counts = ", ".join(f"{p}/{d} {e['episodes']}" for (p, d), e in table.items())
-    markdown = ["# Results", "", *[f"- {line}" for line in settings], f"- episodes per setting: {counts}", "",
-                "## Success and SPL (%), NRNS rule: within 1 m at the end, no stop needed", "", header, rule, *rows("success", "spl"), "",
-                "## Success and SPL (%), Habitat rule: stop called within 1 m (geodesic)", "", header, rule, *rows("habitat_success", "habitat_spl"), ""]
-    atomic_write_text(out / "results.md", "\n".join(markdown))
+def table_head(first_column: str) -> list[str]:
+    """Header and rule of a paper-layout table: Success and SPL per difficulty."""
+    return ["| " + first_column + " | " + " | ".join(f"{d.capitalize()} Succ | {d.capitalize()} SPL" for d in DIFFICULTIES) + " |", "|---|" + "---|---|" * len(DIFFICULTIES)]
+
+
+def table_row(label: str, table: dict, path_type: str, success: str, spl: str) -> str:
+    """One row: Success and SPL (%) of ``table`` (from `summarise`) for each difficulty."""
+    cells = []
+    for difficulty in DIFFICULTIES:
+        entry = table.get((path_type, difficulty))
+        cells.append(f"{100 * entry[success]:.2f} | {100 * entry[spl]:.2f}" if entry else "- | -")
+    return f"| {label} | " + " | ".join(cells) + " |"
+
+
+def csv_text(fields: list[str], rows: list[dict]) -> str:
     buffer = io.StringIO()
-    fields = ["path_type", "difficulty", "episodes", "success", "spl", "habitat_success", "habitat_spl", "distance_to_goal", "steps", "collisions"]
     writer = csv.DictWriter(buffer, fieldnames=fields)
     writer.writeheader()
-    for (path_type, difficulty), entry in table.items():
-        writer.writerow({"path_type": path_type, "difficulty": difficulty, **{k: round(entry[k], 6) for k in fields[2:]}})
-    atomic_write_text(out / "results.csv", buffer.getvalue())
+    writer.writerows(rows)
+    return buffer.getvalue()
 
 
-def spec_dict(spec: AgentSpec) -> dict:
-    return json.loads(json.dumps(asdict(spec), default=str))
+def write_tables(out: Path, records: list[dict], settings: list[str]) -> None:
+    table = summarise(records)
+    counts = ", ".join(f"{p}/{d} {e['episodes']}" for (p, d), e in table.items())
+    markdown = ["# Results", "", *[f"- {line}" for line in settings], f"- episodes per setting: {counts}", ""]
+    for success, spl, rule in SUCCESS_RULES:
+        markdown += [f"## Success and SPL (%), {rule}", "", *table_head("Path"), *[table_row(p.capitalize(), table, p, success, spl) for p in PATH_TYPES], ""]
+    atomic_write_text(out / "results.md", "\n".join(markdown))
+    fields = ["path_type", "difficulty", "episodes", "success", "spl", "habitat_success", "habitat_spl", "distance_to_goal", "steps", "collisions"]
+    rows = [{"path_type": p, "difficulty": d, **{k: round(entry[k], 6) for k in fields[2:]}} for (p, d), entry in table.items()]
+    atomic_write_text(out / "results.csv", csv_text(fields, rows))

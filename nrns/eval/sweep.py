@@ -9,16 +9,14 @@ oracle; G_EA learned; G_EA and G_T learned; all learned). A row runs into its ow
 
 from __future__ import annotations
 
-import csv
-import io
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal, Optional
 
 from nrns.agent.nrns_agent import AgentSpec
-from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES
-from nrns.eval.runner import EvalConfig, run_evaluation, settings_lines, summarise
+from nrns.eval.episodes import PATH_TYPES
+from nrns.eval.runner import SUCCESS_RULES, EvalConfig, csv_text, run_evaluation, summarise, table_head, table_row, world_lines
 from nrns.runinfo import atomic_write_text
 from nrns.sim.config import WorldConfig
 
@@ -69,32 +67,19 @@ def run_sweep(world: WorldConfig, base: AgentSpec, rows: list[SweepRow], config:
         raise ValueError(f"sweep rows need distinct names, got {[row.name for row in rows]}")
     agents = {row.name: row.apply(base) for row in rows}
     records = {row.name: run_evaluation(world, agents[row.name], config, out / row.slug, workers=workers, progress=progress) for row in rows}
-    settings = [line for line in settings_lines(world, base, config) if not line.startswith(("agent:", "checkpoints:"))]
-    described = [f"{row.name}: {agents[row.name].label}; checkpoints G_D {agents[row.name].distance_checkpoint if agents[row.name].distance == 'learned' else '-'}, G_T {agents[row.name].target_checkpoint if agents[row.name].target == 'learned' else '-'} (episodes in {out / row.slug})" for row in rows]
-    write_sweep_tables(out, rows, records, settings + described)
+    described = [f"{row.name}: {agents[row.name].label}; checkpoints {agents[row.name].checkpoints} (episodes in {out / row.slug})" for row in rows]
+    write_sweep_tables(out, rows, records, world_lines(world, config) + described)
     return records
 
 
 def write_sweep_tables(out: Path, rows: list[SweepRow], records: dict[str, list[dict]], settings: list[str]) -> None:
     tables = {row.name: summarise(records[row.name]) for row in rows}
-    header = "| Agent | " + " | ".join(f"{d.capitalize()} Succ | {d.capitalize()} SPL" for d in DIFFICULTIES) + " |"
-    rule = "|---|" + "---|---|" * len(DIFFICULTIES)
     markdown = ["# Sweep results", "", *[f"- {line}" for line in settings]]
-    for success, spl, rule_name in (("success", "spl", "NRNS rule: within 1 m at the end"), ("habitat_success", "habitat_spl", "Habitat rule: stop called within 1 m")):
+    for success, spl, rule in SUCCESS_RULES:
         for path_type in PATH_TYPES:
-            markdown += ["", f"## {path_type.capitalize()} paths, Success and SPL (%), {rule_name}", "", header, rule]
-            for row in rows:
-                cells = []
-                for difficulty in DIFFICULTIES:
-                    entry = tables[row.name].get((path_type, difficulty))
-                    cells.append(f"{100 * entry[success]:.2f} | {100 * entry[spl]:.2f}" if entry else "- | -")
-                markdown.append(f"| {row.name} | " + " | ".join(cells) + " |")
+            markdown += ["", f"## {path_type.capitalize()} paths, Success and SPL (%), {rule}", "", *table_head("Agent")]
+            markdown += [table_row(row.name, tables[row.name], path_type, success, spl) for row in rows]
     atomic_write_text(out / "results.md", "\n".join(markdown) + "\n")
-    buffer = io.StringIO()
     fields = ["agent", "path_type", "difficulty", "episodes", "success", "spl", "habitat_success", "habitat_spl"]
-    writer = csv.DictWriter(buffer, fieldnames=fields)
-    writer.writeheader()
-    for row in rows:
-        for (path_type, difficulty), entry in tables[row.name].items():
-            writer.writerow({"agent": row.name, "path_type": path_type, "difficulty": difficulty, **{k: round(entry[k], 6) for k in fields[3:]}})
-    atomic_write_text(out / "results.csv", buffer.getvalue())
+    table_rows = [{"agent": row.name, "path_type": p, "difficulty": d, **{k: round(entry[k], 6) for k in fields[3:]}} for row in rows for (p, d), entry in tables[row.name].items()]
+    atomic_write_text(out / "results.csv", csv_text(fields, table_rows))

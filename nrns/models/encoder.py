@@ -19,6 +19,8 @@ from jsonargparse.typing import NonNegativeInt, PositiveInt
 from torch import nn
 from torch.nn import functional as F
 
+from nrns.models.checkpoints import save_state_dict
+
 FEATURE_DIM = 512
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -40,6 +42,10 @@ class EncoderConfig:
     seed: NonNegativeInt = 0
     input_height: PositiveInt = 96
     input_width: PositiveInt = 128
+
+    @property
+    def description(self) -> str:
+        return f"{self.checkpoint or f'random seed {self.seed}'} ({self.input_height}x{self.input_width})"
 
 
 class ResNetEncoder(nn.Module):
@@ -111,11 +117,7 @@ def encoder_key(config: EncoderConfig) -> str:
 
 def save_trunk(encoder: ResNetEncoder, path: Path) -> None:
     """Write the trunk as a torchvision-format ResNet18 state dict (no classifier)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save({k: v.detach().cpu() for k, v in encoder.trunk.state_dict().items()}, tmp)
-    tmp.replace(path)
+    save_state_dict(encoder.trunk, path)
 
 
 @torch.no_grad()

@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 from nrns.geometry import Pose2
+from nrns.runinfo import atomic_write_bytes
 from nrns.sim.embedded.building import Building
 from nrns.sim.embedded.catalog import ROOM_TYPES
 from nrns.sim.embedded.world import EmbeddedSimulator
@@ -122,10 +123,10 @@ def view_strip(sim: EmbeddedSimulator, views: list[tuple[Pose2, str]]) -> np.nda
 
 
 def write_png(path: Path, rgb: np.ndarray) -> None:
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    if not cv2.imwrite(str(tmp), rgb[..., ::-1]):
-        raise OSError(f"could not write {path}")
-    tmp.replace(path)
+    ok, png = cv2.imencode(".png", rgb[..., ::-1])
+    if not ok:
+        raise OSError(f"could not encode {path} as PNG")
+    atomic_write_bytes(path, png.tobytes())
 
 
 def write_preview(sim: EmbeddedSimulator, scene: str, out: Path, count: int) -> list[Path]:
