@@ -147,3 +147,18 @@ def test_info_flags_broken_shards(dataset_root, capsys):
     shutil.copy(dataset_root / "videos/toy_v0000.npz", dataset_root / "videos/toy_v0001.npz")
     assert main(["data", "info", str(dataset_root)]) == 1
     assert "toy_v0001" in capsys.readouterr().out
+
+
+def test_motion_reads_poses_and_actions_without_images_and_checks_them_alike(tmp_path):
+    make_dataset(tmp_path, [tiny_video(), tiny_video(frames=3, video_id="toy_v0001")])
+    root = tmp_path
+    dataset = VideoDataset(root)
+    video_id = dataset.video_ids[0]
+    video = dataset.load(video_id)
+    motion = dataset.motion(video_id)
+    for name in ("frame_index", "true_pose", "odometry", "action"):
+        np.testing.assert_array_equal(motion[name], getattr(video, name))
+    shard = root / dataset.entry(video_id)["file"]
+    shard.write_bytes(shard.read_bytes()[:-100])
+    with pytest.raises(ShardError, match="truncated"):
+        dataset.motion(video_id)

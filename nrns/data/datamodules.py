@@ -55,27 +55,37 @@ class _DistanceSamples(Dataset):
         return self.items[index]
 
 
-class _GraphFolderData(L.LightningDataModule):
-    """Splits read from graph folders: ``fit`` uses train and val, ``validate`` val,
-    ``test`` and ``predict`` the test folder (or val)."""
+class _SplitData(L.LightningDataModule):
+    """Datasets per split, made when a stage first needs them: ``fit`` uses train and val,
+    ``validate`` val, ``test`` and ``predict`` their own split. Subclasses say where each
+    split comes from (`_sources`) and how a dataset is made from it (`_make`)."""
+
+    empty_message = "no {name} sample could be made from it"
+    drop_last = False
+
+    def __init__(self):
+        super().__init__()
+        self.datasets: dict[str, Dataset] = {}
+
+    def _sources(self) -> dict[str, tuple[Path, int]]:
+        """(folder, sampling seed) of the train, val, test and predict splits."""
+        raise NotImplementedError
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         raise NotImplementedError
 
     def _loader(self, dataset: Dataset, shuffle: bool):
-        return DataLoader(dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, num_workers=self.hparams.num_workers)
+        return DataLoader(dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, drop_last=self.drop_last, num_workers=self.hparams.num_workers)
 
     def setup(self, stage: str) -> None:
-        h = self.hparams
         wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("predict",)}[stage]
-        folders = {"train": (h.train_graphs, h.seed), "val": (h.val_graphs, h.seed + 1)}
-        folders["test"] = folders["predict"] = (h.test_graphs or h.val_graphs, h.seed + 2)
+        sources = self._sources()
         for split in wanted:
             if split not in self.datasets:
-                folder, seed = folders[split]
+                folder, seed = sources[split]
                 dataset = self._make(Path(folder), seed)
                 if len(dataset) == 0:
-                    raise ValueError(f"{folder}: no {type(self).__name__} sample could be made from these graphs")
+                    raise ValueError(f"{folder}: " + self.empty_message.format(name=type(self).__name__))
                 self.datasets[split] = dataset
 
     def train_dataloader(self):
@@ -89,6 +99,26 @@ class _GraphFolderData(L.LightningDataModule):
 
     def predict_dataloader(self):
         return self._loader(self.datasets["predict"], False)
+
+
+class _GraphFolderData(_SplitData):
+    """Splits read from graph folders; ``test`` and ``predict`` use the test folder (or val)."""
+
+    empty_message = "no {name} sample could be made from these graphs"
+
+    def _sources(self) -> dict[str, tuple[Path, int]]:
+        h = self.hparams
+        test = (h.test_graphs or h.val_graphs, h.seed + 2)
+        return {"train": (h.train_graphs, h.seed), "val": (h.val_graphs, h.seed + 1), "test": test, "predict": test}
+
+
+class _DatasetFolderData(_SplitData):
+    """Splits read from video dataset folders; ``test`` and ``predict`` reuse val."""
+
+    def _sources(self) -> dict[str, tuple[Path, int]]:
+        h = self.hparams
+        val = (h.val_dataset, h.seed + 1)
+        return {"train": (h.train_dataset, h.seed), "val": val, "test": val, "predict": val}
 
 
 class DistanceData(_GraphFolderData):
@@ -116,7 +146,6 @@ class DistanceData(_GraphFolderData):
     ):
         super().__init__()
         self.save_hyperparameters()
-        self.datasets: dict[str, _DistanceSamples] = {}
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         return _DistanceSamples(load_graphs(folder), self.hparams.samples_per_scene, seed)
@@ -192,7 +221,6 @@ class TargetData(_GraphFolderData):
     ):
         super().__init__()
         self.save_hyperparameters()
-        self.datasets: dict[str, _TargetPairs] = {}
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         return _TargetPairs(load_graphs(folder), self.hparams.samples_per_scene, seed, self.hparams.positive_distance)
@@ -236,7 +264,7 @@ class _FramePairs(Dataset):
         return self.frames[a], self.frames[b]
 
 
-class FramePairData(L.LightningDataModule):
+class FramePairData(_DatasetFolderData):
     """Positive frame pairs from passive videos (frames held in memory as uint8).
 
     Args:
@@ -249,6 +277,9 @@ class FramePairData(L.LightningDataModule):
         num_workers: DataLoader workers.
         seed: seed of the pair sampling.
     """
+
+    empty_message = "no two frames of a video are close enough in pose to make a positive pair"
+    drop_last = True
 
     def __init__(
         self,
@@ -263,26 +294,10 @@ class FramePairData(L.LightningDataModule):
     ):
         super().__init__()
         self.save_hyperparameters()
-        self.datasets: dict[str, _FramePairs] = {}
 
-    def setup(self, stage: str) -> None:
+    def _make(self, folder: Path, seed: int) -> Dataset:
         h = self.hparams
-        wanted = {"fit": {"train": h.train_dataset, "val": h.val_dataset}, "validate": {"val": h.val_dataset}}.get(stage, {"val": h.val_dataset})
-        for split, root in wanted.items():
-            if split not in self.datasets:
-                pairs = _FramePairs(Path(root), h.pairs_per_video, h.max_distance, h.max_heading_deg, h.seed + (split == "val"))
-                if len(pairs) == 0:
-                    raise ValueError(f"{root}: no two frames of a video are close enough in pose to make a positive pair")
-                self.datasets[split] = pairs
-
-    def train_dataloader(self):
-        return DataLoader(self.datasets["train"], batch_size=self.hparams.batch_size, shuffle=True, drop_last=True, num_workers=self.hparams.num_workers)
-
-    def val_dataloader(self):
-        return DataLoader(self.datasets["val"], batch_size=self.hparams.batch_size, shuffle=False, drop_last=True, num_workers=self.hparams.num_workers)
-
-    def test_dataloader(self):
-        return self.val_dataloader()
+        return _FramePairs(folder, h.pairs_per_video, h.max_distance, h.max_heading_deg, seed)
 
 
 class _ActionSequences(Dataset):
@@ -299,7 +314,7 @@ class _ActionSequences(Dataset):
         self.max_length = max_length
         self.features, self.actions, self.segments = [], [], []
         for video_id in dataset.video_ids:
-            actions = dataset.load(video_id).action
+            actions = dataset.motion(video_id)["action"]
             if len(actions) < 2 or (actions < 0).any():
                 continue  # no actions recorded (real-world video): nothing to clone
             index = len(self.features)
@@ -325,7 +340,7 @@ class _ActionSequences(Dataset):
         return {"current": current, "goal": self.features[video][end], "action": action, "mask": mask}
 
 
-class BehaviorData(L.LightningDataModule):
+class BehaviorData(_DatasetFolderData):
     """Action sequences from passive videos for the behaviour-cloning baseline (frame
     features cached per dataset and encoder, as graph building does).
 
@@ -339,6 +354,8 @@ class BehaviorData(L.LightningDataModule):
         num_workers: DataLoader workers.
         seed: seed of the segment sampling.
     """
+
+    empty_message = "no video with recorded actions to clone"
 
     def __init__(
         self,
@@ -354,29 +371,7 @@ class BehaviorData(L.LightningDataModule):
         super().__init__()
         self.save_hyperparameters()
         self.encoder = encoder  # hparams hold it as a plain dict
-        self.datasets: dict[str, _ActionSequences] = {}
 
-    def setup(self, stage: str) -> None:
+    def _make(self, folder: Path, seed: int) -> Dataset:
         h = self.hparams
-        wanted = {"fit": {"train": h.train_dataset, "val": h.val_dataset}}.get(stage, {"val": h.val_dataset})
-        for split, root in wanted.items():
-            if split not in self.datasets:
-                sequences = _ActionSequences(Path(root), self.encoder, h.sequences_per_video, h.max_length, h.seed + (split == "val"))
-                if len(sequences) == 0:
-                    raise ValueError(f"{root}: no video with recorded actions to clone")
-                self.datasets[split] = sequences
-
-    def _loader(self, split: str, shuffle: bool):
-        return DataLoader(self.datasets[split], batch_size=self.hparams.batch_size, shuffle=shuffle, num_workers=self.hparams.num_workers)
-
-    def train_dataloader(self):
-        return self._loader("train", True)
-
-    def val_dataloader(self):
-        return self._loader("val", False)
-
-    def test_dataloader(self):
-        return self._loader("val", False)
-
-    def predict_dataloader(self):
-        return self._loader("val", False)
+        return _ActionSequences(folder, self.encoder, h.sequences_per_video, h.max_length, seed)

@@ -179,9 +179,12 @@ def _decode_frames(path: Path, field: str, blob: np.ndarray, offsets: np.ndarray
     return images
 
 
-def read_shard(path: Path, entry: dict | None = None) -> Video:
-    """Decode and validate one shard; ``entry`` (its manifest line) adds the size, checksum
-    and metadata checks."""
+_IMAGE_FIELDS = ("rgb_png", "rgb_offsets", "depth_png", "depth_offsets")
+
+
+def _checked_arrays(path: Path, entry: dict | None, images: bool) -> dict[str, np.ndarray]:
+    """The shard's arrays (without the image fields unless ``images``), after the file,
+    manifest (size, checksum) and per-field checks."""
     path = Path(path)
     if not path.is_file():
         raise ShardError(f"{path}: shard file is missing")
@@ -193,11 +196,11 @@ def read_shard(path: Path, entry: dict | None = None) -> Video:
             raise ShardError(f"{path}: checksum mismatch: sha256 differs from the manifest's (file corrupted)")
     try:
         with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in archive.files}
+            arrays = {name: archive[name] for name in archive.files if images or name not in _IMAGE_FIELDS}
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as error:
         raise ShardError(f"{path}: not a readable shard (truncated or corrupted): {error}") from error
     for name in _REQUIRED:
-        if name not in arrays:
+        if name not in arrays and (images or name not in _IMAGE_FIELDS):
             raise ShardError(f"{path}: field {name} is missing")
     version = int(arrays["format_version"])
     if version != FORMAT_VERSION:
@@ -222,6 +225,26 @@ def read_shard(path: Path, entry: dict | None = None) -> Video:
     action = arrays["action"]
     if action.shape != (frames,) or action.min() < UNKNOWN_ACTION or action.max() > 3:
         raise ShardError(f"{path}: field action must hold {frames} values in -1..3")
+    return arrays
+
+
+def read_motion(path: Path, entry: dict | None = None) -> dict[str, np.ndarray]:
+    """``frame_index``, ``true_pose``, ``odometry`` and ``action`` of one shard, checked as
+    `read_shard` checks them, without decoding a single image."""
+    arrays = _checked_arrays(path, entry, images=False)
+    if entry is not None:
+        found = {"video_id": str(arrays["video_id"]), "scene": str(arrays["scene"]), "frames": len(arrays["frame_index"])}
+        _check_against_manifest(path, found, entry)
+    return {name: arrays[name] for name in ("frame_index", "true_pose", "odometry", "action")}
+
+
+def read_shard(path: Path, entry: dict | None = None) -> Video:
+    """Decode and validate one shard; ``entry`` (its manifest line) adds the size, checksum
+    and metadata checks."""
+    path = Path(path)
+    arrays = _checked_arrays(path, entry, images=True)
+    frame_index, action = arrays["frame_index"], arrays["action"]
+    frames = len(frame_index)
     height, width = (int(v) for v in arrays["image_size"])
     rgb = np.stack(_decode_frames(path, "rgb", arrays["rgb_png"], arrays["rgb_offsets"], frames, cv2.IMREAD_COLOR))[..., ::-1]
     if rgb.shape != (frames, height, width, 3):
@@ -243,20 +266,14 @@ def read_shard(path: Path, entry: dict | None = None) -> Video:
         frame_index=frame_index,
     )
     if entry is not None:
-        _check_against_manifest(path, video, entry)
+        found = {"video_id": video.video_id, "scene": video.scene, "frames": video.frames, "height": height, "width": width, "has_depth": depth is not None}
+        _check_against_manifest(path, found, entry)
     return video
 
 
-def _check_against_manifest(path: Path, video: Video, entry: dict) -> None:
-    expected = {
-        "video_id": video.video_id,
-        "scene": video.scene,
-        "frames": video.frames,
-        "height": video.rgb.shape[1],
-        "width": video.rgb.shape[2],
-        "has_depth": video.depth is not None,
-    }
-    for key, value in expected.items():
+def _check_against_manifest(path: Path, found: dict, entry: dict) -> None:
+    """Each of the shard's values in ``found`` equals the manifest's, where it has one."""
+    for key, value in found.items():
         if key in entry and entry[key] != value:
             raise ShardError(f"{path}: field {key} is {value!r} in the shard but {entry[key]!r} in the manifest")
 
@@ -329,6 +346,11 @@ class VideoDataset:
     def load(self, video_id: str) -> Video:
         entry = self.entry(video_id)
         return read_shard(self.root / entry["file"], entry)
+
+    def motion(self, video_id: str) -> dict[str, np.ndarray]:
+        """Poses, odometry and actions of a video (`read_motion`): no image decoded."""
+        entry = self.entry(video_id)
+        return read_motion(self.root / entry["file"], entry)
 
     def __iter__(self):
         for video_id in self.video_ids:

@@ -45,7 +45,7 @@ def recall_at_1(dataset: VideoDataset, encoder: EncoderConfig, stride: int = 3, 
     hits = queries = 0
     for video_ids in by_scene.values():
         features = np.concatenate([store.get(v) for v in video_ids])
-        poses = np.concatenate([dataset.load(v).true_pose for v in video_ids])
+        poses = np.concatenate([dataset.motion(v)["true_pose"] for v in video_ids])
         video = np.concatenate([np.full(dataset.entry(v)["frames"], i) for i, v in enumerate(video_ids)])
         scene_hits, scene_queries = retrieval_hits(features, poses, video, stride, max_distance, max_heading_deg)
         hits, queries = hits + scene_hits, queries + scene_queries
