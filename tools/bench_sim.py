@@ -30,10 +30,11 @@ def rate(count: int, seconds: float) -> float:
 def bench(scene: str, height: int, width: int, steps: int) -> dict[str, float]:
     from miniworld.opengl import FrameBuffer
 
-    from nrns.sim.embedded.render import shared_world
+    from nrns.sim.embedded.building import parse_scene_id
+    from nrns.sim.embedded.render import shared_world, to_miniworld
     from nrns.sim.embedded.world import EmbeddedSimulator
 
-    family = scene.rsplit("_", 1)[0]
+    family, _ = parse_scene_id(scene)
     config = WorldConfig(
         building=BuildingConfig(family=family),
         camera=CameraConfig(height=height, width=width),
@@ -62,7 +63,7 @@ def bench(scene: str, height: int, width: int, steps: int) -> dict[str, float]:
     world.render_obs(bare_fb)
 
     def place(pose):
-        world.agent.pos = np.array([pose.x, 0.0, -pose.y])
+        world.agent.pos = to_miniworld(pose.x, pose.y)
         world.agent.dir = pose.heading
 
     start = time.perf_counter()

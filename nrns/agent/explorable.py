@@ -50,10 +50,6 @@ class TopDownMap:
     counts: np.ndarray
     cell_size: float
 
-    @property
-    def half_width(self) -> float:
-        return self.counts.shape[1] * self.cell_size / 2
-
 
 def back_project(depth: np.ndarray, hfov_deg: float, sensor_height: float, stride: int = 1) -> np.ndarray:
     """(N, 3) body-frame points ``(forward, left, height above floor)`` of valid depth pixels."""

@@ -22,13 +22,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
-
 from nrns.agent.explorable import back_project
 from nrns.geometry import Pose2, body_to_world, polar_to_body, relative_pose
 from nrns.sim.config import AgentConfig
 from nrns.sim.follower import descent_path, next_action
-from nrns.sim.navmap import NavMap
+from nrns.sim.navmap import NavMap, grid_cells
 from nrns.sim.protocol import Action
 
 
@@ -91,7 +89,6 @@ class LocalPolicy:
         self.steps = 0
         self.reached = False
         self.plan: LocalPlan | None = None
-        self.replans = 0
         self.last_action: Action | None = None
 
     def start(self, odometry: Pose2, rho: float, phi: float) -> None:
@@ -108,7 +105,6 @@ class LocalPolicy:
         self.steps = 0
         self.reached = False
         self.plan = None
-        self.replans = 0
         self.last_action = None
 
     def local_pose(self, odometry: Pose2) -> Pose2:
@@ -136,8 +132,7 @@ class LocalPolicy:
 
     def _cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rows, cols) of the map cells holding local points (N, 2); points outside dropped."""
-        cols = np.floor((xy[:, 0] - self.origin[0]) / self.config.cell_size).astype(int)
-        rows = np.floor((xy[:, 1] - self.origin[1]) / self.config.cell_size).astype(int)
+        rows, cols = grid_cells(xy, self.origin, self.config.cell_size).T
         inside = (rows >= 0) & (rows < self.counts.shape[0]) & (cols >= 0) & (cols < self.counts.shape[1])
         return rows[inside], cols[inside]
 
@@ -169,10 +164,12 @@ class LocalPolicy:
                 continue
             goal = self._reachable_goal(navmap, pose)
             if goal is not None:
-                field = navmap.planning_field(goal)
-                path = descent_path(navmap, field, pose.xy, self._span)
-                return LocalPlan(navmap, goal, np.vstack([pose.xy, path]), occupied, inflation)
+                return LocalPlan(navmap, goal, self._path(navmap, goal, pose), occupied, inflation)
         return None
+
+    def _path(self, navmap: NavMap, goal: np.ndarray, pose: Pose2) -> np.ndarray:
+        """Cell centres from ``pose`` down the planning field to ``goal``, ``pose`` first."""
+        return np.vstack([pose.xy, descent_path(navmap, navmap.planning_field(goal), pose.xy, self._span)])
 
     @property
     def _span(self) -> float:
@@ -181,14 +178,12 @@ class LocalPolicy:
     def _reachable_goal(self, navmap: NavMap, pose: Pose2) -> np.ndarray | None:
         """The sub-goal, or the cell nearest to it (within ``goal_snap``) among those the
         agent can reach from ``pose``."""
-        labels, _ = ndimage.label(navmap.navigable)
-        own = labels[tuple(navmap.to_cell(pose.xy)[0])]
+        own = navmap.region_at(pose.xy)
         if own == 0:
             return None
-        row, col = navmap.to_cell(self.goal)[0]
-        if 0 <= row < labels.shape[0] and 0 <= col < labels.shape[1] and labels[row, col] == own:
+        if navmap.region_at(self.goal) == own:
             return self.goal
-        centres = navmap.cell_center(np.argwhere(labels == own))
+        centres = navmap.cell_center(np.argwhere(navmap.labels == own))
         nearest = centres[np.argmin(np.linalg.norm(centres - self.goal, axis=1))]
         return nearest if np.linalg.norm(nearest - self.goal) <= self.config.goal_snap else None
 
@@ -203,7 +198,7 @@ class LocalPolicy:
         ahead = np.linalg.norm(plan.path - pose.xy, axis=1)
         nearest = int(np.argmin(ahead))
         if ahead[nearest] > 2 * cell:
-            plan.path = np.vstack([pose.xy, descent_path(plan.navmap, plan.navmap.planning_field(plan.goal), pose.xy, self._span)])
+            plan.path = self._path(plan.navmap, plan.goal, pose)
             nearest = 0
         new = np.argwhere(occupied & ~plan.occupied)
         plan.occupied = occupied
@@ -228,7 +223,6 @@ class LocalPolicy:
         occupied = self.occupied(pose)
         if self.plan is None or self._plan_is_stale(occupied, pose):
             self.plan = self._make_plan(occupied, pose)
-            self.replans += 1
         if self.plan is None:
             return Action.STOP
         self.steps += 1

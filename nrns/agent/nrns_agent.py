@@ -36,6 +36,8 @@ from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
 
+LOOKS_PER_PLACE = 3  # quarter turns: with the first view, all around
+
 
 class Agent(Protocol):
     """What the evaluator runs: NRNS, its oracle variants and the baselines alike."""
@@ -130,8 +132,12 @@ class NRNSAgent:
         self.distance = DISTANCE[spec.distance](spec.distance_checkpoint, truth=truth, seed=seed)
         self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
         self._encoder = None
-        self.map = TopologicalMap(spec.map)
-        self.goal_feature: np.ndarray | None = None
+        self._start_episode(None)
+
+    def _start_episode(self, goal_feature: np.ndarray | None) -> None:
+        """Everything an episode builds up, emptied: map, sub-goals, turns, log."""
+        self.goal_feature = goal_feature
+        self.map = TopologicalMap(self.spec.map)
         self.current: int | None = None
         self.subgoal: int | None = None
         self.failed: set[int] = set()
@@ -157,15 +163,7 @@ class NRNSAgent:
             return encode_frames(self._encoder, rgb[None]).numpy()[0]
 
     def reset(self, goal_image: np.ndarray) -> None:
-        self.goal_feature = self._encode(goal_image)
-        self.map = TopologicalMap(self.spec.map)
-        self.current = self.subgoal = None
-        self.failed = set()
-        self.heading_for_goal = self.navigating = False
-        self.goal_unreachable_from = None
-        self.turns_left, self.looks, self.expected = 0, 0, math.inf
-        self.surveyed = []
-        self.log = []
+        self._start_episode(self._encode(goal_image))
 
     def act(self, observation: Observation) -> Action:
         if self.turns_left:
@@ -182,7 +180,7 @@ class NRNSAgent:
     def _expand_and_decide(self, observation: Observation) -> Action:
         pose = observation.odometry
         feature = self._encode(observation.rgb)
-        node = self.map.add_explored(pose, feature, previous=self.current)
+        node = self.map.add_explored(pose, feature, observation.rgb, observation.depth, previous=self.current)
         self.current = node
         if self.subgoal is not None and not self.map.nodes[self.subgoal].explored:
             # G_LP stopped short of it (or at a snapped spot that merged elsewhere): tried.
@@ -199,12 +197,12 @@ class NRNSAgent:
         candidates = [i for i, n in enumerate(self.map.nodes) if not n.explored and i not in self.failed and math.isfinite(predicted[i])]
         travel = self.map.travel_costs(node)
         if not candidates:
-            if self.looks < 3:
+            if self.looks < LOOKS_PER_PLACE:
                 return self._look_around(pose, "no unexplored node left")
             return self._revisit(observation, travel)
         score = np.array([predicted[i] + travel[i] for i in candidates])
         best = candidates[int(np.argmin(score))]
-        if self.spec.look_around and self.looks < 3 and (math.isinf(self.expected) or predicted[best] >= self.expected - 0.1):
+        if self.spec.look_around and self.looks < LOOKS_PER_PLACE and (math.isinf(self.expected) or predicted[best] >= self.expected - 0.1):
             return self._look_around(pose, f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than expected here ({self.expected:.2f} m)")
         self.subgoal = best
         self.looks, self.expected = 0, float(predicted[best])
@@ -215,7 +213,7 @@ class NRNSAgent:
         """Turn a quarter turn to the left, then expand and decide again; after the third,
         the place counts as surveyed."""
         self.looks += 1
-        if self.looks == 3:
+        if self.looks == LOOKS_PER_PLACE:
             self.surveyed.append(pose.xy)
         self.turns_left = int(round(90.0 / self.body.turn_deg)) - 1
         self.log.append(f"{reason}: look around")
@@ -256,8 +254,9 @@ class NRNSAgent:
             if self.local.reached:
                 self.log.append("reached the predicted goal position: stop")
                 return Action.STOP
-            if self.local.remaining(observation.odometry) <= self.spec.stop_radius:
-                self.log.append(f"stuck {self.local.remaining(observation.odometry):.2f} m from the predicted goal position, within the stop radius: stop")
+            remaining = self.local.remaining(observation.odometry)
+            if remaining <= self.spec.stop_radius:
+                self.log.append(f"stuck {remaining:.2f} m from the predicted goal position, within the stop radius: stop")
                 return Action.STOP
             self.heading_for_goal = False
             self.goal_unreachable_from = self.current

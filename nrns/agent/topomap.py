@@ -41,7 +41,6 @@ class Node:
     feature: np.ndarray | None = None
     rgb: np.ndarray | None = None
     depth: np.ndarray | None = None
-    parent: int = -1
 
 
 @dataclass
@@ -105,7 +104,7 @@ class TopologicalMap:
         others[parent] = False
         node = self._nearest(spot.xy, others)
         if node is None:
-            self.nodes.append(Node(spot, False, parent=parent))
+            self.nodes.append(Node(spot, False))
             node = len(self.nodes) - 1
         self.connect(parent, node)
         return node

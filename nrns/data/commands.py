@@ -107,7 +107,8 @@ def info(path: Path) -> int:
     print(f"metres    {sum(e.get('metres', 0.0) for e in entries):.1f}")
     print(f"depth     {with_depth} of {len(entries)} videos")
     print("sizes     " + ", ".join(f"{h}x{w} ({n})" for (h, w), n in sorted(sizes.items())))
-    print(f"bytes     {sum(e['bytes'] for e in entries)} ({sum(e['bytes'] for e in entries) / max(frames, 1):.0f} per frame)")
+    size = sum(e["bytes"] for e in entries)
+    print(f"bytes     {size} ({size / max(frames, 1):.0f} per frame)")
     broken = dataset.verify()
     if broken:
         print(f"broken    {len(broken)} shards")

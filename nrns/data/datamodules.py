@@ -21,7 +21,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from nrns.data.graphs import VideoGraph, load_graphs
 from nrns.data.samples import distance_candidates, distance_sample, sample_per_scene, target_pairs
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder import FEATURE_DIM, EncoderConfig
 
 
 class _DistanceSamples(Dataset):
@@ -175,8 +175,8 @@ class _TargetPairs(Dataset):
             by_scene[graph.scene] += target_pairs(graph, positive_distance)
         rng = np.random.default_rng(seed)
         pairs = [pair for scene in sorted(by_scene) for pair in _balanced(by_scene[scene], per_scene, rng)]
-        self.current = torch.tensor(np.stack([p.current for p in pairs]) if pairs else np.zeros((0, 512)), dtype=torch.float32)
-        self.goal = torch.tensor(np.stack([p.goal for p in pairs]) if pairs else np.zeros((0, 512)), dtype=torch.float32)
+        self.current = torch.tensor(np.stack([p.current for p in pairs]) if pairs else np.zeros((0, FEATURE_DIM)), dtype=torch.float32)
+        self.goal = torch.tensor(np.stack([p.goal for p in pairs]) if pairs else np.zeros((0, FEATURE_DIM)), dtype=torch.float32)
         self.switch = torch.tensor([p.switch for p in pairs], dtype=torch.float32)
         self.distance = torch.tensor([p.distance for p in pairs], dtype=torch.float32)
         self.bearing = torch.tensor([p.bearing for p in pairs], dtype=torch.float32)

@@ -56,11 +56,11 @@ class BehaviorCloningModule(StagedModule):
         size = int(valid.sum())
         self.log(f"{stage}/loss", loss, batch_size=size, prog_bar=stage == "train", sync_dist=stage != "train")
         if stage != "train":
-            hits = (logits.argmax(-1) == batch["action"])[valid].float()
-            self.log(f"{stage}/accuracy", hits.mean(), batch_size=size, prog_bar=True, sync_dist=True)
+            chosen = logits.argmax(-1)
+            self.log(f"{stage}/accuracy", (chosen == batch["action"])[valid].float().mean(), batch_size=size, prog_bar=True, sync_dist=True)
             stops = valid & (batch["action"] == 0)
             if stops.any():
-                self.log(f"{stage}/stop_recall", (logits.argmax(-1) == 0)[stops].float().mean(), batch_size=int(stops.sum()), sync_dist=True)
+                self.log(f"{stage}/stop_recall", (chosen == 0)[stops].float().mean(), batch_size=int(stops.sum()), sync_dist=True)
         return loss
 
     def predict_step(self, batch, batch_idx):

@@ -67,10 +67,11 @@ class DistanceNetwork(nn.Module):
     def _standardize(self, x, goal):
         """Standardise the features of observed nodes (non-zero rows) and of the goals."""
         observed = x.abs().amax(dim=1) > 0
-        images = self.standardize(torch.cat([x[observed], goal]))
+        rows = x[observed]
+        nodes, goal = self.standardize(torch.cat([rows, goal])).split([len(rows), len(goal)])
         out = torch.zeros_like(x)
-        out[observed] = images[: int(observed.sum())]
-        return out, images[int(observed.sum()) :]
+        out[observed] = nodes
+        return out, goal
 
 
 def frontier_ranking(predicted: torch.Tensor, true: torch.Tensor, frontier: torch.Tensor, batch: torch.Tensor, graphs: int):

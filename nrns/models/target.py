@@ -39,9 +39,6 @@ class TargetNetwork(nn.Module):
             "switch_logit": self.switch(h).squeeze(1),
         }
 
-    def switch_probability(self, current: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        return torch.sigmoid(self(current, goal)["switch_logit"])
-
 
 class TargetModule(StagedModule):
     """Trains a `TargetNetwork`.

@@ -59,9 +59,10 @@ def _lookahead_point(navmap: NavMap, field: np.ndarray, position: np.ndarray, di
 def next_action(navmap: NavMap, pose: Pose2, goal: np.ndarray, agent: AgentConfig, success_distance: float = 0.25, lookahead: float = 1.0) -> Action:
     """The follower's action at ``pose``: STOP within ``success_distance`` of ``goal``."""
     goal = np.asarray(goal, dtype=float).reshape(2)
-    if np.linalg.norm(pose.xy - goal) <= success_distance:
+    gap = float(np.linalg.norm(goal - pose.xy))
+    if gap <= success_distance:
         return Action.STOP
-    if np.linalg.norm(goal - pose.xy) < lookahead and navmap.segment_is_free(pose.xy, goal):
+    if gap < lookahead and navmap.segment_is_free(pose.xy, goal):
         target = goal
     else:
         target = _lookahead_point(navmap, navmap.planning_field(goal), pose.xy, lookahead)

@@ -10,6 +10,7 @@ come from the fast-marching method (scikit-fmm) over navigable cells.
 from __future__ import annotations
 
 from collections import OrderedDict
+from functools import cached_property
 
 import numpy as np
 import skfmm
@@ -18,6 +19,15 @@ from scipy import ndimage
 _FIELD_CACHE_SIZE = 32
 _SOURCE_RADIUS_CELLS = 1.0
 _PLANNING_MARGIN = 0.3  # metres of extra clearance below which planning slows down
+
+
+def grid_cells(points: np.ndarray, origin, cell_size: float) -> np.ndarray:
+    """Integer (row, col) of points (N, 2) in a grid with this origin and cell size (the
+    convention above); may lie outside the grid."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    cols = np.floor((points[:, 0] - origin[0]) / cell_size).astype(int)
+    rows = np.floor((points[:, 1] - origin[1]) / cell_size).astype(int)
+    return np.stack([rows, cols], axis=1)
 
 
 class NavMap:
@@ -31,13 +41,16 @@ class NavMap:
         self.agent_radius = float(agent_radius)
         self.clearance = ndimage.distance_transform_edt(~occupied) * self.cell_size
         self.navigable = self.clearance > self.agent_radius
-        labels, count = ndimage.label(self.navigable)
+        self.labels, count = ndimage.label(self.navigable)  # 4-connected navigable regions, 0 elsewhere
         if count == 0:
             raise ValueError("the navigation map has no navigable cell")
-        sizes = np.bincount(labels.ravel())[1:]
-        self.reachable = labels == (1 + int(np.argmax(sizes)))
-        self._reachable_cells = np.argwhere(self.reachable)
+        sizes = np.bincount(self.labels.ravel())[1:]
+        self.reachable = self.labels == (1 + int(np.argmax(sizes)))
         self._fields: OrderedDict[tuple[str, int, int], np.ndarray] = OrderedDict()
+
+    @cached_property
+    def _reachable_cells(self) -> np.ndarray:
+        return np.argwhere(self.reachable)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -45,10 +58,7 @@ class NavMap:
 
     def to_cell(self, points: np.ndarray) -> np.ndarray:
         """Integer (row, col) of world points (N, 2); may lie outside the grid."""
-        points = np.asarray(points, dtype=float).reshape(-1, 2)
-        cols = np.floor((points[:, 0] - self.origin[0]) / self.cell_size).astype(int)
-        rows = np.floor((points[:, 1] - self.origin[1]) / self.cell_size).astype(int)
-        return np.stack([rows, cols], axis=1)
+        return grid_cells(points, self.origin, self.cell_size)
 
     def cell_center(self, cells: np.ndarray) -> np.ndarray:
         """World (x, y) of cell centres given (N, 2) integer (row, col)."""
@@ -57,13 +67,18 @@ class NavMap:
         y = self.origin[1] + (cells[:, 0] + 0.5) * self.cell_size
         return np.stack([x, y], axis=1)
 
-    def _lookup(self, mask: np.ndarray, points: np.ndarray) -> np.ndarray:
+    def _lookup(self, grid: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """``grid``'s value at each point (N, 2); zero (False) outside the grid."""
         cells = self.to_cell(points)
         rows, cols = cells[:, 0], cells[:, 1]
-        inside = (rows >= 0) & (rows < mask.shape[0]) & (cols >= 0) & (cols < mask.shape[1])
-        result = np.zeros(len(cells), dtype=bool)
-        result[inside] = mask[rows[inside], cols[inside]]
+        inside = (rows >= 0) & (rows < grid.shape[0]) & (cols >= 0) & (cols < grid.shape[1])
+        result = np.zeros(len(cells), dtype=grid.dtype)
+        result[inside] = grid[rows[inside], cols[inside]]
         return result
+
+    def region_at(self, point: np.ndarray) -> int:
+        """Label of the navigable region holding ``point`` (see ``labels``); 0 for none."""
+        return int(self._lookup(self.labels, point)[0])
 
     def navigable_at(self, points: np.ndarray) -> np.ndarray:
         """Boolean per point (N, 2): can the agent's centre stand there."""
