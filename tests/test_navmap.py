@@ -85,3 +85,12 @@ def test_segment_check_sees_furniture():
     ends = np.array([[6.0, 3.0], [6.0, 1.0], [1.0, 5.0], [3.5, 3.0], [1.0, 1.0]])
     batched = navmap.segments_are_free(np.array([1.0, 1.0]), ends)
     assert batched.tolist() == [navmap.segment_is_free(np.array([1.0, 1.0]), end) for end in ends] == [False, True, True, False, True]
+
+
+def test_fields_of_goals_in_one_cell_do_not_depend_on_which_came_first():
+    navmap = navmap_of(empty_room())
+    first, second = np.array([2.01, 2.01]), np.array([2.04, 2.04])  # one 5 cm cell
+    assert (navmap.to_cell(first) == navmap.to_cell(second)).all()
+    navmap.geodesic_field(first)
+    fresh = navmap_of(empty_room()).geodesic_field(second)
+    np.testing.assert_array_equal(navmap.geodesic_field(second), fresh)

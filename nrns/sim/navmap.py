@@ -46,7 +46,7 @@ class NavMap:
             raise ValueError("the navigation map has no navigable cell")
         sizes = np.bincount(self.labels.ravel())[1:]
         self.reachable = self.labels == (1 + int(np.argmax(sizes)))
-        self._fields: OrderedDict[tuple[str, int, int], np.ndarray] = OrderedDict()
+        self._fields: OrderedDict[tuple[str, float, float], np.ndarray] = OrderedDict()
 
     @cached_property
     def _reachable_cells(self) -> np.ndarray:
@@ -126,8 +126,10 @@ class NavMap:
         goal = np.asarray(goal, dtype=float).reshape(2)
         if not self.is_navigable(goal):
             raise ValueError(f"goal {goal.tolist()} is not navigable")
-        row, col = self.to_cell(goal)[0]
-        key = (kind, int(row), int(col))
+        # Keyed by the exact goal: a field depends on where in its cell the goal lies, so a
+        # cell key would hand one goal the field of another and make results depend on
+        # what was asked before.
+        key = (kind, float(goal[0]), float(goal[1]))
         if key in self._fields:
             self._fields.move_to_end(key)
             return self._fields[key]
