@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from nrns.eval.episodes import SETTINGS, Episode, EpisodeGenerationConfig, classify, generate_episodes, load_episodes, save_episodes
+from nrns.eval.episodes import SETTINGS, Episode, EpisodeGenerationConfig, classify, generate_episodes, has_clearance, load_episodes, save_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
 from nrns.geometry import Pose2
+from nrns.sim.config import WorldConfig
 
 
 @pytest.mark.parametrize(
@@ -66,6 +67,21 @@ def test_generation_fills_every_setting_with_true_labels(apartment_sim):
         assert geodesic == pytest.approx(e.geodesic_distance, abs=1e-5)
         assert classify(geodesic, np.linalg.norm(e.goal.xy - e.start.xy), e.goal.heading - e.start.heading) == e.setting
     assert generate_episodes(apartment_sim, config) == episodes
+    for e in episodes:
+        apartment_sim.load(e.scene_id)
+        clearance = apartment_sim.navmap.field_value(apartment_sim.navmap.clearance, e.start.xy)
+        assert clearance >= WorldConfig().agent.radius + config.min_clearance - 0.05
+
+
+def test_clearance_check_rejects_spots_wedged_against_a_wall(apartment_sim):
+    from tests.test_local_policy import room_with_a_block
+
+    apartment_sim.load(room_with_a_block())
+    radius = WorldConfig().agent.radius
+    assert has_clearance(apartment_sim, np.array([1.5, 3.0]), 0.1)
+    assert apartment_sim.is_navigable(np.array([radius + 0.03, 3.0]))
+    assert not has_clearance(apartment_sim, np.array([radius + 0.03, 3.0]), 0.1)  # 3 cm from touching the wall
+    assert has_clearance(apartment_sim, np.array([radius + 0.03, 3.0]), 0.0)
 
 
 def trace(path, goal, stop=True, collisions=0, shortest=None):

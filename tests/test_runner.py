@@ -1,6 +1,7 @@
 """The NRNS agent with oracles, and the resumable evaluation runner."""
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -8,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from nrns.agent.nrns_agent import AgentSpec, NRNSAgent
@@ -92,3 +94,24 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
     assert (killed / "results.csv").read_text() == (reference / "results.csv").read_text()
     table = (killed / "results.md").read_text()
     assert "| Straight |" in table and "G_EA oracle, G_T oracle, G_D oracle" in table and "sliding on" in table
+
+
+@pytest.mark.parametrize("goal, depth_ahead, in_sight", [
+    (Pose2(3.5, 3.0, 0.0), 4.0, True),     # 1.5 m ahead, the view reaches 4 m
+    (Pose2(3.5, 3.0, 0.0), 0.8, False),    # a wall 0.8 m ahead hides it
+    (Pose2(4.5, 3.0, 0.0), 4.0, False),    # 2.5 m: beyond sight distance
+    (Pose2(1.0, 3.0, 0.0), 4.0, False),    # behind the agent
+])
+def test_target_oracle_sees_the_goal_only_when_nothing_hides_it(apartment_sim, goal, depth_ahead, in_sight):
+    from nrns.agent.modules import GroundTruth, OracleTarget
+    from nrns.sim.protocol import Observation
+    from tests.test_local_policy import room_with_a_block
+
+    apartment_sim.load(room_with_a_block())
+    start = Pose2(2.0, 3.0, 0.0)
+    apartment_sim.reset(room_with_a_block(), start)
+    oracle = OracleTarget(truth=GroundTruth(apartment_sim, start, goal))
+    depth = np.full((120, 160), depth_ahead, dtype=np.float32)
+    estimate = oracle(None, None, Observation(np.zeros((120, 160, 3), np.uint8), depth, Pose2(0.0, 0.0, 0.0), False))
+    assert estimate.switch == (1.0 if in_sight else 0.0)
+    assert estimate.distance == pytest.approx(math.hypot(goal.x - start.x, goal.y - start.y))

@@ -7,5 +7,6 @@ episodes:
   scenes: 50
   per_setting: 100
   attempts_per_episode: 2000
+  min_clearance: 0.1
   seed: 0
 out: runs/episodes/apartment_test

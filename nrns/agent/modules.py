@@ -35,11 +35,6 @@ class GroundTruth:
     def to_world(self, odometry_pose: Pose2) -> Pose2:
         return compose(self.start, odometry_pose)
 
-    def line_is_free(self, a: np.ndarray, b: np.ndarray, spacing: float = 0.05) -> bool:
-        """Whether the agent could walk the straight segment from ``a`` to ``b``."""
-        count = max(2, int(np.linalg.norm(np.asarray(b) - np.asarray(a)) / spacing) + 1)
-        return all(self.sim.is_navigable(p) for p in np.linspace(a, b, count))
-
 
 # ------------------------------------------------------------------------ explorable
 
@@ -106,7 +101,8 @@ class LearnedTarget:
 
 class OracleTarget:
     """G_T from the true goal: in sight when within ``sight_distance``, inside the field of
-    view and in straight free line; distance and bearing are the true ones."""
+    view and not hidden behind anything the camera sees; distance and bearing are the true
+    ones."""
 
     def __init__(self, checkpoint: Path | None = None, truth: GroundTruth | None = None, sight_distance: float = 2.0, hfov_deg: float = 120.0):
         if truth is None:
@@ -117,8 +113,16 @@ class OracleTarget:
         pose = self.truth.sim.true_pose
         rel = relative_pose(pose, self.truth.goal)
         distance, bearing = math.hypot(rel.x, rel.y), math.atan2(rel.y, rel.x)
-        visible = distance <= self.sight_distance and abs(bearing) <= self.half_fov and self.truth.line_is_free(pose.xy, self.truth.goal.xy)
+        visible = distance <= self.sight_distance and abs(bearing) <= self.half_fov and self._unblocked(observation.depth, distance, bearing)
         return TargetEstimate(1.0 if visible else 0.0, distance, bearing)
+
+    def _unblocked(self, depth: np.ndarray, distance: float, bearing: float, tolerance: float = 0.25) -> bool:
+        """Whether nothing stands between the camera and the goal place: the depth image's
+        middle row, in the goal's column, reaches at least as far as the goal."""
+        rows, cols = depth.shape
+        focal = (cols / 2) / math.tan(self.half_fov)
+        col = int(np.clip(math.floor(cols / 2 - focal * math.tan(bearing)), 0, cols - 1))
+        return bool(depth[rows // 2, col] >= distance * math.cos(bearing) - tolerance)
 
 
 # -------------------------------------------------------------------------- distance

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Literal, Optional
 
 import numpy as np
-from jsonargparse.typing import NonNegativeInt, PositiveInt
+from jsonargparse.typing import NonNegativeFloat, NonNegativeInt, PositiveInt
 
 from nrns.geometry import (
     Pose2,
@@ -134,6 +134,9 @@ class EpisodeGenerationConfig:
         per_setting: episodes for each of the six path type x difficulty settings
             (paper: about 1000).
         attempts_per_episode: candidate pairs tried per wanted episode before giving up.
+        min_clearance: metres of free floor that start and goal keep beyond the agent's
+            radius all around, so that no episode starts or ends wedged in a gap the agent
+            barely fits (there it cannot turn round, and no view shows the way out).
         seed: seed of the sampling.
     """
 
@@ -141,7 +144,17 @@ class EpisodeGenerationConfig:
     scenes: Optional[PositiveInt] = None
     per_setting: PositiveInt = 100
     attempts_per_episode: PositiveInt = 2000
+    min_clearance: NonNegativeFloat = 0.1
     seed: NonNegativeInt = 0
+
+
+def has_clearance(sim: Simulator, point: np.ndarray, margin: float) -> bool:
+    """Whether the agent could stand ``margin`` metres away from ``point`` in each of 8
+    directions (so ``point`` is at least about the agent radius plus ``margin`` from every
+    obstacle)."""
+    angles = np.arange(8) * (math.pi / 4)
+    ring = np.asarray(point, dtype=float) + margin * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    return all(sim.is_navigable(p) for p in ring)
 
 
 def generate_episodes(sim: Simulator, config: EpisodeGenerationConfig) -> list[Episode]:
@@ -165,6 +178,8 @@ def generate_episodes(sim: Simulator, config: EpisodeGenerationConfig) -> list[E
                     break
                 start = Pose2(*sim.sample_navigable_point(rng), rng.uniform(-math.pi, math.pi))
                 goal = Pose2(*sim.sample_navigable_point(rng), rng.uniform(-math.pi, math.pi))
+                if not (has_clearance(sim, start.xy, config.min_clearance) and has_clearance(sim, goal.xy, config.min_clearance)):
+                    continue
                 geodesic = sim.geodesic_distance(start.xy, goal.xy)
                 if not math.isfinite(geodesic):
                     continue
