@@ -1,5 +1,6 @@
 """Encoder checkpoints, the feature cache, pose-contrastive pairs, place recognition."""
 
+import os
 import numpy as np
 import pytest
 import torch
@@ -7,7 +8,7 @@ import torchvision
 
 from nrns.data.datamodules import pose_positive_pairs
 from nrns.eval.place_recognition import retrieval_hits
-from nrns.models.encoder import EncoderConfig, ResNetEncoder, build_encoder, encode_frames, encoder_key, load_trunk, save_trunk
+from nrns.models.encoder import EncoderConfig, ResNetEncoder, build_encoder, encode_frames, encoder_key, inference_encoder, load_trunk, save_trunk
 
 
 def test_places365_style_checkpoint_loads(tmp_path):
@@ -30,6 +31,22 @@ def test_own_checkpoint_round_trip_and_features(tmp_path):
     # A saved ResNetEncoder (keys "trunk.*", as train's network.pt) loads too.
     torch.save(encoder.state_dict(), tmp_path / "network.pt")
     load_trunk(ResNetEncoder(48, 64), tmp_path / "network.pt")
+
+
+def test_inference_encoder_is_built_once_and_follows_its_checkpoint(tmp_path):
+    config = EncoderConfig(seed=4, input_height=48, input_width=64)
+    assert inference_encoder(config) is inference_encoder(EncoderConfig(seed=4, input_height=48, input_width=64))
+    assert inference_encoder(config) is not inference_encoder(EncoderConfig(seed=5, input_height=48, input_width=64))
+    encoder = build_encoder(config)
+    save_trunk(encoder, tmp_path / "w.pt")
+    first = inference_encoder(EncoderConfig(checkpoint=tmp_path / "w.pt", input_height=48, input_width=64))
+    with torch.no_grad():
+        encoder.trunk.conv1.weight.add_(1.0)
+    save_trunk(encoder, tmp_path / "w.pt")
+    os.utime(tmp_path / "w.pt", ns=(1, 1))
+    second = inference_encoder(EncoderConfig(checkpoint=tmp_path / "w.pt", input_height=48, input_width=64))
+    assert second is not first
+    torch.testing.assert_close(second.trunk.conv1.weight, encoder.trunk.conv1.weight)
 
 
 def test_bad_checkpoints_are_named(tmp_path):

@@ -7,7 +7,7 @@ initialised, which costs what trained ones cost) on episodes made for the bench 
 scenes at 120x160. Each worker keeps to one thread (torch, BLAS, llvmpipe), as the evaluator
 does with one worker per core.
 
-    python tools/bench_eval.py [--scenes 4] [--per-setting 2] [--max-steps 150]
+    python tools/bench_eval.py [--scenes 4] [--per-setting 4] [--max-steps 150]
 """
 
 from __future__ import annotations
@@ -35,63 +35,72 @@ def timed(function, name: str, totals: dict):
             return function(*args, **kwargs)
         finally:
             totals[name] += time.perf_counter() - began
+            totals[f"{name} calls"] += 1
 
     return wrapper
 
 
-def run_episodes(task: tuple) -> dict:
-    """Run episodes in this process; returns summed seconds per module and the step count."""
+_worker: dict = {}
+
+
+def start_worker(world, spec, max_steps: int) -> None:
+    """One simulator per worker process and torch on one thread, as in the evaluator."""
     import torch
 
-    from nrns.agent.nrns_agent import NRNSAgent
     from nrns.sim import make_simulator
+
+    torch.set_num_threads(1)
+    _worker.update(sim=make_simulator(world), world=world, spec=spec, max_steps=max_steps)
+
+
+def run_episode(episode) -> dict:
+    """One episode in this worker; returns summed seconds per module, the step count and
+    the wall-clock span of the episode."""
+    from nrns.agent.nrns_agent import NRNSAgent
     from nrns.sim.protocol import Action
 
-    world, spec, episodes, max_steps = task
-    torch.set_num_threads(1)
-    sim = make_simulator(world)
+    sim, world, spec = _worker["sim"], _worker["world"], _worker["spec"]
     totals: dict[str, float] = defaultdict(float)
     steps = 0
-    began_episodes = time.time()
-    for episode in episodes:
-        obs = sim.reset(episode.scene_id, episode.start, seed=0)
-        goal_rgb, _ = sim.render(episode.goal)
-        agent = NRNSAgent(spec, world.camera, world.agent)
-        agent.reset(goal_rgb)
-        agent.explorable = timed(agent.explorable, "G_EA", totals)
-        agent.target = timed(agent.target, "G_T", totals)
-        agent.distance = timed(agent.distance, "G_D", totals)
-        agent._encode = timed(agent._encode, "encoder", totals)
-        agent.local.act = timed(agent.local.act, "G_LP", totals)
-        for _ in range(max_steps):
-            began = time.perf_counter()
-            action = agent.act(obs)
-            totals["agent"] += time.perf_counter() - began
-            steps += 1
-            if action == Action.STOP:
-                break
-            began = time.perf_counter()
-            obs = sim.step(action)
-            totals["render"] += time.perf_counter() - began
-    ended_episodes = time.time()
-    sim.close()
+    began_episode = time.time()
+    obs = sim.reset(episode.scene_id, episode.start, seed=0)
+    goal_rgb, _ = sim.render(episode.goal)
+    agent = NRNSAgent(spec, world.camera, world.agent)
+    agent.reset(goal_rgb)
+    agent.explorable = timed(agent.explorable, "G_EA", totals)
+    agent.target = timed(agent.target, "G_T", totals)
+    agent.distance = timed(agent.distance, "G_D", totals)
+    agent._encode = timed(agent._encode, "encoder", totals)
+    agent.local.act = timed(agent.local.act, "G_LP", totals)
+    for _ in range(_worker["max_steps"]):
+        began = time.perf_counter()
+        action = agent.act(obs)
+        totals["agent"] += time.perf_counter() - began
+        steps += 1
+        if action == Action.STOP:
+            break
+        began = time.perf_counter()
+        obs = sim.step(action)
+        totals["render"] += time.perf_counter() - began
     inner = sum(totals[m] for m in MODULES if m not in ("render", "agent other"))
     totals["agent other"] = totals.pop("agent") - inner
-    return {"totals": dict(totals), "steps": steps, "span": (began_episodes, ended_episodes)}
+    return {"totals": dict(totals), "steps": steps, "span": (began_episode, time.time())}
 
 
-def measure(tasks: list[tuple], workers: int) -> tuple[float, dict]:
-    """Wall seconds of the episode loops (worker start-up and scene loading left out) and
-    summed results for the tasks, on ``workers`` processes."""
+def measure(episodes: list, setup: tuple, workers: int) -> tuple[float, dict]:
+    """Wall seconds from the first episode's start to the last one's end (worker start-up
+    left out) and summed results, with episodes handed out one at a time to ``workers``
+    processes, as the evaluator does."""
     import multiprocessing
 
     if workers == 1:
-        results = [run_episodes(task) for task in tasks]
-        wall = sum(r["span"][1] - r["span"][0] for r in results)
+        start_worker(*setup)
+        results = [run_episode(episode) for episode in episodes]
+        _worker["sim"].close()
     else:
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
-            results = pool.map(run_episodes, tasks)
-        wall = max(r["span"][1] for r in results) - min(r["span"][0] for r in results)
+        with multiprocessing.get_context("spawn").Pool(workers, start_worker, setup) as pool:
+            results = list(pool.imap_unordered(run_episode, episodes))
+    wall = max(r["span"][1] for r in results) - min(r["span"][0] for r in results)
     totals: dict[str, float] = defaultdict(float)
     for result in results:
         for name, seconds in result["totals"].items():
@@ -102,7 +111,7 @@ def measure(tasks: list[tuple], workers: int) -> tuple[float, dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenes", type=int, default=4)
-    parser.add_argument("--per-setting", type=int, default=2)
+    parser.add_argument("--per-setting", type=int, default=4)
     parser.add_argument("--max-steps", type=int, default=150)
     args = parser.parse_args()
 
@@ -125,10 +134,11 @@ def main() -> None:
         torch.save(DistanceNetwork().state_dict(), distance)
         torch.save(TargetNetwork().state_dict(), target)
         spec = AgentSpec(distance_checkpoint=distance, target_checkpoint=target)
-        # Two halves, so that both worker counts run exactly the same episodes.
-        tasks = [(world, spec, episodes[i::2], args.max_steps) for i in range(2)]
-        wall_1, one = measure(tasks, 1)
-        wall_2, two = measure(tasks, 2)
+        # Longest first, so that the two workers finish close together.
+        episodes = sorted(episodes, key=lambda e: -e.geodesic_distance)
+        setup = (world, spec, args.max_steps)
+        wall_1, one = measure(episodes, setup, 1)
+        wall_2, two = measure(episodes, setup, 2)
 
     print(f"{len(episodes)} episodes in {args.scenes} apartment test scenes, 120x160, learned agent, at most {args.max_steps} steps each")
     print(f"agent steps/s: 1 worker {one['steps'] / wall_1:.1f}, 2 workers {two['steps'] / wall_2:.1f} ({(two['steps'] / wall_2) / (one['steps'] / wall_1):.2f}x), {one['steps']} steps")
@@ -140,6 +150,9 @@ def main() -> None:
     decision = sum(totals[m] for m in MODULES if m != "render") / steps
     render = totals["render"] / steps
     print(f"\nagent decision time per step {1000 * decision:.3f} ms, render (simulator step) time per step {1000 * render:.3f} ms: ratio {decision / render:.2f} (goal <= 1)")
+    encodes = totals["encoder calls"]
+    without_encoder = decision - totals["encoder"] / steps
+    print(f"without the encoder (ResNet18, {encodes / steps:.2f} frames per step, {1000 * totals['encoder'] / max(encodes, 1):.1f} ms per frame): ratio {without_encoder / render:.2f}")
 
 
 if __name__ == "__main__":

@@ -18,10 +18,10 @@ class BehaviorCloningAgent:
 
         from nrns.models.behavior import BehaviorCloningNetwork
         from nrns.models.checkpoints import load_network
-        from nrns.models.encoder import build_encoder
+        from nrns.models.encoder import inference_encoder
 
         self.network = load_network(BehaviorCloningNetwork(), checkpoint, "the BC agent needs agent.bc_checkpoint (conf/train/bc.yaml)")
-        self.encoder = build_encoder(encoder)
+        self.encoder = inference_encoder(encoder)
         self._torch = torch
         self.goal = None
         self.hidden = None

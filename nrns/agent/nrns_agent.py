@@ -155,10 +155,10 @@ class NRNSAgent:
             return None
         import torch
 
-        from nrns.models.encoder import build_encoder, encode_frames
+        from nrns.models.encoder import encode_frames, inference_encoder
 
         if self._encoder is None:
-            self._encoder = build_encoder(self.spec.encoder)
+            self._encoder = inference_encoder(self.spec.encoder)
         with torch.inference_mode():
             return encode_frames(self._encoder, rgb[None]).numpy()[0]
 

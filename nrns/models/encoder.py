@@ -49,13 +49,17 @@ class EncoderConfig:
 
 
 class ResNetEncoder(nn.Module):
-    """ResNet18 without its classifier: RGB in, 512-d globally pooled features out."""
+    """ResNet18 without its classifier: RGB in, 512-d globally pooled features out.
+
+    Weights and inputs are kept channels-last, which runs the convolutions about 1.3x
+    faster on a CPU core (the evaluator encodes one frame at a time)."""
 
     def __init__(self, input_height: int = 96, input_width: int = 128):
         super().__init__()
         self.input_size = (input_height, input_width)
         self.trunk = torchvision.models.resnet18(weights=None)
         self.trunk.fc = nn.Identity()
+        self.trunk.to(memory_format=torch.channels_last)
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
 
@@ -64,7 +68,7 @@ class ResNetEncoder(nn.Module):
         x = rgb.permute(0, 3, 1, 2).float() / 255.0
         if tuple(x.shape[-2:]) != self.input_size:
             x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False, antialias=True)
-        return (x - self.mean) / self.std
+        return ((x - self.mean) / self.std).contiguous(memory_format=torch.channels_last)
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
         return self.trunk(self.preprocess(rgb))
@@ -102,6 +106,23 @@ def build_encoder(config: EncoderConfig) -> ResNetEncoder:
     if config.checkpoint is not None:
         load_trunk(encoder, config.checkpoint)
     return encoder.eval()
+
+
+_inference_encoders: dict[tuple, ResNetEncoder] = {}
+
+
+def inference_encoder(config: EncoderConfig) -> ResNetEncoder:
+    """`build_encoder`'s encoder, built once per process for agents that only run it
+    (each episode makes a new agent; building a ResNet18 costs about 0.1 s). A checkpoint
+    rewritten since is loaded again."""
+    checkpoint = None
+    if config.checkpoint is not None:
+        stat = Path(config.checkpoint).stat() if Path(config.checkpoint).is_file() else None
+        checkpoint = (str(config.checkpoint), stat and stat.st_mtime_ns, stat and stat.st_size)
+    key = (checkpoint, config.seed, config.input_height, config.input_width)
+    if key not in _inference_encoders:
+        _inference_encoders[key] = build_encoder(config)
+    return _inference_encoders[key]
 
 
 def encoder_key(config: EncoderConfig) -> str:
