@@ -12,6 +12,7 @@ from nrns.agent.nrns_agent import AgentSpec
 from nrns.data.datamodules import BehaviorData
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import RESULTS, EvalConfig, run_evaluation
+from nrns.viz.readback import recording_rows
 from nrns.eval.sweep import SweepRow, run_sweep
 from nrns.models.behavior import BehaviorCloningNetwork
 from nrns.models.encoder import EncoderConfig
@@ -55,9 +56,12 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
     episodes = tmp_path / "episodes.json.gz"
     save_episodes(episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:2])
     spec = AgentSpec(policy="bc", bc_checkpoint=checkpoint, encoder=ENCODER)
-    records = run_evaluation(WorldConfig(), spec, EvalConfig(episodes=episodes, max_steps=20), tmp_path / "eval", workers=1, progress=False)
+    records = run_evaluation(WorldConfig(), spec, EvalConfig(episodes=episodes, max_steps=20), tmp_path / "eval", workers=1, progress=False, record="all")
     assert len(records) == 2 and all(0 < r["metrics"]["steps"] <= 20 for r in records)
     assert "BC w/ ResNet + GRU" in (tmp_path / "eval" / "results.md").read_text()
+    # Recordings of a map-less agent: what it saw and where it went, no graph.
+    rows = recording_rows(tmp_path / "eval" / "recordings" / f"{records[0]['episode_id']}.rrd")
+    assert len(rows["/camera/rgb"]) >= records[0]["metrics"]["steps"] and not any(e.startswith("/world/graph") for e in rows)
 
 
 def test_bc_agent_needs_a_checkpoint():

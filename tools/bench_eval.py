@@ -108,6 +108,34 @@ def measure(episodes: list, setup: tuple, workers: int) -> tuple[float, dict]:
     return wall, {"totals": totals, "steps": sum(r["steps"] for r in results)}
 
 
+def bench_episodes(scenes: int, per_setting: int) -> tuple:
+    """The apartment world at 120x160 and episodes made for benches in its test scenes."""
+    from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes
+    from nrns.sim import make_simulator
+    from nrns.sim.config import BuildingConfig, WorldConfig
+
+    world = WorldConfig(building=BuildingConfig(family="apartment"))
+    sim = make_simulator(world)
+    episodes = generate_episodes(sim, EpisodeGenerationConfig(split="test", scenes=scenes, per_setting=per_setting))
+    sim.close()
+    return world, episodes
+
+
+def learned_agent(folder: Path):
+    """The learned NRNS agent, with freshly initialised G_D and G_T saved in ``folder``."""
+    import torch
+
+    from nrns.agent.nrns_agent import AgentSpec
+    from nrns.models.distance import DistanceNetwork
+    from nrns.models.target import TargetNetwork
+
+    torch.manual_seed(0)
+    distance, target = folder / "distance.pt", folder / "target.pt"
+    torch.save(DistanceNetwork().state_dict(), distance)
+    torch.save(TargetNetwork().state_dict(), target)
+    return AgentSpec(distance_checkpoint=distance, target_checkpoint=target)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenes", type=int, default=4)
@@ -115,25 +143,9 @@ def main() -> None:
     parser.add_argument("--max-steps", type=int, default=150)
     args = parser.parse_args()
 
-    import torch
-
-    from nrns.agent.nrns_agent import AgentSpec
-    from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes
-    from nrns.models.distance import DistanceNetwork
-    from nrns.models.target import TargetNetwork
-    from nrns.sim import make_simulator
-    from nrns.sim.config import BuildingConfig, WorldConfig
-
-    world = WorldConfig(building=BuildingConfig(family="apartment"))
-    sim = make_simulator(world)
-    episodes = generate_episodes(sim, EpisodeGenerationConfig(split="test", scenes=args.scenes, per_setting=args.per_setting))
-    sim.close()
+    world, episodes = bench_episodes(args.scenes, args.per_setting)
     with tempfile.TemporaryDirectory() as folder:
-        torch.manual_seed(0)
-        distance, target = Path(folder) / "distance.pt", Path(folder) / "target.pt"
-        torch.save(DistanceNetwork().state_dict(), distance)
-        torch.save(TargetNetwork().state_dict(), target)
-        spec = AgentSpec(distance_checkpoint=distance, target_checkpoint=target)
+        spec = learned_agent(Path(folder))
         # Longest first, so that the two workers finish close together.
         episodes = sorted(episodes, key=lambda e: -e.geodesic_distance)
         setup = (world, spec, args.max_steps)

@@ -31,7 +31,7 @@ from nrns.agent.explorable import ExplorableAreaConfig
 from nrns.agent.local_policy import LocalPolicy, LocalPolicyConfig
 from nrns.agent.modules import DISTANCE, EXPLORABLE, TARGET, GroundTruth
 from nrns.agent.topomap import MapConfig, TopologicalMap
-from nrns.geometry import relative_pose
+from nrns.geometry import Pose2, relative_pose
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
@@ -121,6 +121,21 @@ def make_agent(spec: AgentSpec, camera: CameraConfig, body: AgentConfig, truth: 
     return NRNSAgent(spec, camera, body, truth=truth, seed=seed)
 
 
+@dataclass
+class Expansion:
+    """One expansion of the map and what was decided there, kept for recordings: the node
+    the agent stood at, its pose estimate, the bearings G_EA found free (radians), G_T's
+    switch probability, G_D's prediction per node (metres; None when G_T sent the agent to
+    the goal) and the node chosen to go to (a sub-goal, or a place to look around from)."""
+
+    node: int
+    pose: Pose2
+    free_bearings: np.ndarray
+    switch: float
+    predicted: np.ndarray | None = None
+    chosen: int | None = None
+
+
 class NRNSAgent:
     def __init__(self, spec: AgentSpec, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0):
         if spec.uses_ground_truth and truth is None:
@@ -149,6 +164,7 @@ class NRNSAgent:
         self.surveyed: list[np.ndarray] = []
         self.expected = math.inf
         self.log: list[str] = []
+        self.expansion: Expansion | None = None
 
     def _encode(self, rgb: np.ndarray) -> np.ndarray | None:
         if not self.spec.needs_features:
@@ -186,14 +202,17 @@ class NRNSAgent:
             # G_LP stopped short of it (or at a snapped spot that merged elsewhere): tried.
             self.failed.add(self.subgoal)
         self.subgoal = None
-        for bearing in self.explorable(observation):
+        free = self.explorable(observation)
+        for bearing in free:
             self.map.add_frontier(node, float(bearing), seen_from=pose)
         estimate = self.target(feature, self.goal_feature, observation)
+        self.expansion = Expansion(node, pose, np.asarray(free, dtype=float), estimate.switch)
         if estimate.switch >= self.spec.switch_threshold and node != self.goal_unreachable_from:
             self.heading_for_goal = True
             self.log.append(f"goal in sight (switch {estimate.switch:.2f}): drive {estimate.distance:.2f} m at {math.degrees(estimate.bearing):.0f} deg")
             return self._navigate(observation, estimate.distance, estimate.bearing)
         predicted = self.distance(self.map, self.goal_feature)
+        self.expansion.predicted = predicted
         candidates = [i for i, n in enumerate(self.map.nodes) if not n.explored and i not in self.failed and math.isfinite(predicted[i])]
         travel = self.map.travel_costs(node)
         if not candidates:
@@ -204,7 +223,7 @@ class NRNSAgent:
         best = candidates[int(np.argmin(score))]
         if self.spec.look_around and self.looks < LOOKS_PER_PLACE and (math.isinf(self.expected) or predicted[best] >= self.expected - 0.1):
             return self._look_around(pose, f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than expected here ({self.expected:.2f} m)")
-        self.subgoal = best
+        self.subgoal = self.expansion.chosen = best
         self.looks, self.expected = 0, float(predicted[best])
         self.log.append(f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m")
         return self._navigate_to(observation, self.subgoal)
@@ -228,7 +247,7 @@ class NRNSAgent:
         if not unsurveyed:
             self.log.append("no unexplored node left anywhere: turn")
             return Action.TURN_LEFT
-        node = min(unsurveyed, key=lambda i: travel[i])
+        node = self.expansion.chosen = min(unsurveyed, key=lambda i: travel[i])
         self.looks, self.expected = 0, math.inf
         self.log.append(f"no unexplored node left here: back to node {node} ({travel[node]:.2f} m) to look around there")
         return self._navigate_to(observation, node)

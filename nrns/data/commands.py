@@ -81,6 +81,55 @@ def _graphs_folder(kwargs: dict) -> Path:
 graphs.output_folder = _graphs_folder
 
 
+def inspect(dataset: Path, video: str, out: Path, graphs: Optional[Path] = None) -> int:
+    """Write a Rerun recording of one passive video: its frames, trajectory, clusters and
+    topological graph with frontier nodes and labels (open it with `rerun OUT`).
+
+    Args:
+        dataset: dataset folder.
+        video: the video id (as `nrns data info` and manifest.jsonl list them).
+        out: the recording file to write (.rrd).
+        graphs: the graph folder to take the video's graph from; None: the one folder of
+            DATASET/graphs/ that has it (the recording shows no graph when none has).
+    """
+    from nrns.data.graphs import VideoGraph
+    from nrns.data.shards import VideoDataset
+    from nrns.viz.video import dataset_world, record_video
+
+    if Path(out).suffix != ".rrd":
+        raise ValueError(f"{out}: a recording file must end in .rrd")
+    data = VideoDataset(dataset)
+    clip = data.load(video)
+    if graphs is None:
+        found = sorted(Path(dataset).glob(f"graphs/*/{video}.npz"))
+        if len(found) > 1:
+            raise ValueError(f"{Path(dataset) / 'graphs'}: {len(found)} graph folders have video {video!r} ({', '.join(str(p.parent.name) for p in found)}); choose one with --graphs")
+        graph_path = found[0] if found else None
+    else:
+        graph_path = Path(graphs) / f"{video}.npz"
+        if not graph_path.is_file():
+            raise FileNotFoundError(f"{graph_path}: no graph of video {video!r} in {graphs}")
+    graph = VideoGraph.load(graph_path) if graph_path is not None else None
+    world = dataset_world(dataset)
+    navmap = None
+    if world is not None:
+        from nrns.sim import make_simulator
+
+        sim = make_simulator(world)
+        sim.load(clip.scene)
+        navmap = sim.navigation_map()
+        sim.close()
+    entry = data.entry(video)
+    info = [f"dataset: {dataset}", f"scene: {clip.scene}", f"frames: {clip.frames}, {clip.metres_walked:.1f} m walked, depth {'yes' if clip.depth is not None else 'no'}, {entry['height']}x{entry['width']}", f"graph file: {graph_path or '-'}"]
+    written = record_video(clip, graph, navmap, info, Path(out))
+    print(f"{written}: video {video}, {clip.frames} frames" + (f", graph of {graph.nodes} nodes" if graph is not None else ", no graph (run `nrns data graphs` first)"))
+    return 0
+
+
+inspect.positional = ("dataset",)
+inspect.output_folder = lambda kwargs: None  # OUT is a file; the recording carries its own metadata
+
+
 def info(path: Path) -> int:
     """Print what a dataset holds (videos, frames, scenes, metres walked) and flag every
     broken shard; the exit status is 1 when any is broken.

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 from jsonargparse.typing import PositiveInt
 
@@ -21,9 +21,10 @@ def run(
     evaluation: EvalConfig = EvalConfig(),
     out: Path = Path("runs/eval/nrns"),
     workers: Optional[PositiveInt] = None,
+    record: Literal["all", "failures", "none"] = "failures",
 ) -> None:
     """Run an agent over an episode file (resumable: rerun to finish) and write
-    OUT/episodes.jsonl, OUT/results.md and OUT/results.csv.
+    OUT/episodes.jsonl, OUT/results.md, OUT/results.csv and OUT/recordings/<episode>.rrd.
 
     Args:
         world: the world (noise and sliding are stated above the results).
@@ -31,10 +32,12 @@ def run(
         evaluation: episode file, step limit, episodes per setting, seed.
         out: run folder.
         workers: worker processes; None uses every core.
+        record: which episodes become Rerun recordings (open with `rerun FILE.rrd`):
+            all, failures (by the NRNS success rule) or none.
     """
     from nrns.eval.runner import run_evaluation
 
-    run_evaluation(world, agent, evaluation, out, workers=workers)
+    run_evaluation(world, agent, evaluation, out, workers=workers, record=record)
     print((Path(out) / "results.md").read_text())
 
 
@@ -45,6 +48,7 @@ def sweep(
     evaluation: EvalConfig = EvalConfig(),
     out: Path = Path("runs/sweep/ablation"),
     workers: Optional[PositiveInt] = None,
+    record: Literal["all", "failures", "none"] = "failures",
 ) -> None:
     """Evaluate a grid of agents (the paper's Table 3 by default) over all six settings
     and write one table, OUT/results.md and OUT/results.csv (resumable: rerun to finish).
@@ -56,10 +60,12 @@ def sweep(
         evaluation: episode file, step limit, episodes per setting, seed.
         out: sweep folder; each row runs in OUT/<row name>/.
         workers: worker processes; None uses every core.
+        record: which episodes become Rerun recordings, in OUT/<row name>/recordings/:
+            all, failures or none.
     """
     from nrns.eval.sweep import run_sweep
 
-    run_sweep(world, agent, rows, evaluation, out, workers=workers)
+    run_sweep(world, agent, rows, evaluation, out, workers=workers, record=record)
     print((Path(out) / "results.md").read_text())
 
 

@@ -13,11 +13,12 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import time
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 from jsonargparse.typing import NonNegativeInt, PositiveInt
@@ -55,27 +56,43 @@ def episode_seed(run_seed: int, episode_id: str) -> int:
     return zlib.crc32(f"{run_seed}:{episode_id}".encode())
 
 
-def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed: int, max_steps: int) -> dict:
+RECORD_MODES = ("all", "failures", "none")
+RECORDINGS = "recordings"
+
+
+def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed: int, max_steps: int, record: str = "none", recordings: Path | None = None, settings: Sequence[str] = ()) -> dict:
     """One episode: reset at the start pose, render the goal image, act until stop or
-    ``max_steps``; returns the episode's record."""
+    ``max_steps``; returns the episode's record. With ``record`` ``all`` (or ``failures``,
+    for an episode that fails by the NRNS rule) it is also written to
+    ``recordings/<episode_id>.rrd``, with ``settings`` in its metadata."""
     began = time.perf_counter()
     obs = sim.reset(episode.scene_id, episode.start, seed=seed)
     goal_rgb, _ = sim.render(episode.goal)
     truth = GroundTruth(sim, episode.start, episode.goal) if spec.uses_ground_truth else None
     agent = make_agent(spec, world.camera, world.agent, truth=truth, seed=seed)
     agent.reset(goal_rgb)
+    goal = episode.goal.xy
+    recorder = None
+    if record not in RECORD_MODES:
+        raise ValueError(f"record must be one of {RECORD_MODES}, got {record!r}")
+    if record != "none":
+        from nrns.viz.episode import EpisodeRecorder
+
+        info = [f"scene: {episode.scene_id}", f"setting: {episode.path_type}, {episode.difficulty}", f"geodesic distance: {episode.geodesic_distance:.2f} m", f"start: {pose_text(episode.start)}", f"goal: {pose_text(episode.goal)}", f"seed: {seed}", *settings]
+        recorder = EpisodeRecorder(Path(recordings) / f"{episode.episode_id}.rrd", episode, sim.navigation_map(), goal_rgb, info)
     positions, collisions, called_stop = [sim.true_pose.xy], 0, False
-    for _ in range(max_steps):
+    for step in range(max_steps):
         action = agent.act(obs)
+        if recorder is not None:
+            recorder.step(step, obs, sim.true_pose, agent, action, collisions)
         if action == Action.STOP:
             called_stop = True
             break
         obs = sim.step(action)
         positions.append(sim.true_pose.xy)
         collisions += obs.collided
-    goal = episode.goal.xy
     trace = EpisodeTrace(np.array(positions), goal, episode.geodesic_distance, called_stop, collisions, lambda p: sim.geodesic_distance(p, goal))
-    return {
+    result = {
         "episode_id": episode.episode_id,
         "scene_id": episode.scene_id,
         "path_type": episode.path_type,
@@ -84,12 +101,20 @@ def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed
         "metrics": {k: round(v, 6) for k, v in evaluate(trace).items()},
         "seconds": round(time.perf_counter() - began, 3),
     }
+    if recorder is not None:
+        keep = record == "all" or result["metrics"]["success"] < 1.0
+        recorder.finish(len(positions) - 1, sim.true_pose, collisions, result, keep)
+    return result
+
+
+def pose_text(pose) -> str:
+    return f"({pose.x:.2f}, {pose.y:.2f}) m, heading {math.degrees(pose.heading):.0f} deg"
 
 
 _worker: dict = {}
 
 
-def _init_worker(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> None:
+def _init_worker(world: WorldConfig, spec: AgentSpec, config: EvalConfig, record: str = "none", out: Path | None = None) -> None:
     """One simulator per worker; torch on one thread, since the evaluator runs one worker
     per core (several threads per worker spin against each other's cores)."""
     from nrns.sim import make_simulator
@@ -99,12 +124,14 @@ def _init_worker(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> Non
 
         torch.set_num_threads(1)
 
-    _worker.update(sim=make_simulator(world), world=world, spec=spec, config=config)
+    settings = settings_lines(world, spec, config)
+    _worker.update(sim=make_simulator(world), world=world, spec=spec, config=config, record=record, recordings=None if out is None else Path(out) / RECORDINGS, settings=settings)
 
 
 def _run(episode: Episode) -> dict:
     w = _worker
-    return run_episode(w["sim"], w["spec"], w["world"], episode, episode_seed(w["config"].seed, episode.episode_id), w["config"].max_steps)
+    seed = episode_seed(w["config"].seed, episode.episode_id)
+    return run_episode(w["sim"], w["spec"], w["world"], episode, seed, w["config"].max_steps, w["record"], w["recordings"], w["settings"])
 
 
 def select_episodes(config: EvalConfig) -> list[Episode]:
@@ -134,7 +161,9 @@ def finished_records(path: Path) -> dict[str, dict]:
     return records
 
 
-def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True) -> list[dict]:
+def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: str = "none") -> list[dict]:
+    """Evaluate ``spec`` on the episodes of ``config`` into ``out`` (see the module), with
+    `run_episode`'s ``record`` mode for recordings in ``out/recordings/``."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -152,7 +181,7 @@ def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out:
         bar.update(1)
         bar.set_postfix(success=f"{np.mean([r['metrics']['success'] for r in done.values()]):.2f}")
 
-    run_journaled(journal, pending, _run, workers, _init_worker, (world, spec, config), finished)
+    run_journaled(journal, pending, _run, workers, _init_worker, (world, spec, config, record, out), finished)
     bar.close()
     records = [done[e.episode_id] for e in episodes]
     write_tables(out, records, settings_lines(world, spec, config))

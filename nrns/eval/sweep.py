@@ -58,15 +58,15 @@ TABLE3_ROWS = [
 ]
 
 
-def run_sweep(world: WorldConfig, base: AgentSpec, rows: list[SweepRow], config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True) -> dict[str, list[dict]]:
-    """Evaluate every row (resumable), then write the sweep's tables; returns each row's
-    per-episode records."""
+def run_sweep(world: WorldConfig, base: AgentSpec, rows: list[SweepRow], config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: str = "none") -> dict[str, list[dict]]:
+    """Evaluate every row (resumable; recordings, per ``record``, in each row's folder),
+    then write the sweep's tables; returns each row's per-episode records."""
     out = Path(out)
     slugs = [row.slug for row in rows]
     if len(set(slugs)) != len(slugs):
         raise ValueError(f"sweep rows need distinct names, got {[row.name for row in rows]}")
     agents = {row.name: row.apply(base) for row in rows}
-    records = {row.name: run_evaluation(world, agents[row.name], config, out / row.slug, workers=workers, progress=progress) for row in rows}
+    records = {row.name: run_evaluation(world, agents[row.name], config, out / row.slug, workers=workers, progress=progress, record=record) for row in rows}
     described = [f"{row.name}: {agents[row.name].label}; checkpoints {agents[row.name].checkpoints} (episodes in {out / row.slug})" for row in rows]
     write_sweep_tables(out, rows, records, world_lines(world, config) + described)
     return records

@@ -1,8 +1,8 @@
 """The `Simulator` protocol: what every world backend offers to the rest of the code.
 
 Agents see only `Observation`s. The ground-truth half of the protocol (true pose, geodesic
-distance, navigability, sampling, shortest paths) exists for data generation, oracles and
-metrics; code that predicts must not call it.
+distance, navigability, the navigation map, sampling, shortest paths) exists for data
+generation, oracles, metrics and recordings; code that predicts must not call it.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from typing import Protocol, Sequence, Union, runtime_checkable
 import numpy as np
 
 from nrns.geometry import Pose2
+from nrns.sim.navmap import NavMap
 
 
 class Action(IntEnum):
@@ -80,6 +81,9 @@ class Simulator(Protocol):
 
     def is_navigable(self, point: np.ndarray) -> bool:
         """Whether the agent can stand at ``point``."""
+
+    def navigation_map(self) -> NavMap:
+        """The current scene's navigation map (top-down free space, for recordings)."""
 
     def sample_navigable_point(self, rng: np.random.Generator) -> np.ndarray:
         """A point drawn uniformly from the largest connected navigable region."""

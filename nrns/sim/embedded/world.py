@@ -103,6 +103,11 @@ class EmbeddedSimulator:
     def is_navigable(self, point: np.ndarray) -> bool:
         return self.navmap.is_navigable(np.asarray(point, float))
 
+    def navigation_map(self) -> NavMap:
+        if self.navmap is None:
+            raise RuntimeError("navigation_map read before load() or reset()")
+        return self.navmap
+
     def sample_navigable_point(self, rng: np.random.Generator) -> np.ndarray:
         return self.navmap.sample_point(rng)
 

@@ -1,0 +1,60 @@
+"""Reading recordings back (`rerun.chunk.RrdReader`): rows per entity path as plain
+Python values, and the state of an entity at a step, as the viewer would show it. Tests
+and `tools/render_recording.py` use it."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+from rerun.chunk import RrdReader
+
+CONTROL_COLUMNS = ("rerun.controls.RowId", "log_time")
+
+
+def recording_rows(path: Path, timeline: str = "step") -> dict[str, list[dict]]:
+    """Every row of the recording at ``path``, per entity path, in log order: a dict of its
+    component values (``"Archetype:field"`` keys), ``timeline`` (None for static rows)."""
+    rows: dict[str, list[dict]] = defaultdict(list)
+    for chunk in RrdReader(Path(path)).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        batch = batch.select([name for name in batch.schema.names if name not in CONTROL_COLUMNS])
+        for values in batch.to_pylist():
+            values.setdefault(timeline, None)
+            rows[chunk.entity_path].append(values)
+    for entity_rows in rows.values():
+        entity_rows.sort(key=lambda r: -1 if r[timeline] is None else r[timeline])
+    return dict(rows)
+
+
+def latest_at(rows: dict[str, list[dict]], entity: str, step: int, timeline: str = "step") -> dict | None:
+    """What the viewer shows of ``entity`` at ``step``: its last row logged at or before
+    ``step``, with the components logged statically on top (static data shadows temporal
+    data); None when there is none or the last one is a clear."""
+    static, found = {}, None
+    for row in rows.get(entity, []):
+        if row[timeline] is None:
+            static.update({k: v for k, v in row.items() if v is not None})
+        elif row[timeline] <= step:
+            found = row
+    if found is not None and "Clear:is_recursive" in found:
+        return None
+    if found is None and not static:
+        return None
+    merged = dict(found or {timeline: None})
+    merged.update({k: v for k, v in static.items() if k != timeline})
+    return merged
+
+
+def cleared_at(rows: dict[str, list[dict]], entity: str, step: int, timeline: str = "step") -> bool:
+    """Whether a recursive clear of ``entity`` or of a parent path came after its last row
+    at or before ``step``."""
+    last = latest_at(rows, entity, step, timeline)
+    logged = -1 if last is None or last[timeline] is None else last[timeline]
+    parts = entity.strip("/").split("/")
+    for depth in range(1, len(parts)):
+        parent = "/" + "/".join(parts[:depth])
+        for row in rows.get(parent, []):
+            if "Clear:is_recursive" in row and row[timeline] is not None and logged < row[timeline] <= step and (row["Clear:is_recursive"] or [False])[0]:
+                return True
+    return False

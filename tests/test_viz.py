@@ -1,0 +1,161 @@
+"""Rerun recordings of episodes and of passive videos: read back with
+`rerun.chunk.RrdReader` (through `nrns.viz.readback`) and checked with `rerun rrd verify`."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from nrns.agent.nrns_agent import AgentSpec
+from nrns.cli import main as cli
+from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
+from nrns.eval.runner import EvalConfig, run_evaluation
+from nrns.sim.config import WorldConfig
+from nrns.viz.readback import latest_at, recording_rows
+
+ORACLES = AgentSpec(explorable="oracle", target="oracle", distance="oracle")
+ROOT = Path(__file__).resolve().parent.parent
+RERUN = Path(sys.executable).with_name("rerun")
+
+
+def rerun_verify(paths: list[Path]) -> None:
+    command = str(RERUN) if RERUN.exists() else shutil.which("rerun")
+    assert command, "the rerun CLI (rerun-sdk) is not installed"
+    result = subprocess.run([command, "rrd", "verify", *map(str, paths)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.fixture(scope="module")
+def two_episodes(tmp_path_factory, apartment_sim):
+    path = tmp_path_factory.mktemp("episodes") / "episodes.json.gz"
+    episodes = generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=7))
+    save_episodes(path, [e for e in episodes if e.difficulty == "easy"][:2])
+    return path
+
+
+def temporal(rows: dict, entity: str, timeline: str = "step") -> list[dict]:
+    """The rows of ``entity`` on the timeline (its static style row left out)."""
+    return [r for r in rows[entity] if r[timeline] is not None]
+
+
+def text_of(rows: dict, entity: str) -> str:
+    return latest_at(rows, entity, 0)["TextDocument:text"][0]
+
+
+def test_episode_recording_holds_every_step_and_explains_itself(two_episodes, tmp_path):
+    out = tmp_path / "eval"
+    records = run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=200), out, workers=1, progress=False, record="all")
+    paths = sorted((out / "recordings").glob("*.rrd"))
+    assert [p.stem for p in paths] == sorted(r["episode_id"] for r in records)
+    assert not list((out / "recordings").glob("*.part"))
+    rerun_verify(paths)
+
+    record = next(r for r in records if r["metrics"]["habitat_success"] == 1.0)  # called stop
+    steps = int(record["metrics"]["steps"])
+    rows = recording_rows(out / "recordings" / f"{record['episode_id']}.rrd")
+    expected = {
+        "/camera/rgb", "/camera/depth", "/goal/rgb", "/world/map", "/world/goal", "/world/agent", "/world/path", "/world/estimate",
+        "/world/graph/explored", "/world/graph/unexplored", "/world/graph/edges", "/world/graph/subgoal", "/world/gea",
+        "/world/local/map", "/world/local/path", "/metrics/geodesic_to_goal", "/metrics/collisions", "/metrics/switch",
+        "/metrics/predicted_distance", "/log", "/episode/info", "/episode/result",
+    }
+    assert expected <= set(rows)
+    # One observation per action the agent chose, the last one STOP; one pose per position.
+    for entity in ("/camera/rgb", "/camera/depth", "/world/estimate"):
+        assert [r["step"] for r in temporal(rows, entity)] == list(range(steps + 1))
+    for entity in ("/world/agent", "/world/path", "/metrics/geodesic_to_goal", "/metrics/collisions"):
+        assert len(temporal(rows, entity)) == steps + 1
+    assert rows["/camera/rgb"][0]["EncodedImage:media_type"] == ["image/jpeg"]
+    assert rows["/camera/depth"][0]["DepthImage:meter"] == [1000.0]
+    assert temporal(rows, "/camera/depth")[0]["DepthImage:format"][0]["channel_datatype"] is not None
+    assert len(latest_at(rows, "/world/path", steps)["LineStrips3D:strips"][0]) == steps + 1
+    geodesic = [r["Scalars:scalars"][0] for r in temporal(rows, "/metrics/geodesic_to_goal")]
+    assert geodesic[0] == pytest.approx(record_geodesic(two_episodes, record["episode_id"]), abs=0.3) and geodesic[-1] <= 1.0
+    # The graph at every expansion, as batches, with G_D's distances on unexplored nodes.
+    expansions = len(rows["/metrics/switch"])
+    assert expansions >= 1
+    for entity in ("/world/graph/explored", "/world/graph/unexplored", "/world/graph/edges", "/world/gea"):
+        assert len(rows[entity]) == expansions
+    assert len(rows["/world/gea"][0]["LineStrips3D:strips"]) == 9
+    unexplored = next(r for r in rows["/world/graph/unexplored"] if r.get("Points3D:positions"))
+    assert all(label.endswith(" m") for label in unexplored["Points3D:labels"])
+    assert len(rows["/log"]) >= expansions
+    assert "stop" in rows["/log"][-1]["TextLog:text"][0]
+    # Static metadata: the episode, its settings and checkpoints, and the final metrics.
+    for entity in ("/episode/info", "/episode/result", "/goal/rgb", "/world/map"):
+        assert all(r["step"] is None for r in rows[entity])
+    info = text_of(rows, "/episode/info")
+    assert record["episode_id"] in info and record["scene_id"] in info
+    assert "G_EA oracle, G_T oracle, G_D oracle" in info and "checkpoints:" in info and "actuation noise off" in info
+    result = text_of(rows, "/episode/result")
+    assert f"success: {record['metrics']['success']:.4g}" in result and f"spl: {record['metrics']['spl']:.4g}" in result
+
+
+def record_geodesic(episode_file: Path, episode_id: str) -> float:
+    from nrns.eval.episodes import load_episodes
+
+    return next(e.geodesic_distance for e in load_episodes(episode_file) if e.episode_id == episode_id)
+
+
+def test_failures_mode_keeps_only_failed_episodes(two_episodes, tmp_path):
+    kept = run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=200), tmp_path / "ok", workers=1, progress=False, record="failures")
+    assert all(r["metrics"]["success"] == 1.0 for r in kept)
+    assert not list((tmp_path / "ok" / "recordings").glob("*"))
+    failed = run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=3), tmp_path / "short", workers=1, progress=False, record="failures")
+    assert all(r["metrics"]["success"] == 0.0 for r in failed)
+    paths = sorted((tmp_path / "short" / "recordings").glob("*"))
+    assert [p.name for p in paths] == sorted(f"{r['episode_id']}.rrd" for r in failed)
+    rows = recording_rows(paths[0])
+    assert len(temporal(rows, "/camera/rgb")) == 3 and len(temporal(rows, "/world/agent")) == 4  # no STOP: the last position logged at the end
+    rerun_verify(paths)
+    run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=3), tmp_path / "none", workers=1, progress=False, record="none")
+    assert not (tmp_path / "none" / "recordings").exists()
+
+
+def test_inspect_records_a_video_with_its_graph(tiny_graphs, tmp_path, capsys):
+    import json
+
+    from nrns.data.graphs import VideoGraph
+
+    dataset = tiny_graphs["train"].parent.parent
+    entry = json.loads((dataset / "manifest.jsonl").read_text().splitlines()[0])
+    out = tmp_path / "video.rrd"
+    assert cli(["data", "inspect", str(dataset), f"--video={entry['video_id']}", f"--out={out}"]) == 0
+    assert "graph of" in capsys.readouterr().out
+    rerun_verify([out])
+    rows = recording_rows(out, timeline="frame")
+    graph = VideoGraph.load(tiny_graphs["train"] / f"{entry['video_id']}.npz")
+    for entity in ("/camera/rgb", "/camera/depth", "/world/agent", "/metrics/cluster"):
+        assert [r["frame"] for r in temporal(rows, entity, "frame")] == list(range(entry["frames"]))
+    assert [r["Scalars:scalars"][0] for r in temporal(rows, "/metrics/cluster", "frame")] == [float(c) for c in graph.cluster_of_frame]
+    assert "/world/path" not in rows and "/world/estimate" not in rows
+    for entity in ("/world/map", "/world/trajectory", "/world/frames", "/world/graph/explored", "/world/graph/unexplored", "/world/graph/edges", "/video/info"):
+        assert len(rows[entity]) == 1 and rows[entity][0]["frame"] is None, entity
+    assert len(rows["/world/graph/explored"][0]["Points3D:positions"]) == int(graph.explored.sum())
+    assert len(rows["/world/graph/unexplored"][0]["Points3D:positions"]) == int((~graph.explored).sum())
+    assert len(rows["/world/graph/edges"][0]["LineStrips3D:strips"]) == graph.edge_index.shape[1] // 2
+    assert rows["/world/frames"][0]["Points3D:class_ids"] == [int(c) for c in graph.cluster_of_frame]
+    info = latest_at(rows, "/video/info", 0, "frame")["TextDocument:text"][0]
+    assert entry["video_id"] in info and entry["scene"] in info and f"{int(graph.explored.sum())} explored nodes" in info
+
+
+def test_inspect_names_what_is_wrong(tiny_graphs, tmp_path, capsys):
+    dataset = tiny_graphs["train"].parent.parent
+    assert cli(["data", "inspect", str(dataset), "--video=nope", f"--out={tmp_path / 'x.rrd'}"]) == 1
+    assert "manifest.jsonl: no video 'nope'" in capsys.readouterr().err
+    assert cli(["data", "inspect", str(dataset), "--video=nope", f"--out={tmp_path / 'x.png'}"]) == 1
+    assert "must end in .rrd" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_render_tool_draws_a_recording(two_episodes, tmp_path):
+    run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=30), tmp_path / "eval", workers=1, progress=False, record="all")
+    recording = sorted((tmp_path / "eval" / "recordings").glob("*.rrd"))[0]
+    out = tmp_path / "view.png"
+    subprocess.run([sys.executable, str(ROOT / "tools" / "render_recording.py"), str(recording), "--out", str(out), "--step", "10"], check=True, capture_output=True)
+    from PIL import Image
+
+    image = Image.open(out)
+    assert image.size[0] > 1000 and len(set(image.convert("L").getdata())) > 50
