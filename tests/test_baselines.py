@@ -13,6 +13,7 @@ from nrns.data.datamodules import BehaviorData
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import RESULTS, EvalConfig, run_evaluation
 from nrns.viz.readback import recording_rows
+from tests.test_viz import rerun_verify
 from nrns.eval.sweep import SweepRow, run_sweep
 from nrns.models.behavior import BehaviorCloningNetwork
 from nrns.models.encoder import EncoderConfig
@@ -60,6 +61,9 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
     assert len(records) == 2 and all(0 < r["metrics"]["steps"] <= 20 for r in records)
     assert "BC w/ ResNet + GRU" in (tmp_path / "eval" / "results.md").read_text()
     # Recordings of a map-less agent: what it saw and where it went, no graph.
+    recordings = sorted((tmp_path / "eval" / "recordings").glob("*.rrd"))
+    assert len(recordings) == 2
+    rerun_verify(recordings)
     rows = recording_rows(tmp_path / "eval" / "recordings" / f"{records[0]['episode_id']}.rrd")
     assert len(rows["/camera/rgb"]) >= records[0]["metrics"]["steps"] and not any(e.startswith("/world/graph") for e in rows)
 

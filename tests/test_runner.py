@@ -18,6 +18,8 @@ from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation
 from nrns.geometry import Pose2
 from nrns.sim.config import WorldConfig
 
+from tests.test_viz import rerun_verify
+
 ORACLES = AgentSpec(explorable="oracle", target="oracle", distance="oracle")
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -75,7 +77,7 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
     args = [
         sys.executable, "-m", "nrns.cli", "eval", "run", f"--out={killed}", "--workers=1",
         "--agent.explorable=oracle", "--agent.target=oracle", "--agent.distance=oracle",
-        f"--evaluation.episodes={episode_file}", "--evaluation.max_steps=120", "--evaluation.seed=1",
+        f"--evaluation.episodes={episode_file}", "--evaluation.max_steps=120", "--evaluation.seed=1", "--record=all",
     ]
     process = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 300
@@ -89,8 +91,12 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
     assert not (killed / "results.md").exists()
     with open(killed / RESULTS, "a") as handle:
         handle.write('{"episode_id": "apartm')  # a line cut short by the kill
-    run_evaluation(WorldConfig(), ORACLES, config, killed, workers=1, progress=False)
+    run_evaluation(WorldConfig(), ORACLES, config, killed, workers=1, progress=False, record="all")
     assert metrics_by_episode(killed) == metrics_by_episode(reference)
+    # Every episode recorded once, whole: the one in flight at the kill was recorded again.
+    recordings = sorted((killed / "recordings").iterdir())
+    assert [p.name for p in recordings] == sorted(f"{e}.rrd" for e in metrics_by_episode(killed))
+    rerun_verify(recordings)
     assert (killed / "results.csv").read_text() == (reference / "results.csv").read_text()
     table = (killed / "results.md").read_text()
     assert "| Straight |" in table and "G_EA oracle, G_T oracle, G_D oracle" in table and "sliding on" in table

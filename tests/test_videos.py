@@ -112,7 +112,7 @@ class ProtocolOnly:
     def __init__(self, sim):
         self._sim = sim
         for name in ("scene_ids", "load", "reset", "step", "geodesic_distance", "is_navigable",
-                     "sample_navigable_point", "shortest_path_actions", "shortest_path_next_action", "render", "close"):
+                     "navigation_map", "sample_navigable_point", "shortest_path_actions", "shortest_path_next_action", "render", "close"):
             setattr(self, name, getattr(sim, name))
 
     @property
