@@ -159,3 +159,30 @@ def test_render_tool_draws_a_recording(two_episodes, tmp_path):
 
     image = Image.open(out)
     assert image.size[0] > 1000 and len(set(image.convert("L").getdata())) > 50
+
+
+def test_inspect_of_imported_video_without_depth_or_world(tmp_path, capsys):
+    from nrns.data.realestate import RealEstateImportConfig, import_realestate
+    from tests.test_realestate import UNITS_PER_METRE, write_clip
+
+    write_clip(tmp_path)
+    config = RealEstateImportConfig(cameras=tmp_path / "cameras", frames=tmp_path / "frames", height=30, width=40, scale=1.0 / UNITS_PER_METRE)
+    import_realestate(config, tmp_path / "re10k", workers=1, progress=False)
+    out = tmp_path / "clip.rrd"
+    assert cli(["data", "inspect", str(tmp_path / "re10k"), "--video=re10k_a1b2c3", f"--out={out}"]) == 0
+    assert "no graph" in capsys.readouterr().out
+    rerun_verify([out])
+    rows = recording_rows(out, timeline="frame")
+    assert len(temporal(rows, "/camera/rgb", "frame")) == 12
+    assert "/camera/depth" not in rows and "/world/map" not in rows and "/world/graph/explored" not in rows
+    assert "graph: none built yet" in latest_at(rows, "/video/info", 0, "frame")["TextDocument:text"][0]
+
+
+def test_recordings_carry_their_blueprint(two_episodes, tmp_path):
+    from rerun.chunk import RrdReader
+
+    run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=5), tmp_path, workers=1, progress=False, record="all")
+    for path in (tmp_path / "recordings").glob("*.rrd"):
+        reader = RrdReader(path)
+        assert [s.recording_id for s in reader.recordings()] == [path.stem]
+        assert len(reader.blueprints()) == 1
