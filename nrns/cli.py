@@ -77,9 +77,8 @@ def main(argv: list[str] | None = None) -> int:
         write_run_info(Path(out), prog, parsed.config_yaml)
     try:
         return function(**parsed.kwargs) or 0
-    except (ValueError, OSError, KeyError) as error:
-        message = error.args[0] if isinstance(error, KeyError) and error.args else error
-        print(f"{prog}: error: {message}", file=sys.stderr)
+    except (ValueError, OSError) as error:
+        print(f"{prog}: error: {error}", file=sys.stderr)
         return 1
 
 

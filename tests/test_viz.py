@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from nrns.agent.nrns_agent import AgentSpec
@@ -158,7 +159,7 @@ def test_render_tool_draws_a_recording(two_episodes, tmp_path):
     from PIL import Image
 
     image = Image.open(out)
-    assert image.size[0] > 1000 and len(set(image.convert("L").getdata())) > 50
+    assert image.size[0] > 1000 and len(np.unique(np.asarray(image.convert("L")))) > 50
 
 
 def test_inspect_of_imported_video_without_depth_or_world(tmp_path, capsys):
@@ -184,5 +185,45 @@ def test_recordings_carry_their_blueprint(two_episodes, tmp_path):
     run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=5), tmp_path, workers=1, progress=False, record="all")
     for path in (tmp_path / "recordings").glob("*.rrd"):
         reader = RrdReader(path)
-        assert [s.recording_id for s in reader.recordings()] == [path.stem]
+        [store] = reader.recordings()
+        assert store.recording_id.startswith(f"{path.stem}-")
         assert len(reader.blueprints()) == 1
+    ids = [RrdReader(p).recordings()[0].recording_id for p in (tmp_path / "recordings").glob("*.rrd")]
+    run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=5), tmp_path / "again", workers=1, progress=False, record="all")
+    again = [RrdReader(p).recordings()[0].recording_id for p in (tmp_path / "again" / "recordings").glob("*.rrd")]
+    assert not set(ids) & set(again), "two runs of an episode open side by side, not merged"
+
+
+def test_grid_maps_put_navmap_row_zero_at_their_origin():
+    from nrns.geometry import Pose2
+    from nrns.viz.draw import grid_map
+
+    cells = np.zeros((3, 4), dtype=np.uint8)
+    cells[0, 1] = 100  # NavMap row 0: the row at the origin's y
+    logged = grid_map(cells, Pose2(2.0, 5.0, 0.0), 0.5)
+    image = np.array(logged.data.as_arrow_array().to_pylist()[0], dtype=np.uint8).reshape(3, 4)
+    assert image[-1, 1] == 100 and image.sum() == 100  # Rerun: the last image row is at the lower-left corner
+
+
+def test_an_episode_that_raises_leaves_no_recording(two_episodes, tmp_path, monkeypatch):
+    import nrns.eval.runner as runner
+
+    real = runner.make_agent
+
+    class Failing:
+        def __init__(self, agent):
+            self.agent, self.calls, self.log = agent, 0, agent.log
+
+        def reset(self, goal_image):
+            self.agent.reset(goal_image)
+
+        def act(self, observation):
+            self.calls += 1
+            if self.calls == 4:
+                raise RuntimeError("agent broke")
+            return self.agent.act(observation)
+
+    monkeypatch.setattr(runner, "make_agent", lambda *args, **kwargs: Failing(real(*args, **kwargs)))
+    with pytest.raises(RuntimeError, match="agent broke"):
+        run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=50), tmp_path, workers=1, progress=False, record="all")
+    assert not list((tmp_path / "recordings").iterdir())

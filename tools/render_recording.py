@@ -61,7 +61,8 @@ class TopDown:
         return [(float(x), float(WORLD - y)) for x, y in p]
 
     def grid(self, row: dict, palette: dict[int, tuple]) -> None:
-        """A GridMap's cells, placed and turned as logged, painted by value."""
+        """A GridMap's cells, placed and turned as logged (the image's last row at its
+        translation, as Rerun does), painted by value."""
         shape, cell = row["GridMap:format"][0], row["GridMap:cell_size"][0]
         cells = np.array(row["GridMap:data"][0], dtype=np.uint8).reshape(shape["height"], shape["width"])
         origin = np.array(row["GridMap:translation"][0][:2])
@@ -69,7 +70,7 @@ class TopDown:
         c, s = math.cos(angle), math.sin(angle)
         for value, color in palette.items():
             rows, cols = np.nonzero(cells == value)
-            local = np.stack([(cols + 0.5) * cell, (rows + 0.5) * cell], axis=1)
+            local = np.stack([(cols + 0.5) * cell, (shape["height"] - rows - 0.5) * cell], axis=1)
             world = origin + local @ np.array([[c, s], [-s, c]])
             half = max(1.0, cell * self.scale / 2)
             for x, y in self.px(world):

@@ -41,4 +41,7 @@ class BehaviorCloningAgent:
     def act(self, observation: Observation) -> Action:
         with self._torch.inference_mode():
             logits, self.hidden = self.network(self._feature(observation.rgb)[:, None], self.goal, self.hidden)
-        return Action(int(logits[0, -1].argmax()))
+        action = Action(int(logits[0, -1].argmax()))
+        if action == Action.STOP:
+            self.log.append(f"the BC network chose stop (p = {float(logits[0, -1].softmax(0)[action]):.2f})")
+        return action

@@ -40,7 +40,10 @@ LOOKS_PER_PLACE = 3  # quarter turns: with the first view, all around
 
 
 class Agent(Protocol):
-    """What the evaluator runs: NRNS, its oracle variants and the baselines alike."""
+    """What the evaluator runs: NRNS, its oracle variants and the baselines alike. ``log``
+    holds a line per decision, and why (recordings show it)."""
+
+    log: list[str]
 
     def reset(self, goal_image: np.ndarray) -> None:
         """Start an episode whose goal is the place ``goal_image`` (RGB) was taken from."""
@@ -126,14 +129,15 @@ class Expansion:
     """One expansion of the map and what was decided there, kept for recordings: the node
     the agent stood at, its pose estimate, the bearings G_EA found free (radians), G_T's
     switch probability, G_D's prediction per node (metres; None when G_T sent the agent to
-    the goal) and the node chosen to go to (a sub-goal, or a place to look around from)."""
+    the goal), the sub-goal chosen, or the explored node to go back to and look around from."""
 
     node: int
     pose: Pose2
     free_bearings: np.ndarray
     switch: float
     predicted: np.ndarray | None = None
-    chosen: int | None = None
+    subgoal: int | None = None
+    revisit: int | None = None
 
 
 class NRNSAgent:
@@ -223,7 +227,7 @@ class NRNSAgent:
         best = candidates[int(np.argmin(score))]
         if self.spec.look_around and self.looks < LOOKS_PER_PLACE and (math.isinf(self.expected) or predicted[best] >= self.expected - 0.1):
             return self._look_around(pose, f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than expected here ({self.expected:.2f} m)")
-        self.subgoal = self.expansion.chosen = best
+        self.subgoal = self.expansion.subgoal = best
         self.looks, self.expected = 0, float(predicted[best])
         self.log.append(f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m")
         return self._navigate_to(observation, self.subgoal)
@@ -247,7 +251,7 @@ class NRNSAgent:
         if not unsurveyed:
             self.log.append("no unexplored node left anywhere: turn")
             return Action.TURN_LEFT
-        node = self.expansion.chosen = min(unsurveyed, key=lambda i: travel[i])
+        node = self.expansion.revisit = min(unsurveyed, key=lambda i: travel[i])
         self.looks, self.expected = 0, math.inf
         self.log.append(f"no unexplored node left here: back to node {node} ({travel[node]:.2f} m) to look around there")
         return self._navigate_to(observation, node)

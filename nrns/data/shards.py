@@ -340,7 +340,7 @@ class VideoDataset:
 
     def entry(self, video_id: str) -> dict:
         if video_id not in self._by_id:
-            raise KeyError(f"{self.root / MANIFEST}: no video {video_id!r}")
+            raise ShardError(f"{self.root / MANIFEST}: no video {video_id!r}")
         return self._by_id[video_id]
 
     def load(self, video_id: str) -> Video:

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Optional
 
 from jsonargparse.typing import PositiveInt
 
 from nrns.agent.nrns_agent import AgentSpec
 from nrns.eval.episodes import EpisodeGenerationConfig
-from nrns.eval.runner import EvalConfig
+from nrns.eval.runner import EvalConfig, RecordMode
 from nrns.eval.sweep import TABLE3_ROWS, SweepRow
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
@@ -21,7 +21,7 @@ def run(
     evaluation: EvalConfig = EvalConfig(),
     out: Path = Path("runs/eval/nrns"),
     workers: Optional[PositiveInt] = None,
-    record: Literal["all", "failures", "none"] = "failures",
+    record: RecordMode = "failures",
 ) -> None:
     """Run an agent over an episode file (resumable: rerun to finish) and write
     OUT/episodes.jsonl, OUT/results.md, OUT/results.csv and OUT/recordings/<episode>.rrd.
@@ -48,7 +48,7 @@ def sweep(
     evaluation: EvalConfig = EvalConfig(),
     out: Path = Path("runs/sweep/ablation"),
     workers: Optional[PositiveInt] = None,
-    record: Literal["all", "failures", "none"] = "failures",
+    record: RecordMode = "failures",
 ) -> None:
     """Evaluate a grid of agents (the paper's Table 3 by default) over all six settings
     and write one table, OUT/results.md and OUT/results.csv (resumable: rerun to finish).

@@ -14,11 +14,12 @@ import csv
 import io
 import json
 import math
+import sys
 import time
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Literal, Optional, Sequence, get_args
 
 import numpy as np
 from jsonargparse.typing import NonNegativeInt, PositiveInt
@@ -29,6 +30,7 @@ from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
 from nrns.journal import run_journaled
 from nrns.runinfo import atomic_write_text
+from nrns.geometry import Pose2
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
 
@@ -56,15 +58,17 @@ def episode_seed(run_seed: int, episode_id: str) -> int:
     return zlib.crc32(f"{run_seed}:{episode_id}".encode())
 
 
-RECORD_MODES = ("all", "failures", "none")
+RecordMode = Literal["all", "failures", "none"]
+RECORD_MODES = get_args(RecordMode)
 RECORDINGS = "recordings"
 
 
-def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed: int, max_steps: int, record: str = "none", recordings: Path | None = None, settings: Sequence[str] = ()) -> dict:
+def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed: int, max_steps: int, record: RecordMode = "none", recordings: Path | None = None, settings: Sequence[str] = ()) -> dict:
     """One episode: reset at the start pose, render the goal image, act until stop or
     ``max_steps``; returns the episode's record. With ``record`` ``all`` (or ``failures``,
     for an episode that fails by the NRNS rule) it is also written to
     ``recordings/<episode_id>.rrd``, with ``settings`` in its metadata."""
+    check_record(record, recordings)
     began = time.perf_counter()
     obs = sim.reset(episode.scene_id, episode.start, seed=seed)
     goal_rgb, _ = sim.render(episode.goal)
@@ -73,24 +77,27 @@ def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed
     agent.reset(goal_rgb)
     goal = episode.goal.xy
     recorder = None
-    if record not in RECORD_MODES:
-        raise ValueError(f"record must be one of {RECORD_MODES}, got {record!r}")
     if record != "none":
         from nrns.viz.episode import EpisodeRecorder
 
         info = [f"scene: {episode.scene_id}", f"setting: {episode.path_type}, {episode.difficulty}", f"geodesic distance: {episode.geodesic_distance:.2f} m", f"start: {pose_text(episode.start)}", f"goal: {pose_text(episode.goal)}", f"seed: {seed}", *settings]
         recorder = EpisodeRecorder(Path(recordings) / f"{episode.episode_id}.rrd", episode, sim.navigation_map(), goal_rgb, info)
     positions, collisions, called_stop = [sim.true_pose.xy], 0, False
-    for step in range(max_steps):
-        action = agent.act(obs)
+    try:
+        for step in range(max_steps):
+            action = agent.act(obs)
+            if recorder is not None:
+                recorder.step(step, obs, sim.true_pose, agent, action, collisions)
+            if action == Action.STOP:
+                called_stop = True
+                break
+            obs = sim.step(action)
+            positions.append(sim.true_pose.xy)
+            collisions += obs.collided
+    except BaseException:
         if recorder is not None:
-            recorder.step(step, obs, sim.true_pose, agent, action, collisions)
-        if action == Action.STOP:
-            called_stop = True
-            break
-        obs = sim.step(action)
-        positions.append(sim.true_pose.xy)
-        collisions += obs.collided
+            recorder.close(keep=False)
+        raise
     trace = EpisodeTrace(np.array(positions), goal, episode.geodesic_distance, called_stop, collisions, lambda p: sim.geodesic_distance(p, goal))
     result = {
         "episode_id": episode.episode_id,
@@ -107,7 +114,15 @@ def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed
     return result
 
 
-def pose_text(pose) -> str:
+def check_record(record: str, recordings: Path | None) -> None:
+    if record not in RECORD_MODES:
+        raise ValueError(f"record must be one of {', '.join(RECORD_MODES)}, got {record!r}")
+    if record != "none" and recordings is None:
+        raise ValueError(f"record {record!r} needs a recordings folder")
+
+
+def pose_text(pose: Pose2) -> str:
+    """A pose as people read it: metres and degrees."""
     return f"({pose.x:.2f}, {pose.y:.2f}) m, heading {math.degrees(pose.heading):.0f} deg"
 
 
@@ -161,19 +176,25 @@ def finished_records(path: Path) -> dict[str, dict]:
     return records
 
 
-def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: str = "none") -> list[dict]:
+def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: RecordMode = "none") -> list[dict]:
     """Evaluate ``spec`` on the episodes of ``config`` into ``out`` (see the module), with
-    `run_episode`'s ``record`` mode for recordings in ``out/recordings/``."""
+    `run_episode`'s ``record`` mode for recordings in ``out/recordings/``; recordings left
+    unfinished by a kill are removed (their episodes run again)."""
     from tqdm import tqdm
 
     out = Path(out)
+    check_record(record, out / RECORDINGS)
     out.mkdir(parents=True, exist_ok=True)
+    for unfinished in (out / RECORDINGS).glob("*.rrd.part"):
+        unfinished.unlink()
     episodes = select_episodes(config)
     journal = out / RESULTS
     wanted = {e.episode_id for e in episodes}
     done = {k: v for k, v in finished_records(journal).items() if k in wanted}
     atomic_write_text(journal, "".join(json.dumps(done[k], sort_keys=True) + "\n" for k in sorted(done)))
     pending = [e for e in episodes if e.episode_id not in done]
+    if done and record != "none" and progress:
+        print(f"{out}: {len(done)} episodes finished before are not recorded again", file=sys.stderr)
     bar = tqdm(total=len(episodes), initial=len(done), unit="episode", disable=not progress, desc=f"eval -> {out}")
 
     def finished(record: dict) -> None:

@@ -16,7 +16,7 @@ from typing import Literal, Optional
 
 from nrns.agent.nrns_agent import AgentSpec
 from nrns.eval.episodes import PATH_TYPES
-from nrns.eval.runner import SUCCESS_RULES, EvalConfig, csv_text, run_evaluation, summarise, table_head, table_row, world_lines
+from nrns.eval.runner import SUCCESS_RULES, EvalConfig, RecordMode, csv_text, run_evaluation, summarise, table_head, table_row, world_lines
 from nrns.runinfo import atomic_write_text
 from nrns.sim.config import WorldConfig
 
@@ -58,7 +58,7 @@ TABLE3_ROWS = [
 ]
 
 
-def run_sweep(world: WorldConfig, base: AgentSpec, rows: list[SweepRow], config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: str = "none") -> dict[str, list[dict]]:
+def run_sweep(world: WorldConfig, base: AgentSpec, rows: list[SweepRow], config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: RecordMode = "none") -> dict[str, list[dict]]:
     """Evaluate every row (resumable; recordings, per ``record``, in each row's folder),
     then write the sweep's tables; returns each row's per-episode records."""
     out = Path(out)

@@ -9,6 +9,7 @@ The world view is 3-D with ``z`` up (the floor at ``z = 0``), in metres of the w
 from __future__ import annotations
 
 import math
+import uuid
 from pathlib import Path
 
 import cv2
@@ -20,6 +21,7 @@ from nrns.sim.navmap import NavMap
 
 APPLICATION = "nrns"
 JPEG_QUALITY = 85
+DEPTH_METER = 1000.0  # depth is stored in millimetres
 MARKER_HEIGHT = 0.05  # metres above the floor for points and lines, so the map stays under them
 
 EXPLORED_COLOR = (70, 130, 230)
@@ -30,13 +32,15 @@ AGENT_COLOR = (250, 170, 20)
 GOAL_COLOR = (230, 30, 30)
 
 
-def open_recording(path: Path, recording_id: str, blueprint) -> tuple[rr.RecordingStream, Path]:
+def open_recording(path: Path, name: str, blueprint) -> tuple[rr.RecordingStream, Path]:
     """A stream saving to ``path`` + ``.part`` (renamed by `close_recording`), so that an
-    interrupted recording never looks complete."""
+    interrupted recording never looks complete. Its recording id is ``name`` plus a random
+    suffix: the viewer merges recordings that share an id, and the same episode recorded in
+    two runs (two sweep rows, before and after a change) must open side by side."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     part = path.with_name(path.name + ".part")
-    stream = rr.RecordingStream(APPLICATION, recording_id=recording_id)
+    stream = rr.RecordingStream(APPLICATION, recording_id=f"{name}-{uuid.uuid4().hex[:8]}")
     stream.save(part, default_blueprint=blueprint)
     stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     return stream, part
@@ -65,9 +69,6 @@ def jpeg_bytes(rgb: np.ndarray) -> bytes:
 
 def jpeg(rgb: np.ndarray) -> rr.EncodedImage:
     return rr.EncodedImage(contents=jpeg_bytes(rgb), media_type="image/jpeg")
-
-
-DEPTH_METER = 1000.0  # depth is stored in millimetres
 
 
 def depth_millimetres(depth: np.ndarray) -> np.ndarray:
@@ -131,8 +132,9 @@ class StepColumns:
 
 def grid_map(cells: np.ndarray, origin: Pose2, cell_size: float) -> rr.GridMap:
     """A uint8 grid (``cells[row, col]``, rows along ``+y``, as `NavMap`) placed with its
-    cell (0, 0) corner at ``origin``, turned by its heading."""
-    cells = np.ascontiguousarray(cells, dtype=np.uint8)
+    cell (0, 0) corner at ``origin``, turned by its heading. Rerun places the image's
+    lower-left corner (its last row) there, so the rows go in reversed."""
+    cells = np.ascontiguousarray(np.asarray(cells)[::-1], dtype=np.uint8)
     return rr.GridMap(
         data=cells.tobytes(),
         format=rr.components.ImageFormat(width=cells.shape[1], height=cells.shape[0], color_model="L", channel_datatype="U8"),
@@ -171,18 +173,20 @@ def distance_colors(distances: np.ndarray, cap: float = 10.0) -> np.ndarray:
 
 
 def node_labels(count: int, distances: np.ndarray | None) -> list[str]:
+    """Each node's index, with its distance in metres when given."""
     return [f"{i}" if distances is None else f"{i}: {distances[i]:.2f} m" for i in range(count)]
 
 
 def log_graph(stream: rr.RecordingStream, path: str, positions: np.ndarray, explored: np.ndarray, edges, distances: np.ndarray | None = None, static: bool = False) -> None:
-    """A topological graph as three batches: explored nodes, unexplored nodes (labelled
-    with their index, and coloured and labelled by ``distances``, metres per node, when
-    given) and all edges as line strips."""
+    """A topological graph as three batches: explored nodes, unexplored nodes and all edges
+    as line strips. Nodes are labelled with their index and with ``distances`` (metres per
+    node) when given, which also colours the unexplored ones; only those labels show by
+    default (the others on hover)."""
     positions = floor_points(positions)
     explored = np.asarray(explored, dtype=bool)
     labels = node_labels(len(positions), distances)
     index = np.arange(len(positions))
-    stream.log(f"{path}/explored", rr.Points3D(positions[explored], colors=EXPLORED_COLOR, radii=0.1), static=static)
+    stream.log(f"{path}/explored", rr.Points3D(positions[explored], colors=EXPLORED_COLOR, radii=0.1, labels=[labels[i] for i in index[explored]], show_labels=False), static=static)
     unexplored = index[~explored]
     colors = distance_colors(distances[unexplored]) if distances is not None else (200, 200, 200)
     stream.log(f"{path}/unexplored", rr.Points3D(positions[unexplored], colors=colors, radii=0.08, labels=[labels[i] for i in unexplored], show_labels=distances is not None), static=static)

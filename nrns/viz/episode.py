@@ -6,15 +6,17 @@ Entity paths:
 - ``world/map`` (static): the scene's free-space map; ``world/goal`` (static) with its 1 m
   success circle; ``world/agent`` (true pose), ``world/path`` (true path so far),
   ``world/estimate`` (the agent's own pose estimate, drawn in the world frame);
-- ``world/graph/{explored,unexplored,edges,subgoal}``: the topological map at every
-  expansion, unexplored nodes coloured and labelled by G_D's predicted distance;
+- ``world/graph/{explored,unexplored,edges}``: the topological map at every expansion, nodes
+  labelled with G_D's predicted distance, unexplored ones coloured by it;
+  ``world/graph/subgoal``: the sub-goal chosen there (or the node gone back to, to look
+  around from);
 - ``world/gea``: the nine directions G_EA tested at that expansion, free ones green;
 - ``world/local/{map,path,goal}``: G_LP's local map (obstacles, inflated margin) and planned
-  path, whenever it plans;
+  path, whenever it plans while driving to a sub-goal or to the goal;
 - ``metrics/{geodesic_to_goal,collisions}`` every step (the true geodesic distance at the
-  agent's cell of the navigation map; collisions so far), ``metrics/{switch,predicted_distance}``
-  at expansions;
-- ``log``: the agent's decision log, a line per decision;
+  agent's cell of the navigation map; collisions so far), ``metrics/switch`` at every
+  expansion, ``metrics/predicted_distance`` when a sub-goal is chosen;
+- ``log``: the agent's decision log, a line per decision (the one that stops at WARN);
 - ``goal/rgb`` and ``episode/info`` (static), ``episode/result`` (static, at the end).
 
 Nodes and plans are the agent's own estimates, placed in the world through the true start
@@ -25,11 +27,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+
 import numpy as np
 import rerun as rr
 
 from nrns.agent.explorable import DIRECTIONS_DEG
-from nrns.agent.nrns_agent import NRNSAgent
+from nrns.agent.local_policy import LocalPlan
+from nrns.agent.nrns_agent import Agent, Expansion, NRNSAgent
 from nrns.eval.episodes import Episode
 from nrns.geometry import Pose2, body_to_world, compose
 from nrns.sim.navmap import NavMap
@@ -50,13 +54,15 @@ class EpisodeRecorder:
         low = np.array(navmap.origin)
         high = low + np.array(navmap.shape[::-1]) * navmap.cell_size
         self.stream, self.part = draw.open_recording(path, episode.episode_id, episode_blueprint(low, high))
+        self.closed = False
         self.episode, self.navmap = episode, navmap
         self.goal_field = navmap.geodesic_field(episode.goal.xy)
         self.trail = np.zeros((64, 3), dtype=np.float32)  # true positions so far, grown by doubling
         self.positions = 0
         self.lines_logged = 0
-        self.expansion = None
-        self.plan_key: tuple | None = None
+        self.expansion: Expansion | None = None
+        self.plan: LocalPlan | None = None  # the plan whose map was logged last
+        self.plan_path: np.ndarray | None = None  # and its path
         self.columns = draw.StepColumns(self.stream, "step")
         s = self.stream
         s.log("world/map", draw.scene_map(navmap), static=True)
@@ -66,7 +72,7 @@ class EpisodeRecorder:
         s.log("goal/rgb", draw.jpeg(goal_rgb), static=True)
         s.log("episode/info", draw.markdown(f"Episode {episode.episode_id}", info), static=True)
 
-    def step(self, step: int, observation: Observation, true_pose: Pose2, agent, action: Action, collisions: int) -> None:
+    def step(self, step: int, observation: Observation, true_pose: Pose2, agent: Agent, action: Action, collisions: int) -> None:
         """What the agent saw at ``step`` and what it decided on it."""
         s, columns = self.stream, self.columns
         s.set_time("step", sequence=step)
@@ -78,9 +84,10 @@ class EpisodeRecorder:
             if agent.expansion is not self.expansion:
                 self._log_expansion(step, agent)
             self._log_plan(agent)
-        log = getattr(agent, "log", [])
-        for line in log[self.lines_logged :]:
-            s.log("log", rr.TextLog(line, level="WARN" if action == Action.STOP else "INFO"))
+        log = agent.log
+        for index in range(self.lines_logged, len(log)):
+            stops = action == Action.STOP and index == len(log) - 1
+            s.log("log", rr.TextLog(log[index], level="WARN" if stops else "INFO"))
         self.lines_logged = len(log)
 
     def _log_pose(self, step: int, true_pose: Pose2, collisions: int) -> None:
@@ -107,19 +114,20 @@ class EpisodeRecorder:
         s, start, expansion = self.stream, self.episode.start, agent.expansion
         self.expansion = expansion
         positions = body_to_world(start, agent.map.positions)
-        draw.log_graph(s, "world/graph", positions, agent.map.explored, agent.map.edges, expansion.predicted)
-        chosen = expansion.chosen
-        if chosen is None:
-            draw.highlight(s, "world/graph/subgoal", None)
+        predicted = expansion.predicted
+        draw.log_graph(s, "world/graph", positions, agent.map.explored, agent.map.edges, predicted)
+        if expansion.subgoal is not None:
+            draw.highlight(s, "world/graph/subgoal", positions[expansion.subgoal], f"sub-goal {expansion.subgoal}: {predicted[expansion.subgoal]:.2f} m")
+            self.columns.add("metrics/predicted_distance", step, float(predicted[expansion.subgoal]))
+        elif expansion.revisit is not None:
+            draw.highlight(s, "world/graph/subgoal", positions[expansion.revisit], f"back to {expansion.revisit} to look around")
         else:
-            draw.highlight(s, "world/graph/subgoal", positions[chosen], f"sub-goal {chosen}: {expansion.predicted[chosen]:.2f} m")
+            draw.highlight(s, "world/graph/subgoal", None)
         self._log_explorable(compose(start, expansion.pose), expansion.free_bearings, agent.spec.map.frontier_distance)
         self.columns.add("metrics/switch", step, expansion.switch)
-        if expansion.chosen is not None and expansion.predicted is not None:
-            self.columns.add("metrics/predicted_distance", step, float(expansion.predicted[expansion.chosen]))
-        if self.plan_key is not None:
+        if self.plan is not None:
             s.log("world/local", rr.Clear(recursive=True))
-            self.plan_key = None
+            self.plan = self.plan_path = None
 
     def _log_explorable(self, seen_from: Pose2, free_bearings: np.ndarray, reach: float) -> None:
         """G_EA's nine tested directions from where it looked, ``reach`` metres long, free
@@ -132,18 +140,19 @@ class EpisodeRecorder:
 
     def _log_plan(self, agent: NRNSAgent) -> None:
         """G_LP's map each time it makes a plan, and its path each time it makes or
-        re-walks one."""
+        re-walks one, while the agent drives (a finished sub-goal's plan stays with G_LP
+        until the next one starts)."""
         plan = agent.local.plan
-        if plan is None or (id(plan), id(plan.path)) == self.plan_key:
+        if not agent.navigating or plan is None or (plan is self.plan and plan.path is self.plan_path):
             return
         s, local = self.stream, agent.local
         frame = compose(self.episode.start, local.frame)
-        if self.plan_key is None or self.plan_key[0] != id(plan):
+        if plan is not self.plan:
             cells = np.where(plan.occupied, 100, np.where(plan.navmap.navigable, 0, 60))
             s.log("world/local/map", draw.grid_map(cells, compose(frame, Pose2(local.origin[0], local.origin[1], 0.0)), local.config.cell_size))
             s.log("world/local/goal", rr.Points3D(draw.floor_points(body_to_world(frame, plan.goal)), colors=draw.SUBGOAL_COLOR, radii=0.08, labels=["G_LP goal"]))
         s.log("world/local/path", rr.LineStrips3D([draw.floor_points(body_to_world(frame, plan.path))], colors=draw.SUBGOAL_COLOR, radii=0.025))
-        self.plan_key = (id(plan), id(plan.path))
+        self.plan, self.plan_path = plan, plan.path
 
     def finish(self, step: int, true_pose: Pose2, collisions: int, record: dict, keep: bool) -> Path | None:
         """Log where the episode ended and its metrics; the file lands when ``keep``."""
@@ -153,4 +162,12 @@ class EpisodeRecorder:
         self.columns.send()
         result = [f"{name}: {value:.4g}" for name, value in record["metrics"].items()] + [f"seconds: {record['seconds']}", f"seed: {record['seed']}"]
         self.stream.log("episode/result", draw.markdown("Result", result), static=True)
+        return self.close(keep)
+
+    def close(self, keep: bool) -> Path | None:
+        """Close the stream (once); the file lands when ``keep`` and is removed otherwise
+        (an episode that raised leaves nothing behind)."""
+        if self.closed:
+            return None
+        self.closed = True
         return draw.close_recording(self.stream, self.part, keep)

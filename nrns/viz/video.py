@@ -10,7 +10,8 @@ Entity paths:
 - ``world/graph/{explored,unexplored,edges}`` (static): the video's graph, every node
   labelled with its label distance (metres along the trajectory) to the node of the last
   frame, unexplored nodes coloured by it; ``world/graph/current``: the current frame's node;
-- ``world/agent`` per frame: the camera's true pose; ``metrics/cluster`` per frame;
+- ``world/agent`` per frame: the camera's true pose; ``metrics/cluster`` per frame (with a
+  graph: a video's clusters are its explored nodes);
 - ``video/info`` (static): dataset, video, scene, graph folder and counts.
 
 The graph is in the video's odometry frame; it is placed in the world through the first
@@ -63,16 +64,15 @@ def record_video(video: Video, graph: VideoGraph | None, navmap: NavMap | None, 
     stream, part = draw.open_recording(out, video.video_id, video_blueprint(*corners))
     if navmap is not None:
         stream.log("world/map", draw.scene_map(navmap), static=True)
-    clusters = graph.cluster_of_frame if graph is not None else np.zeros(video.frames, dtype=int)
+    clusters = graph.cluster_of_frame if graph is not None else None
     stream.log("world/trajectory", rr.LineStrips3D([draw.floor_points(positions)], colors=draw.AGENT_COLOR, radii=0.015), static=True)
-    stream.log("world/frames", rr.Points3D(draw.floor_points(positions), class_ids=clusters, radii=0.03, labels=[f"frame {t}: cluster {c}" for t, c in enumerate(clusters)]), static=True)
-    node_of_frame = None
+    labels = [f"frame {t}" + ("" if clusters is None else f": cluster {clusters[t]}") for t in range(video.frames)]
+    stream.log("world/frames", rr.Points3D(draw.floor_points(positions), class_ids=clusters, radii=0.03, labels=labels), static=True)
     if graph is not None:
         node_positions = body_to_world(start, graph.pose[:, :2])
         goal = int(graph.cluster_of_frame[-1])
         edges = {(int(a), int(b)) for a, b in graph.edge_index.T if a < b}
         draw.log_graph(stream, "world/graph", node_positions, graph.explored, edges, graph.distance[:, goal], static=True)
-        node_of_frame = graph.cluster_of_frame
         info = [*info, f"graph: {int(graph.explored.sum())} explored nodes (clusters), {int((~graph.explored).sum())} unexplored, {len(edges)} edges; labels: metres along the trajectory to node {goal} (the last frame's)"]
     else:
         info = [*info, "graph: none built yet (`nrns data graphs`)"]
@@ -84,9 +84,10 @@ def record_video(video: Video, graph: VideoGraph | None, navmap: NavMap | None, 
         if video.depth is not None:
             columns.add("camera/depth", t, draw.depth_millimetres(video.depth[t]))
         columns.add("world/agent", t, draw.heading_arrow(Pose2.from_array(video.true_pose[t])))
-        columns.add("metrics/cluster", t, float(clusters[t]))
-        if node_of_frame is not None and (t == 0 or node_of_frame[t] != node_of_frame[t - 1]):
-            node = int(node_of_frame[t])
-            draw.highlight(stream, "world/graph/current", node_positions[node], f"node {node} (frames from {t})")
+        if clusters is not None:
+            columns.add("metrics/cluster", t, float(clusters[t]))
+            if t == 0 or clusters[t] != clusters[t - 1]:
+                node = int(clusters[t])
+                draw.highlight(stream, "world/graph/current", node_positions[node], f"node {node} (frames from {t})")
     columns.send()
     return draw.close_recording(stream, part)
