@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from nrns.agent.explorable import back_project
+from nrns.agent.explorable import add_counts, back_project
 from nrns.geometry import Pose2, body_to_world, polar_to_body, relative_pose
 from nrns.sim.config import AgentConfig
 from nrns.sim.follower import descent_path, next_action
@@ -118,7 +118,7 @@ class LocalPolicy:
         """Count the obstacle points of a depth image (taken at local ``pose``) into the map."""
         points = back_project(depth, self.hfov_deg, self.sensor_height, self.config.pixel_stride)
         obstacle = (points[:, 2] > self.config.min_height) & (points[:, 2] < self.config.max_height)
-        np.add.at(self.counts, self._cells(body_to_world(pose, points[obstacle, :2])), 1)
+        add_counts(self.counts, *self._cells(body_to_world(pose, points[obstacle, :2])))
 
     def mark_collision(self, pose: Pose2) -> None:
         """Obstacles in a strip just ahead of the agent's footprint (a forward step hit
