@@ -93,6 +93,7 @@ def test_sweep_runs_every_row_into_one_table_and_resumes(sweep_episodes, tmp_pat
     for row in rows:
         failed = sorted(f"{r['episode_id']}.rrd" for r in records[row.name] if r["metrics"]["success"] < 1)
         assert sorted(p.name for p in (tmp_path / row.slug / "recordings").glob("*")) == failed
+        rerun_verify(sorted((tmp_path / row.slug / "recordings").glob("*.rrd")))
     assert all(len(r) == 6 for r in records.values())
     table = list(csv.DictReader((tmp_path / "results.csv").open()))
     assert {(r["agent"], r["path_type"], r["difficulty"]) for r in table} == {(a, p, d) for a in records for p in ("straight", "curved") for d in ("easy", "medium", "hard")}

@@ -154,6 +154,7 @@ def test_inspect_names_what_is_wrong(tiny_graphs, tmp_path, capsys):
 def test_render_tool_draws_a_recording(two_episodes, tmp_path):
     run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=30), tmp_path / "eval", workers=1, progress=False, record="all")
     recording = sorted((tmp_path / "eval" / "recordings").glob("*.rrd"))[0]
+    rerun_verify(sorted((tmp_path / "eval" / "recordings").glob("*.rrd")))
     out = tmp_path / "view.png"
     subprocess.run([sys.executable, str(ROOT / "tools" / "render_recording.py"), str(recording), "--out", str(out), "--step", "10"], check=True, capture_output=True)
     from PIL import Image
@@ -190,6 +191,7 @@ def test_recordings_carry_their_blueprint(two_episodes, tmp_path):
         assert len(reader.blueprints()) == 1
     ids = [RrdReader(p).recordings()[0].recording_id for p in (tmp_path / "recordings").glob("*.rrd")]
     run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=5), tmp_path / "again", workers=1, progress=False, record="all")
+    rerun_verify(sorted(tmp_path.glob("**/*.rrd")))
     again = [RrdReader(p).recordings()[0].recording_id for p in (tmp_path / "again" / "recordings").glob("*.rrd")]
     assert not set(ids) & set(again), "two runs of an episode open side by side, not merged"
 
