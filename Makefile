@@ -16,10 +16,31 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PIP) install -c constraints.txt -e ".[test]"
 	touch $(STAMP)
 
+# The main job, small enough for a laptop (about two minutes here): preview the world,
+# generate passive videos, build their graphs, train G_D and G_T briefly, make test
+# episodes, evaluate the all-oracle and the learned agent with recordings. Rerunning
+# resumes the data and evaluation steps and trains again.
+QS := runs/quickstart
+GRAPHS := graphs/random-0-96x128
+TRAIN_DATA = --data.init_args.train_graphs $(QS)/videos/$(GRAPHS) --data.init_args.val_graphs $(QS)/videos_val/$(GRAPHS) --data.init_args.samples_per_scene 250 --trainer.max_epochs 3 --trainer.enable_progress_bar false
+
 quickstart: install
-	$(BIN)/nrns sim preview --config conf/sim/apartment.yaml --seed 0 --out runs/quickstart/apartment
-	$(BIN)/nrns sim preview --config conf/sim/home.yaml --seed 0 --out runs/quickstart/home
-	@echo "Preview images are in runs/quickstart/"
+	$(BIN)/nrns sim preview --config conf/sim/apartment.yaml --seed 0 --out $(QS)/apartment
+	$(BIN)/nrns sim preview --config conf/sim/home.yaml --seed 0 --out $(QS)/home
+	$(BIN)/nrns data videos --config conf/data/apartment_videos.yaml --videos.scenes 4 --videos.videos_per_scene 4 --out $(QS)/videos
+	$(BIN)/nrns data videos --config conf/data/apartment_videos.yaml --videos.split val --videos.scenes 2 --videos.videos_per_scene 4 --out $(QS)/videos_val
+	$(BIN)/nrns data graphs --dataset $(QS)/videos
+	$(BIN)/nrns data graphs --dataset $(QS)/videos_val
+	$(BIN)/nrns train fit --config conf/train/distance.yaml --trainer.default_root_dir $(QS)/train/distance $(TRAIN_DATA)
+	$(BIN)/nrns train fit --config conf/train/target.yaml --trainer.default_root_dir $(QS)/train/target $(TRAIN_DATA)
+	$(BIN)/nrns eval episodes --config conf/eval/apartment_episodes.yaml --episodes.scenes 3 --episodes.per_setting 2 --out $(QS)/episodes
+	$(BIN)/nrns eval run --config conf/eval/oracle.yaml --evaluation.episodes $(QS)/episodes/episodes.json.gz --out $(QS)/eval/oracle
+	$(BIN)/nrns eval run --config conf/eval/nrns.yaml --evaluation.episodes $(QS)/episodes/episodes.json.gz --evaluation.max_steps 200 \
+		--agent.distance_checkpoint $(QS)/train/distance/checkpoints/network.pt --agent.target_checkpoint $(QS)/train/target/checkpoints/network.pt \
+		--out $(QS)/eval/nrns --record all
+	$(BIN)/python tools/render_recording.py $$(ls $(QS)/eval/nrns/recordings/*.rrd | head -n 1) --out $(QS)/recording.png
+	@echo "Previews in $(QS)/apartment and $(QS)/home; results in $(QS)/eval/*/results.md; recordings in $(QS)/eval/*/recordings/ (open with $(BIN)/rerun FILE.rrd), one drawn in $(QS)/recording.png."
+	@echo "The learned agent here is trained for seconds on 16 videos; docs/learning.md and docs/evaluation.md give the full-size runs."
 
 test: install
 	$(BIN)/python -m pytest -q

@@ -193,7 +193,7 @@ def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out:
     done = {k: v for k, v in finished_records(journal).items() if k in wanted}
     atomic_write_text(journal, "".join(json.dumps(done[k], sort_keys=True) + "\n" for k in sorted(done)))
     pending = [e for e in episodes if e.episode_id not in done]
-    if done and record != "none" and progress:
+    if done and pending and record != "none" and progress:
         print(f"{out}: {len(done)} episodes finished before are not recorded again", file=sys.stderr)
     bar = tqdm(total=len(episodes), initial=len(done), unit="episode", disable=not progress, desc=f"eval -> {out}")
 
