@@ -14,7 +14,7 @@ from nrns.cli import main as cli
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import EvalConfig, run_evaluation
 from nrns.sim.config import WorldConfig
-from nrns.viz.readback import latest_at, recording_rows
+from nrns.viz.readback import blueprint_views, latest_at, recording_rows
 
 ORACLES = AgentSpec(explorable="oracle", target="oracle", distance="oracle")
 ROOT = Path(__file__).resolve().parent.parent
@@ -138,6 +138,7 @@ def test_inspect_records_a_video_with_its_graph(tiny_graphs, tmp_path, capsys):
     assert len(rows["/world/graph/unexplored"][0]["Points3D:positions"]) == int((~graph.explored).sum())
     assert len(rows["/world/graph/edges"][0]["LineStrips3D:strips"]) == graph.edge_index.shape[1] // 2
     assert rows["/world/frames"][0]["Points3D:class_ids"] == [int(c) for c in graph.cluster_of_frame]
+    assert {(kind, origin) for kind, origin, _ in blueprint_views(out)} == {("2D", "camera/rgb"), ("2D", "camera/depth"), ("3D", "world"), ("TextDocument", "video"), ("TimeSeries", "metrics")}
     info = latest_at(rows, "/video/info", 0, "frame")["TextDocument:text"][0]
     assert entry["video_id"] in info and entry["scene"] in info and f"{int(graph.explored.sum())} explored nodes" in info
 
@@ -189,6 +190,10 @@ def test_recordings_carry_their_blueprint(two_episodes, tmp_path):
         [store] = reader.recordings()
         assert store.recording_id.startswith(f"{path.stem}-")
         assert len(reader.blueprints()) == 1
+        assert {(kind, origin) for kind, origin, _ in blueprint_views(path)} == {
+            ("2D", "camera/rgb"), ("2D", "camera/depth"), ("2D", "goal/rgb"), ("3D", "world"),
+            ("TimeSeries", "metrics"), ("TextLog", "log"), ("TextDocument", "episode"),
+        }
     ids = [RrdReader(p).recordings()[0].recording_id for p in (tmp_path / "recordings").glob("*.rrd")]
     run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=5), tmp_path / "again", workers=1, progress=False, record="all")
     rerun_verify(sorted(tmp_path.glob("**/*.rrd")))

@@ -58,3 +58,16 @@ def cleared_at(rows: dict[str, list[dict]], entity: str, step: int, timeline: st
             if "Clear:is_recursive" in row and row[timeline] is not None and logged < row[timeline] <= step and (row["Clear:is_recursive"] or [False])[0]:
                 return True
     return False
+
+
+def blueprint_views(path: Path) -> set[tuple[str, str, str]]:
+    """(view class, origin, name) of every view in the recording's default blueprint."""
+    reader = RrdReader(Path(path))
+    views = set()
+    for store in reader.blueprints():
+        for chunk in reader.stream(store=store).to_chunks():
+            batch = chunk.to_record_batch()
+            if "ViewBlueprint:class_identifier" in batch.schema.names:
+                for kind, origin, name in zip(*(batch.column(f"ViewBlueprint:{c}").to_pylist() for c in ("class_identifier", "space_origin", "display_name"))):
+                    views.add((kind[0], origin[0], name[0]))
+    return views
