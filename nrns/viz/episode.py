@@ -66,9 +66,10 @@ class EpisodeRecorder:
         self.columns = draw.StepColumns(self.stream, "step")
         s = self.stream
         s.log("world/map", draw.scene_map(navmap), static=True)
-        circle = [episode.goal.x + SUCCESS_RADIUS * np.cos(a) for a in np.linspace(0, 2 * np.pi, 49)], [episode.goal.y + SUCCESS_RADIUS * np.sin(a) for a in np.linspace(0, 2 * np.pi, 49)]
+        around = np.linspace(0.0, 2.0 * np.pi, 49)
+        circle = episode.goal.xy + SUCCESS_RADIUS * np.stack([np.cos(around), np.sin(around)], axis=1)
         s.log("world/goal", rr.Points3D(draw.floor_points(episode.goal.xy), colors=draw.GOAL_COLOR, radii=0.15, labels=["goal"], show_labels=True), static=True)
-        s.log("world/goal/success_radius", rr.LineStrips3D([draw.floor_points(np.stack(circle, axis=1))], colors=draw.GOAL_COLOR, radii=0.01), static=True)
+        s.log("world/goal/success_radius", rr.LineStrips3D([draw.floor_points(circle)], colors=draw.GOAL_COLOR, radii=0.01), static=True)
         s.log("goal/rgb", draw.jpeg(goal_rgb), static=True)
         s.log("episode/info", draw.markdown(f"Episode {episode.episode_id}", info), static=True)
 
