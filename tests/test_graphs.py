@@ -44,6 +44,22 @@ def test_clustering_finds_the_places_of_a_synthetic_trajectory():
     assert [labels[e] for e in exemplars] == [0, 1, 2, 3]
 
 
+def test_clustering_that_oscillates_at_the_configured_damping_is_retried_higher(monkeypatch):
+    # Frames on a few repeated grid positions: equally good exemplars make affinity
+    # propagation oscillate at damping 0.9 (it converges at 0.95).
+    from nrns.data import graphs
+
+    xy = np.round(np.random.default_rng(20).uniform(0, 3, (30, 2)))
+    odometry = np.hstack([xy, np.zeros((30, 1))])
+    config = GraphConfig(feature_weight=0.0, heading_weight=0.0)
+    features = np.ones((30, 512), np.float32)
+    labels, exemplars = cluster_frames(features, odometry, config)
+    assert len(labels) == 30 and [labels[e] for e in exemplars] == list(range(len(exemplars)))
+    monkeypatch.setattr(graphs, "RETRY_DAMPINGS", ())
+    with pytest.raises(ValueError, match="did not converge on 30 frames with damping 0.9$"):
+        cluster_frames(features, odometry, config)
+
+
 def test_edges_follow_consecutive_frames_and_carry_relative_poses():
     video, features = straight_video(depth=WALL)
     graph = build_graph(video, features)

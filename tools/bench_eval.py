@@ -7,7 +7,7 @@ initialised, which costs what trained ones cost) on episodes made for the bench 
 scenes at 120x160. Each worker keeps to one thread (torch, BLAS, llvmpipe), as the evaluator
 does with one worker per core.
 
-    python tools/bench_eval.py [--scenes 4] [--per-setting 4] [--max-steps 150]
+    python tools/bench_eval.py [--scenes 4] [--per-setting 4] [--max-steps 150] [--encoder-size 48 64]
 """
 
 from __future__ import annotations
@@ -121,19 +121,21 @@ def bench_episodes(scenes: int, per_setting: int) -> tuple:
     return world, episodes
 
 
-def learned_agent(folder: Path):
-    """The learned NRNS agent, with freshly initialised G_D and G_T saved in ``folder``."""
+def learned_agent(folder: Path, encoder_size: tuple[int, int] = (96, 128)):
+    """The learned NRNS agent, with freshly initialised G_D and G_T saved in ``folder``, and
+    an encoder taking ``encoder_size`` (rows, columns) inputs."""
     import torch
 
     from nrns.agent.nrns_agent import AgentSpec
     from nrns.models.distance import DistanceNetwork
+    from nrns.models.encoder import EncoderConfig
     from nrns.models.target import TargetNetwork
 
     torch.manual_seed(0)
     distance, target = folder / "distance.pt", folder / "target.pt"
     torch.save(DistanceNetwork().state_dict(), distance)
     torch.save(TargetNetwork().state_dict(), target)
-    return AgentSpec(distance_checkpoint=distance, target_checkpoint=target)
+    return AgentSpec(distance_checkpoint=distance, target_checkpoint=target, encoder=EncoderConfig(input_height=encoder_size[0], input_width=encoder_size[1]))
 
 
 def main() -> None:
@@ -141,18 +143,19 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=4)
     parser.add_argument("--per-setting", type=int, default=4)
     parser.add_argument("--max-steps", type=int, default=150)
+    parser.add_argument("--encoder-size", type=int, nargs=2, default=(96, 128), metavar=("ROWS", "COLS"), help="encoder input (96 128 by default; 48 64 as conf/train/encoder.yaml pretrains)")
     args = parser.parse_args()
 
     world, episodes = bench_episodes(args.scenes, args.per_setting)
     with tempfile.TemporaryDirectory() as folder:
-        spec = learned_agent(Path(folder))
+        spec = learned_agent(Path(folder), tuple(args.encoder_size))
         # Longest first, so that the two workers finish close together.
         episodes = sorted(episodes, key=lambda e: -e.geodesic_distance)
         setup = (world, spec, args.max_steps)
         wall_1, one = measure(episodes, setup, 1)
         wall_2, two = measure(episodes, setup, 2)
 
-    print(f"{len(episodes)} episodes in {args.scenes} apartment test scenes, 120x160, learned agent, at most {args.max_steps} steps each")
+    print(f"{len(episodes)} episodes in {args.scenes} apartment test scenes, 120x160, learned agent (encoder input {args.encoder_size[0]}x{args.encoder_size[1]}), at most {args.max_steps} steps each")
     print(f"agent steps/s: 1 worker {one['steps'] / wall_1:.1f}, 2 workers {two['steps'] / wall_2:.1f} ({(two['steps'] / wall_2) / (one['steps'] / wall_1):.2f}x), {one['steps']} steps")
     totals, steps = one["totals"], one["steps"]
     whole = sum(totals[m] for m in MODULES)

@@ -36,6 +36,7 @@ from nrns.geometry import Pose2, compose, relative_transform
 from nrns.runinfo import atomic_write_bytes
 
 FRONTIER_DISTANCE = 1.0
+RETRY_DAMPINGS = (0.95, 0.98)  # where affinity propagation oscillates at the configured damping
 
 
 @dataclass
@@ -46,7 +47,9 @@ class GraphConfig:
         feature_weight: scale of the L2-normalised visual features in the clustering space.
         position_weight: scale of the odometry position (per metre) in the clustering space.
         heading_weight: scale of the odometry heading's (cos, sin) in the clustering space.
-        damping: affinity propagation damping.
+        damping: affinity propagation damping; a video where it does not converge (it can
+            oscillate between equally good exemplars) is clustered again with 0.95, then
+            0.98.
         preference_quantile: affinity propagation preference as this quantile of the
             similarities (lower gives fewer, larger clusters).
         merge_radius: metres within which a frontier spot reuses an existing node.
@@ -130,13 +133,18 @@ def cluster_frames(features: np.ndarray, odometry: np.ndarray, config: GraphConf
     )
     similarity = -((space[:, None, :] - space[None, :, :]) ** 2).sum(-1)
     preference = np.quantile(similarity[~np.eye(frames, dtype=bool)], config.preference_quantile)
-    model = AffinityPropagation(affinity="precomputed", damping=config.damping, preference=preference, max_iter=2000, convergence_iter=50, random_state=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", ConvergenceWarning)
-        try:
-            labels = model.fit_predict(similarity)
-        except ConvergenceWarning as error:
-            raise RuntimeError(f"affinity propagation did not converge on {frames} frames: {error}") from error
+    dampings = [config.damping] + [d for d in RETRY_DAMPINGS if d > config.damping]
+    for damping in dampings:
+        model = AffinityPropagation(affinity="precomputed", damping=damping, preference=preference, max_iter=2000, convergence_iter=50, random_state=0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", ConvergenceWarning)
+            try:
+                labels = model.fit_predict(similarity)
+                break
+            except ConvergenceWarning:
+                continue
+    else:
+        raise ValueError(f"affinity propagation did not converge on {frames} frames with damping {', '.join(map(str, dampings))}")
     exemplars = model.cluster_centers_indices_
     order = np.argsort([np.argmax(labels == k) for k in range(len(exemplars))], kind="stable")
     renumber = np.empty(len(order), dtype=np.int32)
@@ -285,7 +293,11 @@ def build_graphs(dataset_root: Path, encoder, config: GraphConfig, progress: boo
     remove_temporaries(folder)
     todo = [v for v in dataset.video_ids if not (folder / f"{v}.npz").is_file()]
     for video_id in tqdm(todo, desc=f"graphs -> {folder}", unit="video", disable=not progress):
-        build_graph(dataset.load(video_id), store.get(video_id), config).save(folder / f"{video_id}.npz")
+        try:
+            graph = build_graph(dataset.load(video_id), store.get(video_id), config)
+        except ValueError as error:
+            raise ValueError(f"{dataset.root / dataset.entry(video_id)['file']}: no graph for video {video_id}: {error}") from error
+        graph.save(folder / f"{video_id}.npz")
     return folder
 
 
