@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from nrns.viz.readback import cleared_at, latest_at, recording_rows
+from nrns.viz.readback import latest_at, recording_rows
 
 PANEL = 240
 WORLD = 720
@@ -56,7 +56,8 @@ class TopDown:
         self.draw = ImageDraw.Draw(self.canvas, "RGBA")
 
     def px(self, xy) -> list[tuple[float, float]]:
-        xy = np.asarray(xy, dtype=float).reshape(-1, 3 if np.asarray(xy).shape[-1] == 3 else 2)[:, :2]
+        xy = np.asarray(xy, dtype=float)
+        xy = xy.reshape(-1, xy.shape[-1])[:, :2]
         p = (xy - self.low) * self.scale
         return [(float(x), float(WORLD - y)) for x, y in p]
 
@@ -113,7 +114,7 @@ def render(path: Path, step: int | None) -> Image.Image:
     step = max(steps) if step is None else step
 
     def at(entity: str) -> dict | None:
-        return None if cleared_at(rows, entity, step, timeline) else latest_at(rows, entity, step, timeline)
+        return latest_at(rows, entity, step, timeline)
 
     sheet = Image.new("RGB", (PANEL * 4 // 3 + WORLD + TEXT, WORLD), (24, 24, 28))
     pen = ImageDraw.Draw(sheet)

@@ -7,40 +7,30 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import torch
 
-from nrns.models.encoder import EncoderConfig
+from nrns.models.behavior import BehaviorCloningNetwork
+from nrns.models.checkpoints import load_network
+from nrns.models.encoder import EncoderConfig, encode_frame
 from nrns.sim.protocol import Action, Observation
 
 
 class BehaviorCloningAgent:
     def __init__(self, checkpoint: Path | None, encoder: EncoderConfig):
-        import torch
-
-        from nrns.models.behavior import BehaviorCloningNetwork
-        from nrns.models.checkpoints import load_network
-        from nrns.models.encoder import inference_encoder
-
-        self.network = load_network(BehaviorCloningNetwork(), checkpoint, "the BC agent needs agent.bc_checkpoint (conf/train/bc.yaml)")
-        self.encoder = inference_encoder(encoder)
-        self._torch = torch
+        self.network = load_network(BehaviorCloningNetwork, checkpoint, "the BC agent needs agent.bc_checkpoint (conf/train/bc.yaml)")
+        self.encoder = encoder
         self.goal = None
         self.hidden = None
         self.log: list[str] = []
 
-    def _feature(self, rgb: np.ndarray):
-        from nrns.models.encoder import encode_frames
-
-        return encode_frames(self.encoder, rgb[None])
-
     def reset(self, goal_image: np.ndarray) -> None:
-        with self._torch.inference_mode():
-            self.goal = self._feature(goal_image)
+        self.goal = encode_frame(self.encoder, goal_image)
         self.hidden = None
         self.log = []
 
     def act(self, observation: Observation) -> Action:
-        with self._torch.inference_mode():
-            logits, self.hidden = self.network(self._feature(observation.rgb)[:, None], self.goal, self.hidden)
+        with torch.inference_mode():
+            logits, self.hidden = self.network(encode_frame(self.encoder, observation.rgb)[:, None], self.goal, self.hidden)
         action = Action(int(logits[0, -1].argmax()))
         if action == Action.STOP:
             self.log.append(f"the BC network chose stop (p = {float(logits[0, -1].softmax(0)[action]):.2f})")

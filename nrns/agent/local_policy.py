@@ -70,7 +70,6 @@ class LocalPlan:
     goal: np.ndarray
     path: np.ndarray
     occupied: np.ndarray
-    inflation: float
 
 
 class LocalPolicy:
@@ -164,7 +163,7 @@ class LocalPolicy:
                 continue
             goal = self._reachable_goal(navmap, pose)
             if goal is not None:
-                return LocalPlan(navmap, goal, self._path(navmap, goal, pose), occupied, inflation)
+                return LocalPlan(navmap, goal, self._path(navmap, goal, pose), occupied)
         return None
 
     def _path(self, navmap: NavMap, goal: np.ndarray, pose: Pose2) -> np.ndarray:
@@ -206,7 +205,7 @@ class LocalPolicy:
             return False
         centres = plan.navmap.cell_center(new)
         gaps = np.linalg.norm(centres[:, None, :] - plan.path[None, nearest:, :], axis=2)
-        return bool((gaps <= plan.inflation + cell).any())
+        return bool((gaps <= plan.navmap.agent_radius + cell).any())
 
     def act(self, odometry: Pose2, depth: np.ndarray, collided: bool = False) -> Action:
         """The next action toward the sub-goal; ``collided`` tells whether the last step

@@ -89,7 +89,7 @@ class LearnedTarget:
         from nrns.models.checkpoints import load_network
         from nrns.models.target import TargetNetwork
 
-        self.network = load_network(TargetNetwork(), checkpoint, "a learned G_T needs agent.target_checkpoint")
+        self.network = load_network(TargetNetwork, checkpoint, "a learned G_T needs agent.target_checkpoint")
         self._torch = torch
 
     def __call__(self, current_feature: np.ndarray, goal_feature: np.ndarray, observation: Observation) -> TargetEstimate:
@@ -137,7 +137,7 @@ class LearnedDistance:
         from nrns.models.checkpoints import load_network
         from nrns.models.distance import DistanceNetwork
 
-        self.network = load_network(DistanceNetwork(), checkpoint, "a learned G_D needs agent.distance_checkpoint")
+        self.network = load_network(DistanceNetwork, checkpoint, "a learned G_D needs agent.distance_checkpoint")
         self.cap = distance_cap
         self._torch = torch
 

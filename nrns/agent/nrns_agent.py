@@ -97,8 +97,9 @@ class AgentSpec:
 
     @property
     def needs_features(self) -> bool:
-        """Whether any module reads image features (oracles do not, so they skip the encoder)."""
-        return "learned" in (self.target, self.distance)
+        """Whether any network reads image features (the BC network, a learned G_T or G_D;
+        oracles do not, so they skip the encoder)."""
+        return self.policy == "bc" or "learned" in (self.target, self.distance)
 
     @property
     def checkpoints(self) -> str:
@@ -150,7 +151,6 @@ class NRNSAgent:
         self.target = TARGET[spec.target](spec.target_checkpoint, truth=truth)
         self.distance = DISTANCE[spec.distance](spec.distance_checkpoint, truth=truth, seed=seed)
         self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
-        self._encoder = None
         self._start_episode(None)
 
     def _start_episode(self, goal_feature: np.ndarray | None) -> None:
@@ -173,14 +173,9 @@ class NRNSAgent:
     def _encode(self, rgb: np.ndarray) -> np.ndarray | None:
         if not self.spec.needs_features:
             return None
-        import torch
+        from nrns.models.encoder import encode_frame
 
-        from nrns.models.encoder import encode_frames, inference_encoder
-
-        if self._encoder is None:
-            self._encoder = inference_encoder(self.spec.encoder)
-        with torch.inference_mode():
-            return encode_frames(self._encoder, rgb[None]).numpy()[0]
+        return encode_frame(self.spec.encoder, rgb).numpy()[0]
 
     def reset(self, goal_image: np.ndarray) -> None:
         self._start_episode(self._encode(goal_image))

@@ -28,9 +28,9 @@ from nrns.agent.modules import GroundTruth
 from nrns.agent.nrns_agent import AgentSpec, make_agent
 from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
+from nrns.geometry import Pose2
 from nrns.journal import run_journaled
 from nrns.runinfo import atomic_write_text
-from nrns.geometry import Pose2
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
 
@@ -134,7 +134,7 @@ def _init_worker(world: WorldConfig, spec: AgentSpec, config: EvalConfig, record
     per core (several threads per worker spin against each other's cores)."""
     from nrns.sim import make_simulator
 
-    if spec.policy == "bc" or spec.needs_features:
+    if spec.needs_features:
         import torch
 
         torch.set_num_threads(1)

@@ -10,7 +10,7 @@ oracle; G_EA learned; G_EA and G_T learned; all learned). A row runs into its ow
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Literal, Optional
 
@@ -42,7 +42,7 @@ class SweepRow:
     target_checkpoint: Optional[Path] = None
 
     def apply(self, base: AgentSpec) -> AgentSpec:
-        changes = {k: getattr(self, k) for k in ("explorable", "target", "distance", "distance_checkpoint", "target_checkpoint") if getattr(self, k) is not None}
+        changes = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "name" and getattr(self, f.name) is not None}
         return replace(base, **changes)
 
     @property

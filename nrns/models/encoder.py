@@ -19,7 +19,7 @@ from jsonargparse.typing import NonNegativeInt, PositiveInt
 from torch import nn
 from torch.nn import functional as F
 
-from nrns.models.checkpoints import save_state_dict
+from nrns.models.checkpoints import file_version, save_state_dict, shared
 
 FEATURE_DIM = 512
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -108,21 +108,11 @@ def build_encoder(config: EncoderConfig) -> ResNetEncoder:
     return encoder.eval()
 
 
-_inference_encoders: dict[tuple, ResNetEncoder] = {}
-
-
 def inference_encoder(config: EncoderConfig) -> ResNetEncoder:
     """`build_encoder`'s encoder, built once per process for agents that only run it
-    (each episode makes a new agent; building a ResNet18 costs about 0.1 s). A checkpoint
-    rewritten since is loaded again."""
-    checkpoint = None
-    if config.checkpoint is not None:
-        stat = Path(config.checkpoint).stat() if Path(config.checkpoint).is_file() else None
-        checkpoint = (str(config.checkpoint), stat and stat.st_mtime_ns, stat and stat.st_size)
-    key = (checkpoint, config.seed, config.input_height, config.input_width)
-    if key not in _inference_encoders:
-        _inference_encoders[key] = build_encoder(config)
-    return _inference_encoders[key]
+    (`nrns.models.checkpoints.shared`). A checkpoint rewritten since is loaded again."""
+    key = ("encoder", file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
+    return shared(key, lambda: build_encoder(config))
 
 
 def encoder_key(config: EncoderConfig) -> str:
@@ -142,6 +132,13 @@ def save_trunk(encoder: ResNetEncoder, path: Path) -> None:
 
 
 @torch.no_grad()
+def encode_frame(config: EncoderConfig, rgb) -> torch.Tensor:
+    """(1, 512) feature of one uint8 frame (H, W, 3) by the process's shared encoder
+    (`inference_encoder`): what agents call at each view."""
+    with torch.inference_mode():
+        return encode_frames(inference_encoder(config), torch.as_tensor(rgb)[None])
+
+
 def encode_frames(encoder: ResNetEncoder, rgb, batch_size: int = 64) -> torch.Tensor:
     """(T, 512) features of uint8 frames (T, H, W, 3), in batches."""
     frames = torch.as_tensor(rgb)

@@ -56,6 +56,12 @@ class NavMap:
     def shape(self) -> tuple[int, int]:
         return self.occupied.shape
 
+    @property
+    def corners(self) -> tuple[np.ndarray, np.ndarray]:
+        """World (x, y) of the grid's low corner (``origin``) and of its high corner."""
+        low = np.array(self.origin)
+        return low, low + np.array(self.shape[::-1]) * self.cell_size
+
     def to_cell(self, points: np.ndarray) -> np.ndarray:
         """Integer (row, col) of world points (N, 2); may lie outside the grid."""
         return grid_cells(points, self.origin, self.cell_size)

@@ -51,9 +51,7 @@ class EpisodeRecorder:
     """Records one episode into ``path`` (written as ``path.part`` until `finish`)."""
 
     def __init__(self, path: Path, episode: Episode, navmap: NavMap, goal_rgb: np.ndarray, info: list[str]):
-        low = np.array(navmap.origin)
-        high = low + np.array(navmap.shape[::-1]) * navmap.cell_size
-        self.stream, self.part = draw.open_recording(path, episode.episode_id, episode_blueprint(low, high))
+        self.stream, self.part = draw.open_recording(path, episode.episode_id, episode_blueprint(*navmap.corners))
         self.closed = False
         self.episode, self.navmap = episode, navmap
         self.goal_field = navmap.geodesic_field(episode.goal.xy)

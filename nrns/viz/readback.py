@@ -30,15 +30,16 @@ def recording_rows(path: Path, timeline: str = "step") -> dict[str, list[dict]]:
 def latest_at(rows: dict[str, list[dict]], entity: str, step: int, timeline: str = "step") -> dict | None:
     """What the viewer shows of ``entity`` at ``step``: its last row logged at or before
     ``step``, with the components logged statically on top (static data shadows temporal
-    data); None when there is none or the last one is a clear."""
+    data); None when there is none, or when a clear of the entity, or a recursive clear of
+    a parent path, came after it (a clear at the same step counts as logged before it)."""
     static, found = {}, None
     for row in rows.get(entity, []):
         if row[timeline] is None:
             static.update({k: v for k, v in row.items() if v is not None})
         elif row[timeline] <= step:
             found = row
-    if found is not None and "Clear:is_recursive" in found:
-        return None
+    if found is not None and ("Clear:is_recursive" in found or _cleared_after(rows, entity, found[timeline], step, timeline)):
+        found = None
     if found is None and not static:
         return None
     merged = dict(found or {timeline: None})
@@ -46,18 +47,15 @@ def latest_at(rows: dict[str, list[dict]], entity: str, step: int, timeline: str
     return merged
 
 
-def cleared_at(rows: dict[str, list[dict]], entity: str, step: int, timeline: str = "step") -> bool:
-    """Whether a recursive clear of ``entity`` or of a parent path came after its last row
-    at or before ``step``."""
-    last = latest_at(rows, entity, step, timeline)
-    logged = -1 if last is None or last[timeline] is None else last[timeline]
+def _cleared_after(rows: dict[str, list[dict]], entity: str, logged: int, step: int, timeline: str) -> bool:
+    """Whether a parent path of ``entity`` was cleared recursively after ``logged`` and at
+    or before ``step``."""
     parts = entity.strip("/").split("/")
-    for depth in range(1, len(parts)):
-        parent = "/" + "/".join(parts[:depth])
-        for row in rows.get(parent, []):
-            if "Clear:is_recursive" in row and row[timeline] is not None and logged < row[timeline] <= step and (row["Clear:is_recursive"] or [False])[0]:
-                return True
-    return False
+    parents = ["/" + "/".join(parts[:depth]) for depth in range(1, len(parts))]
+    return any(
+        (row.get("Clear:is_recursive") or [False])[0] and row[timeline] is not None and logged < row[timeline] <= step
+        for parent in parents for row in rows.get(parent, [])
+    )
 
 
 def blueprint_views(path: Path) -> set[tuple[str, str, str]]:

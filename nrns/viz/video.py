@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import rerun as rr
 
 from nrns.data.graphs import VideoGraph
@@ -58,9 +57,7 @@ def record_video(video: Video, graph: VideoGraph | None, navmap: NavMap | None, 
     """Write ``video`` (and ``graph``, when built) to the recording ``out``."""
     start = Pose2.from_array(video.true_pose[0])
     positions = video.true_pose[:, :2]
-    corners = [positions.min(axis=0) - 1.0, positions.max(axis=0) + 1.0]
-    if navmap is not None:
-        corners = [np.array(navmap.origin), np.array(navmap.origin) + np.array(navmap.shape[::-1]) * navmap.cell_size]
+    corners = navmap.corners if navmap is not None else (positions.min(axis=0) - 1.0, positions.max(axis=0) + 1.0)
     stream, part = draw.open_recording(out, video.video_id, video_blueprint(*corners))
     if navmap is not None:
         stream.log("world/map", draw.scene_map(navmap), static=True)
