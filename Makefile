@@ -36,7 +36,7 @@ quickstart: install
 	$(BIN)/nrns eval episodes --config conf/eval/apartment_episodes.yaml --episodes.scenes 3 --episodes.per_setting 2 --out $(QS)/episodes
 	$(BIN)/nrns eval run --config conf/eval/oracle.yaml --evaluation.episodes $(QS)/episodes/episodes.json.gz --out $(QS)/eval/oracle
 	$(BIN)/nrns eval run --config conf/eval/nrns.yaml --evaluation.episodes $(QS)/episodes/episodes.json.gz --evaluation.max_steps 200 \
-		--agent.distance_checkpoint $(QS)/train/distance/checkpoints/network.pt --agent.target_checkpoint $(QS)/train/target/checkpoints/network.pt \
+		--agent.distance.checkpoint $(QS)/train/distance/checkpoints/network.pt --agent.target.checkpoint $(QS)/train/target/checkpoints/network.pt \
 		--out $(QS)/eval/nrns --record all
 	$(BIN)/python tools/render_recording.py $$(ls $(QS)/eval/nrns/recordings/*.rrd | head -n 1) --out $(QS)/recording.png
 	@echo "Previews in $(QS)/apartment and $(QS)/home; results in $(QS)/eval/*/results.md; recordings in $(QS)/eval/*/recordings/ (open with $(BIN)/rerun FILE.rrd), one drawn in $(QS)/recording.png."

@@ -6,14 +6,42 @@ the wrong type and missing files are errors that name the key or the file."""
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
+import inspect
+from dataclasses import asdict, dataclass, is_dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 from jsonargparse import ActionConfigFile, ArgumentParser
 
+from nrns.errors import ConfigError
 
-class ConfigError(ValueError):
-    """A command's configuration is invalid; the message names the key or file."""
+
+def plain(value):
+    """A setting as a config file holds it: typed configs as ``class_path`` and
+    ``init_args``, dataclasses as dicts, paths as strings."""
+    if isinstance(value, Configurable):
+        return value.settings()
+    if is_dataclass(value):
+        return {k: plain(v) for k, v in asdict(value).items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    return str(value) if isinstance(value, Path) else value
+
+
+class Configurable:
+    """A typed config chosen with jsonargparse's ``class_path``: its ``__init__`` arguments,
+    kept as attributes of the same names, are its settings."""
+
+    def settings(self) -> dict:
+        """The config as a config file writes it (``class_path`` and ``init_args``)."""
+        kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+        names = [n for n, p in inspect.signature(type(self).__init__).parameters.items() if n != "self" and p.kind in kinds]
+        return {"class_path": f"{type(self).__module__}.{type(self).__name__}", "init_args": {n: plain(getattr(self, n)) for n in names}}
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({', '.join(f'{k}={v!r}' for k, v in self.settings()['init_args'].items())})"
 
 
 @dataclass
@@ -27,6 +55,18 @@ def command_parser(prog: str, function: Callable) -> ArgumentParser:
     parser.add_argument("--config", action=ActionConfigFile, help="YAML config file (repeatable; later files win).")
     parser.add_function_arguments(function, as_group=False)
     return parser
+
+
+def check_override_order(prog: str, argv: list[str]) -> None:
+    """Refuse a ``--key=value`` placed before a ``--config FILE``: the file would silently
+    replace it (arguments apply in order)."""
+    override = None
+    for arg in argv:
+        if arg in ("--config", "-c") or arg.startswith("--config="):
+            if override is not None:
+                raise ConfigError(f"{prog}: {override} comes before --config, whose file would replace it; put overrides after the config files")
+        elif arg.startswith("--") and arg not in ("--help", "-h") and override is None:
+            override = arg
 
 
 def _config_files(argv: list[str]) -> list[str]:
@@ -52,6 +92,7 @@ def _positionals_as_options(function: Callable, argv: list[str]) -> list[str]:
 
 def parse_command(prog: str, function: Callable, argv: list[str]) -> ParsedCommand:
     """Parse ``argv`` for ``function``'s parameters; raise `ConfigError` on bad input."""
+    check_override_order(prog, argv)
     argv = _positionals_as_options(function, argv)
     parser = command_parser(prog, function)
     try:

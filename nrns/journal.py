@@ -1,6 +1,7 @@
 """Long jobs whose results land one JSON line at a time, so that a killed job loses at most
 the items in flight: each item runs in this process or in a pool of spawned workers, and its
-record is appended to the journal and synced as soon as it comes back."""
+record is appended to the journal and synced as soon as it comes back. Reading a journal
+back forgives only what a kill can do: a last line cut short."""
 
 from __future__ import annotations
 
@@ -9,6 +10,33 @@ import multiprocessing
 import os
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
+
+from nrns.errors import InputError, RunFolderError
+
+
+def read_journal(path: Path, parse: Callable[[Path, int, str], dict]) -> list[dict]:
+    """The records of a journal, each line through ``parse(path, number, line)`` (which
+    raises an `InputError` for a bad one). A last line without its newline that does not
+    parse was cut short by a kill and is dropped (its item runs again); a bad line anywhere
+    else is damage, refused with a `RunFolderError` naming the file and line, and nothing
+    is rewritten."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as error:
+        raise RunFolderError(f"{path}: not UTF-8 text ({error}); the journal is damaged: remove it to start over") from error
+    lines = text.splitlines()
+    records = []
+    for number, line in enumerate(lines, start=1):
+        try:
+            records.append(parse(path, number, line))
+        except InputError as error:
+            if number == len(lines) and not text.endswith("\n"):
+                break
+            raise RunFolderError(f"{error}; the journal is damaged there (a kill only cuts the last line short): fix or remove that line, or use another output folder") from error
+    return records
 
 
 def run_journaled(
@@ -24,12 +52,19 @@ def run_journaled(
     pending item; each record it returns is appended to ``journal``, then passed to
     ``on_record``. ``workers`` None uses every core."""
     workers = max(1, min(workers or os.cpu_count() or 1, len(pending) or 1))
-    with open(journal, "a") as handle:
+    try:
+        handle = open(journal, "a")
+    except OSError as error:
+        raise RunFolderError(f"{journal}: cannot write: {error.strerror or error}") from error
+    with handle:
 
         def finish(record: dict) -> None:
-            handle.write(json.dumps(record, sort_keys=True) + "\n")
-            handle.flush()
-            os.fsync(handle.fileno())
+            try:
+                handle.write(json.dumps(record, sort_keys=True) + "\n")
+                handle.flush()
+                os.fsync(handle.fileno())
+            except OSError as error:
+                raise RunFolderError(f"{journal}: cannot write: {error.strerror or error}") from error
             if on_record is not None:
                 on_record(record)
 

@@ -1,5 +1,7 @@
-"""What every run writes into its output folder so that the folder explains itself later:
-the resolved config, the versions of the packages that matter, and the git commit."""
+"""What every run writes into its output folder so that the folder explains itself later
+(the resolved config, the versions of the packages that matter, the git commit), how every
+file of nrns is written (atomically), and how a folder that resumes remembers the settings
+that change its results."""
 
 from __future__ import annotations
 
@@ -13,6 +15,8 @@ from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 
+from nrns.errors import RunFolderError
+
 PACKAGES = (
     "nrns", "torch", "torchvision", "lightning", "torch-geometric", "jsonargparse", "omegaconf",
     "rerun-sdk", "miniworld", "numpy", "scipy", "scikit-learn", "scikit-fmm", "opencv-python-headless",
@@ -25,18 +29,22 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write through a temporary file (``.NAME.*.tmp``) in the same folder and rename, so a
-    crash never leaves a half-written file behind."""
+    crash never leaves a half-written file behind; a folder that cannot be written (no
+    permission, read-only, full) is a `RunFolderError` naming the file."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    except OSError as error:
+        raise RunFolderError(f"{path}: cannot write: {error.strerror or error}") from error
+    finally:
+        if tmp is not None and Path(tmp).exists():
+            Path(tmp).unlink()
 
 
 def package_versions() -> dict[str, str | None]:
@@ -78,3 +86,31 @@ def write_run_info(out_dir: Path, command: str, config_yaml: str) -> None:
     out_dir = Path(out_dir)
     atomic_write_text(out_dir / "config.yaml", config_yaml)
     atomic_write_text(out_dir / "run.json", json.dumps(run_info(command=command), indent=2) + "\n")
+
+
+def first_difference(a, b, prefix: str = "") -> tuple[str, object, object]:
+    """The dotted key of the first setting where ``a`` and ``b`` differ, and its two values."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            if a.get(key) != b.get(key):
+                return first_difference(a.get(key), b.get(key), f"{prefix}.{key}" if prefix else key)
+    return prefix or "the whole file", a, b
+
+
+def check_or_write_settings(path: Path, settings: dict, what: str) -> None:
+    """Remember in ``path`` (JSON) the settings that change a folder's results, or refuse
+    (`RunFolderError`) when the folder already holds ``what`` made with other ones: a resume
+    never mixes two runs."""
+    path = Path(path)
+    wanted = json.loads(json.dumps(settings, default=str))
+    if path.exists():
+        try:
+            existing = json.loads(path.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise RunFolderError(f"{path}: not valid JSON ({error}); it records the settings of the {what} in this folder") from error
+        if existing != wanted:
+            key, before, now = first_difference(existing, wanted)
+            values = f": {json.dumps(before)} there, {json.dumps(now)} now" if not isinstance(before, dict) and not isinstance(now, dict) else ""
+            raise RunFolderError(f"{path}: this folder holds {what} made with other settings ({key} differs{values}); use another output folder or the same config")
+        return
+    atomic_write_text(path, json.dumps(wanted, indent=2, sort_keys=True) + "\n")

@@ -6,6 +6,8 @@ Configs live in ``conf/train/``. A run's folder is ``trainer.default_root_dir`` 
 ``checkpoints/`` of the run folder (``last.ckpt`` for ``--ckpt_path last``, the best by the
 module's monitored metric), and ``checkpoints/network.pt`` holds the plain network's state
 dict after every epoch, loadable with ``torch.load(..., weights_only=True)``.
+``training.json`` remembers the model, data and seed a run folder was trained
+with: a fit (or a resume with ``--ckpt_path last``) with other ones is refused.
 """
 
 from __future__ import annotations
@@ -73,6 +75,16 @@ class NRNSCLI(LightningCLI):
         ]
         return super().instantiate_trainer(**kwargs)
 
+    def before_fit(self) -> None:
+        """Refuse to train into a run folder trained with another model, data or seed."""
+        import json
+
+        from nrns.runinfo import check_or_write_settings
+
+        config = self.config[self.subcommand]
+        settings = json.loads(json.dumps({k: config[k].as_dict() if hasattr(config[k], "as_dict") else config[k] for k in ("model", "data", "seed_everything")}, default=str))
+        check_or_write_settings(Path(self.trainer.default_root_dir) / "training.json", settings, "a training run")
+
 
 def main(argv: list[str]) -> int:
     import warnings
@@ -80,11 +92,14 @@ def main(argv: list[str]) -> int:
     # The `nrns train` arguments arrive as `args`; sys.argv keeps the full command line so
     # that DDP can relaunch it. Lightning warns about having both; that is intended here.
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended to run from within Python")
+    from nrns.config import check_override_order
+
+    check_override_order("nrns train", argv)
     NRNSCLI(
         subclass_mode_model=True,
         subclass_mode_data=True,
         args=argv,
-        parser_kwargs={"parser_mode": "omegaconf"},
+        parser_kwargs={"parser_mode": "omegaconf", "prog": "nrns train"},
         save_config_kwargs={"overwrite": False},
         trainer_defaults={"default_root_dir": str(DEFAULT_ROOT)},
     )

@@ -8,18 +8,21 @@ import numpy as np
 import pytest
 import torch
 
-from nrns.agent.nrns_agent import AgentSpec
+from nrns.agent.behavior import BCAgentSpec
+from nrns.agent.modules import RandomDistance
+from nrns.agent.nrns_agent import NRNSAgentSpec
+from nrns.cli import main as cli
 from nrns.data.datamodules import BehaviorData
+from nrns.errors import CheckpointError, ConfigError
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import RESULTS, EvalConfig, run_evaluation
-from nrns.viz.readback import recording_rows
-from tests.test_viz import rerun_verify
 from nrns.eval.sweep import SweepRow, run_sweep
 from nrns.models.behavior import BehaviorCloningNetwork
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
-from tests.test_training import ROOT, cli
+from nrns.viz.readback import recording_rows
+from tests.helpers import ROOT, all_oracle_agent, rerun_verify
 
 ENCODER = EncoderConfig(input_height=48, input_width=64)
 
@@ -56,7 +59,7 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
     BehaviorCloningNetwork().load_state_dict(torch.load(checkpoint, weights_only=True))
     episodes = tmp_path / "episodes.json.gz"
     save_episodes(episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:2])
-    spec = AgentSpec(policy="bc", bc_checkpoint=checkpoint, encoder=ENCODER)
+    spec = BCAgentSpec(checkpoint=checkpoint, encoder=ENCODER)
     records = run_evaluation(WorldConfig(), spec, EvalConfig(episodes=episodes, max_steps=20), tmp_path / "eval", workers=1, progress=False, record="all")
     assert len(records) == 2 and all(0 < r["metrics"]["steps"] <= 20 for r in records)
     assert "BC w/ ResNet + GRU" in (tmp_path / "eval" / "results.md").read_text()
@@ -69,10 +72,8 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
 
 
 def test_bc_agent_needs_a_checkpoint():
-    from nrns.agent.nrns_agent import make_agent
-
-    with pytest.raises(ValueError, match="bc_checkpoint"):
-        make_agent(AgentSpec(policy="bc"), WorldConfig().camera, WorldConfig().agent)
+    with pytest.raises(CheckpointError, match="agent.checkpoint is needed"):
+        BCAgentSpec().check()
 
 
 @pytest.fixture(scope="module")
@@ -84,11 +85,11 @@ def sweep_episodes(tmp_path_factory, apartment_sim):
 
 def test_sweep_runs_every_row_into_one_table_and_resumes(sweep_episodes, tmp_path):
     rows = [
-        SweepRow("all oracle", explorable="oracle", target="oracle", distance="oracle"),
-        SweepRow("random frontier", explorable="oracle", target="oracle", distance="random"),
+        SweepRow("all oracle", oracle=["explorable", "target", "distance"]),
+        SweepRow("random frontier", oracle=["explorable", "target"], distance=RandomDistance()),
     ]
     config = EvalConfig(episodes=sweep_episodes, max_steps=80)
-    records = run_sweep(WorldConfig(), AgentSpec(), rows, config, tmp_path, workers=1, progress=False, record="failures")
+    records = run_sweep(WorldConfig(), NRNSAgentSpec(), rows, config, tmp_path, workers=1, progress=False, record="failures")
     assert set(records) == {"all oracle", "random frontier"}
     for row in rows:
         failed = sorted(f"{r['episode_id']}.rrd" for r in records[row.name] if r["metrics"]["success"] < 1)
@@ -104,19 +105,19 @@ def test_sweep_runs_every_row_into_one_table_and_resumes(sweep_episodes, tmp_pat
     lines = journal.read_text().splitlines()
     journal.write_text("\n".join(lines[:-1]) + "\n")
     before = (tmp_path / "results.csv").read_text()
-    again = run_sweep(WorldConfig(), AgentSpec(), rows, config, tmp_path, workers=1, progress=False)
+    again = run_sweep(WorldConfig(), NRNSAgentSpec(), rows, config, tmp_path, workers=1, progress=False)
     assert (tmp_path / "results.csv").read_text() == before
     assert [r["metrics"] for r in again["random frontier"]] == [r["metrics"] for r in records["random frontier"]]
 
 
 def test_sweep_rows_need_distinct_names(tmp_path):
-    with pytest.raises(ValueError, match="distinct names"):
-        run_sweep(WorldConfig(), AgentSpec(), [SweepRow("a b"), SweepRow("a-b")], EvalConfig(), tmp_path)
+    with pytest.raises(ConfigError, match="distinct names"):
+        run_sweep(WorldConfig(), NRNSAgentSpec(), [SweepRow("a b"), SweepRow("a-b")], EvalConfig(), tmp_path)
 
 
 def test_random_frontier_agent_differs_from_the_oracle_distance(sweep_episodes, tmp_path):
-    oracle = AgentSpec(explorable="oracle", target="oracle", distance="oracle")
-    random = AgentSpec(explorable="oracle", target="oracle", distance="random")
+    oracle = all_oracle_agent()
+    random = oracle.with_modules(distance=RandomDistance())
     config = EvalConfig(episodes=sweep_episodes, max_steps=80)
     a = run_evaluation(WorldConfig(), oracle, config, tmp_path / "oracle", workers=1, progress=False)
     b = run_evaluation(WorldConfig(), random, config, tmp_path / "random", workers=1, progress=False)

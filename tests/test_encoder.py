@@ -1,14 +1,25 @@
 """Encoder checkpoints, the feature cache, pose-contrastive pairs, place recognition."""
 
 import os
+
 import numpy as np
 import pytest
 import torch
 import torchvision
 
 from nrns.data.datamodules import pose_positive_pairs
+from nrns.errors import CheckpointError
 from nrns.eval.place_recognition import retrieval_hits
-from nrns.models.encoder import EncoderConfig, ResNetEncoder, build_encoder, encode_frames, encoder_key, inference_encoder, load_trunk, save_trunk
+from nrns.models.checkpoints import save_state_dict
+from nrns.models.encoder import (
+    EncoderConfig,
+    ResNetEncoder,
+    build_encoder,
+    encode_frames,
+    encoder_key,
+    inference_encoder,
+    load_trunk,
+)
 
 
 def test_places365_style_checkpoint_loads(tmp_path):
@@ -23,7 +34,7 @@ def test_places365_style_checkpoint_loads(tmp_path):
 
 def test_own_checkpoint_round_trip_and_features(tmp_path):
     encoder = build_encoder(EncoderConfig(seed=3, input_height=48, input_width=64))
-    save_trunk(encoder, tmp_path / "mine.pt")
+    save_state_dict(encoder.trunk, tmp_path / "mine.pt")
     loaded = build_encoder(EncoderConfig(checkpoint=tmp_path / "mine.pt", seed=99, input_height=48, input_width=64))
     frames = torch.randint(0, 256, (5, 60, 80, 3), dtype=torch.uint8)
     torch.testing.assert_close(encode_frames(encoder, frames), encode_frames(loaded, frames))
@@ -38,11 +49,11 @@ def test_inference_encoder_is_built_once_and_follows_its_checkpoint(tmp_path):
     assert inference_encoder(config) is inference_encoder(EncoderConfig(seed=4, input_height=48, input_width=64))
     assert inference_encoder(config) is not inference_encoder(EncoderConfig(seed=5, input_height=48, input_width=64))
     encoder = build_encoder(config)
-    save_trunk(encoder, tmp_path / "w.pt")
+    save_state_dict(encoder.trunk, tmp_path / "w.pt")
     first = inference_encoder(EncoderConfig(checkpoint=tmp_path / "w.pt", input_height=48, input_width=64))
     with torch.no_grad():
         encoder.trunk.conv1.weight.add_(1.0)
-    save_trunk(encoder, tmp_path / "w.pt")
+    save_state_dict(encoder.trunk, tmp_path / "w.pt")
     os.utime(tmp_path / "w.pt", ns=(1, 1))
     second = inference_encoder(EncoderConfig(checkpoint=tmp_path / "w.pt", input_height=48, input_width=64))
     assert second is not first
@@ -50,10 +61,10 @@ def test_inference_encoder_is_built_once_and_follows_its_checkpoint(tmp_path):
 
 
 def test_bad_checkpoints_are_named(tmp_path):
-    with pytest.raises(FileNotFoundError, match="nope.pt"):
+    with pytest.raises(CheckpointError, match=r"nope.pt: checkpoint file does not exist \(encoder.checkpoint\)"):
         build_encoder(EncoderConfig(checkpoint=tmp_path / "nope.pt"))
     torch.save({"weight": torch.zeros(3)}, tmp_path / "other.pt")
-    with pytest.raises(ValueError, match="other.pt: not a ResNet18 checkpoint"):
+    with pytest.raises(CheckpointError, match=r"other.pt: not a checkpoint of ResNet \(encoder.checkpoint\)"):
         build_encoder(EncoderConfig(checkpoint=tmp_path / "other.pt"))
 
 
@@ -61,18 +72,18 @@ def test_encoder_key_follows_weights_and_resolution(tmp_path):
     assert encoder_key(EncoderConfig(seed=2)) != encoder_key(EncoderConfig(seed=3))
     assert encoder_key(EncoderConfig(input_height=48)) != encoder_key(EncoderConfig())
     encoder = build_encoder(EncoderConfig())
-    save_trunk(encoder, tmp_path / "a.pt")
+    save_state_dict(encoder.trunk, tmp_path / "a.pt")
     key = encoder_key(EncoderConfig(checkpoint=tmp_path / "a.pt"))
     with torch.no_grad():
         encoder.trunk.conv1.weight.add_(1.0)
-    save_trunk(encoder, tmp_path / "a.pt")
+    save_state_dict(encoder.trunk, tmp_path / "a.pt")
     assert encoder_key(EncoderConfig(checkpoint=tmp_path / "a.pt")) != key
 
 
 def test_features_are_cached_beside_the_dataset(tmp_path):
-    from tests.test_shards import make_dataset, tiny_video
     from nrns.data.features import FeatureStore
     from nrns.data.shards import VideoDataset
+    from tests.helpers import make_dataset, tiny_video
 
     make_dataset(tmp_path, [tiny_video(video_id="toy_v0000"), tiny_video(video_id="toy_v0001", frames=3)])
     store = FeatureStore(VideoDataset(tmp_path), EncoderConfig(input_height=32, input_width=32)).compute(progress=False)

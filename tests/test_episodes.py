@@ -7,7 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from nrns.eval.episodes import SETTINGS, Episode, EpisodeGenerationConfig, classify, generate_episodes, has_clearance, load_episodes, save_episodes
+from nrns.errors import EpisodeError
+from nrns.eval.episodes import (
+    SETTINGS,
+    Episode,
+    EpisodeGenerationConfig,
+    classify,
+    generate_episodes,
+    has_clearance,
+    load_episodes,
+    save_episodes,
+)
 from nrns.eval.metrics import EpisodeTrace, evaluate
 from nrns.geometry import Pose2
 from nrns.sim.config import WorldConfig
@@ -48,10 +58,10 @@ def test_episode_files_round_trip_in_habitat_layout(tmp_path):
 
 
 def test_bad_episode_files_are_named(tmp_path):
-    with pytest.raises(FileNotFoundError, match="nope.json.gz"):
+    with pytest.raises(EpisodeError, match="nope.json.gz: episode file does not exist"):
         load_episodes(tmp_path / "nope.json.gz")
     (tmp_path / "bad.json.gz").write_bytes(gzip.compress(b'{"episodes": [{"episode_id": "x"}]}'))
-    with pytest.raises(ValueError, match=r"bad.json.gz: episode 0: field 'start_position' is missing"):
+    with pytest.raises(EpisodeError, match=r"bad.json.gz: episode 0: field .start_position. is missing"):
         load_episodes(tmp_path / "bad.json.gz")
 
 
@@ -74,7 +84,7 @@ def test_generation_fills_every_setting_with_true_labels(apartment_sim):
 
 
 def test_clearance_check_rejects_spots_wedged_against_a_wall(apartment_sim):
-    from tests.test_local_policy import room_with_a_block
+    from tests.helpers import room_with_a_block
 
     apartment_sim.load(room_with_a_block())
     radius = WorldConfig().agent.radius
@@ -84,7 +94,7 @@ def test_clearance_check_rejects_spots_wedged_against_a_wall(apartment_sim):
     assert has_clearance(apartment_sim, np.array([radius + 0.03, 3.0]), 0.0)
 
 
-def trace(path, goal, stop=True, collisions=0, shortest=None):
+def trace(path, goal, stop=True, collisions=0, shortest=None, max_steps=500):
     path, goal = np.array(path, float), np.array(goal, float)
     return EpisodeTrace(
         positions=path,
@@ -93,7 +103,15 @@ def trace(path, goal, stop=True, collisions=0, shortest=None):
         called_stop=stop,
         collisions=collisions,
         geodesic_to_goal=lambda p: float(np.linalg.norm(goal - p)),
+        max_steps=max_steps,
     )
+
+
+def test_success_counts_within_the_episode_step_limit():
+    path = [[0, 0], [0.5, 0], [1.0, 0], [1.5, 0]]
+    assert evaluate(trace(path, [2, 0], max_steps=3))["success"] == 1.0
+    assert evaluate(trace(path, [2, 0], max_steps=2))["success"] == 0.0
+    assert evaluate(trace(path, [2, 0], max_steps=2))["habitat_success"] == 0.0
 
 
 def test_spl_with_a_known_path():

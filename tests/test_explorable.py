@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from nrns.agent.explorable import ExplorableAreaConfig, back_project, free_directions
+from nrns.explorable import ExplorableAreaConfig, back_project, free_directions
 
 HFOV, SENSOR, H, W = 120.0, 1.25, 120, 160
 

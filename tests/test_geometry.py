@@ -61,7 +61,12 @@ def test_vertical_fov_of_the_paper_camera():
 
 
 def test_habitat_frame_conversions():
-    from nrns.geometry import from_habitat_position, habitat_rotation_to_heading, heading_to_habitat_rotation, to_habitat_position
+    from nrns.geometry import (
+        from_habitat_position,
+        habitat_rotation_to_heading,
+        heading_to_habitat_rotation,
+        to_habitat_position,
+    )
 
     # Facing +y (north) is Habitat's identity rotation, which faces -z.
     assert heading_to_habitat_rotation(math.pi / 2) == pytest.approx([0.0, 0.0, 0.0, 1.0])

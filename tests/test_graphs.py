@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from nrns.data.graphs import GraphConfig, VideoGraph, build_graph, cluster_frames
+from nrns.data.graphs import ClusteringError, GraphConfig, VideoGraph, build_graph, cluster_frames
 from nrns.data.shards import Video
 from nrns.geometry import Pose2, relative_transform
 
@@ -56,7 +56,7 @@ def test_clustering_that_oscillates_at_the_configured_damping_is_retried_higher(
     labels, exemplars = cluster_frames(features, odometry, config)
     assert len(labels) == 30 and [labels[e] for e in exemplars] == list(range(len(exemplars)))
     monkeypatch.setattr(graphs, "RETRY_DAMPINGS", ())
-    with pytest.raises(ValueError, match="did not converge on 30 frames with damping 0.9$"):
+    with pytest.raises(ClusteringError, match="did not converge on 30 frames with damping 0.9$"):
         cluster_frames(features, odometry, config)
 
 
@@ -130,7 +130,7 @@ def test_save_and_load(tmp_path):
 def test_graphs_command_builds_resumes_and_refuses_other_settings(tmp_path, capsys):
     from nrns.cli import main
     from nrns.data.graphs import load_graphs
-    from tests.test_shards import make_dataset, tiny_video
+    from tests.helpers import make_dataset, tiny_video
 
     make_dataset(tmp_path, [tiny_video(video_id="toy_v0000", frames=6), tiny_video(video_id="toy_v0001", frames=4)])
     args = ["data", "graphs", f"--dataset={tmp_path}", "--encoder.input_height=32", "--encoder.input_width=32"]
@@ -142,5 +142,7 @@ def test_graphs_command_builds_resumes_and_refuses_other_settings(tmp_path, caps
     stamp = (folder / "toy_v0000.npz").stat().st_mtime_ns
     assert main(args) == 0
     assert (folder / "toy_v0000.npz").stat().st_mtime_ns == stamp
+    config = (folder / "config.yaml").read_text()
     assert main(args + ["--graph.merge_radius=0.3"]) == 1
-    assert "graphs.json: these graphs were built with other settings" in capsys.readouterr().err
+    assert "graphs.json: this folder holds graphs made with other settings (graph.merge_radius differs: 0.5 there, 0.3 now)" in capsys.readouterr().err
+    assert (folder / "config.yaml").read_text() == config, "a refused run leaves the folder's config as it was"

@@ -8,14 +8,8 @@ import pytest
 from nrns.agent.local_policy import LocalPolicy, LocalPolicyConfig
 from nrns.geometry import Pose2, relative_pose
 from nrns.sim.config import AgentConfig
-from nrns.sim.embedded.building import Building, Furniture, Part, Room
 from nrns.sim.protocol import Action
-
-
-def room_with_a_block():
-    """An 8 x 6 m room with a 1.6 x 1.6 m block, 1 m high, in the middle."""
-    block = Furniture("block", 0, (3.2, 2.2, 4.8, 3.8), 1.0, (Part((3.2, 4.8), (2.2, 3.8), (0.0, 1.0), (0.6, 0.2, 0.2)),))
-    return Building("apartment", 0, 2.6, (Room("living_room", 0.0, 0.0, 8.0, 6.0),), (), (block,), ())
+from tests.helpers import room_with_a_block
 
 
 def drive(sim, policy, start, rho, phi, limit=120):

@@ -12,21 +12,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nrns.agent.nrns_agent import AgentSpec, NRNSAgent
+from nrns.agent.modules import LearnedDistance
+from nrns.agent.nrns_agent import NRNSAgent
+from nrns.errors import CheckpointError
 from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation
 from nrns.geometry import Pose2
 from nrns.sim.config import WorldConfig
+from tests.helpers import ROOT, all_oracle_agent, rerun_verify, room_with_a_block
 
-from tests.test_viz import rerun_verify
-
-ORACLES = AgentSpec(explorable="oracle", target="oracle", distance="oracle")
-ROOT = Path(__file__).resolve().parent.parent
+ORACLES = all_oracle_agent()
 
 
 def test_oracle_agent_reaches_a_goal_behind_a_block(apartment_sim):
-    from tests.test_local_policy import room_with_a_block
-
     room = room_with_a_block()
     episode = Episode("room_ep0000", "room", Pose2(1.2, 3.0, 0.0), Pose2(6.8, 3.0, 0.0), 6.0, 5.6, "curved", "hard")
     apartment_sim.load(room)
@@ -51,10 +49,8 @@ class _RoomSim:
 def test_agents_with_oracles_need_ground_truth():
     with pytest.raises(ValueError, match="needs ground truth"):
         NRNSAgent(ORACLES, WorldConfig().camera, WorldConfig().agent)
-    with pytest.raises(ValueError, match="distance_checkpoint"):
-        from nrns.agent.modules import LearnedDistance
-
-        LearnedDistance(None)
+    with pytest.raises(CheckpointError, match="agent.distance.checkpoint is needed"):
+        LearnedDistance().check("agent.distance")
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +72,7 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
     killed = tmp_path / "killed"
     args = [
         sys.executable, "-m", "nrns.cli", "eval", "run", f"--out={killed}", "--workers=1",
-        "--agent.explorable=oracle", "--agent.target=oracle", "--agent.distance=oracle",
+        "--agent.explorable=OracleExplorableArea", "--agent.target=OracleTarget", "--agent.distance=OracleDistance",
         f"--evaluation.episodes={episode_file}", "--evaluation.max_steps=120", "--evaluation.seed=1", "--record=all",
     ]
     process = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
@@ -109,14 +105,13 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
     (Pose2(1.0, 3.0, 0.0), 4.0, False),    # behind the agent
 ])
 def test_target_oracle_sees_the_goal_only_when_nothing_hides_it(apartment_sim, goal, depth_ahead, in_sight):
-    from nrns.agent.modules import GroundTruth, OracleTarget
+    from nrns.agent.modules import GroundTruth, ModuleContext, OracleTarget
     from nrns.sim.protocol import Observation
-    from tests.test_local_policy import room_with_a_block
 
     apartment_sim.load(room_with_a_block())
     start = Pose2(2.0, 3.0, 0.0)
     apartment_sim.reset(room_with_a_block(), start)
-    oracle = OracleTarget(truth=GroundTruth(apartment_sim, start, goal))
+    oracle = OracleTarget().build(ModuleContext(WorldConfig().camera, GroundTruth(apartment_sim, start, goal)))
     depth = np.full((120, 160), depth_ahead, dtype=np.float32)
     estimate = oracle(None, None, Observation(np.zeros((120, 160, 3), np.uint8), depth, Pose2(0.0, 0.0, 0.0), False))
     assert estimate.switch == (1.0 if in_sight else 0.0)

@@ -9,7 +9,6 @@ import pytest
 from nrns.data.shards import (
     MANIFEST,
     ShardError,
-    Video,
     VideoDataset,
     manifest_entry,
     manifest_text,
@@ -18,31 +17,7 @@ from nrns.data.shards import (
     write_npz,
     write_shard,
 )
-
-
-def tiny_video(frames=5, depth=True, video_id="toy_v0000") -> Video:
-    rng = np.random.default_rng(0)
-    poses = np.stack([np.linspace(0, 1, frames), np.zeros(frames), np.zeros(frames)], axis=1)
-    return Video(
-        video_id=video_id,
-        scene="toy",
-        rgb=rng.integers(0, 256, size=(frames, 12, 16, 3), dtype=np.uint8),
-        depth=rng.uniform(0.1, 9.0, size=(frames, 12, 16)).astype(np.float32) if depth else None,
-        true_pose=poses,
-        odometry=poses.copy(),
-        action=np.array([1] * (frames - 1) + [0], dtype=np.int8),
-        frame_index=np.arange(frames, dtype=np.int32),
-    )
-
-
-def make_dataset(root, videos):
-    entries = []
-    for video in videos:
-        file = f"videos/{video.video_id}.npz"
-        (root / "videos").mkdir(parents=True, exist_ok=True)
-        entries.append({"file": file, **write_shard(root / file, video)})
-    (root / MANIFEST).write_text(manifest_text(entries))
-    return entries
+from tests.helpers import make_dataset, tiny_video
 
 
 def test_round_trip_is_lossless_and_deterministic(tmp_path):

@@ -57,7 +57,6 @@ def test_graph_arrays_for_g_d():
     assert arrays["edge_index"].shape == (2, 8) and arrays["edge_attr"].shape == (8, 16)
     forward = [i for i, (s, t) in enumerate(arrays["edge_index"].T) if (s, t) == (a, b)][0]
     assert arrays["edge_attr"][forward].reshape(4, 4)[0, 3] == pytest.approx(1.0)
-    assert m.heading_to(a, left) == pytest.approx(math.pi / 2)
 
 
 def test_frontier_bearings_count_from_the_pose_they_were_seen_from():

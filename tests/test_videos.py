@@ -15,6 +15,7 @@ import pytest
 from nrns.data.builder import JOURNAL
 from nrns.data.shards import MANIFEST, VideoDataset
 from nrns.data.videos import VideoGenerationConfig, generate_videos
+from nrns.errors import RunFolderError
 from nrns.geometry import Pose2, relative_pose
 from nrns.sim.config import CameraConfig, NoiseConfig, WorldConfig
 from nrns.sim.protocol import Simulator
@@ -102,7 +103,7 @@ def test_finished_videos_are_not_redone(reference, tmp_path):
 
 def test_other_settings_in_the_same_folder_are_refused(reference):
     other = VideoGenerationConfig(scenes=2, videos_per_scene=2, points=(2, 3), seed=4)
-    with pytest.raises(ValueError, match=r"dataset.json: .*settings.videos.seed differs"):
+    with pytest.raises(RunFolderError, match=r"dataset.json: .*settings.videos.seed differs"):
         generate_videos(WORLD, other, reference, workers=1, progress=False)
 
 

@@ -1,7 +1,6 @@
 """Rerun recordings of episodes and of passive videos: read back with
 `rerun.chunk.RrdReader` (through `nrns.viz.readback`) and checked with `rerun rrd verify`."""
 
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -9,25 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nrns.agent.nrns_agent import AgentSpec
 from nrns.cli import main as cli
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import EvalConfig, run_evaluation
 from nrns.sim.config import WorldConfig
 from nrns.viz.readback import blueprint_views, latest_at, recording_rows
+from tests.helpers import ROOT, all_oracle_agent, rerun_verify
 
-ORACLES = AgentSpec(explorable="oracle", target="oracle", distance="oracle")
-ROOT = Path(__file__).resolve().parent.parent
-RERUN = Path(sys.executable).with_name("rerun")
-
-
-def rerun_verify(paths: list[Path]) -> None:
-    command = str(RERUN) if RERUN.exists() else shutil.which("rerun")
-    assert command, "the rerun CLI (rerun-sdk) is not installed"
-    result = subprocess.run([command, "rrd", "verify", *map(str, paths)], capture_output=True, text=True)
-    assert result.returncode == 0, result.stdout + result.stderr
-
-
+ORACLES = all_oracle_agent()
 @pytest.fixture(scope="module")
 def two_episodes(tmp_path_factory, apartment_sim):
     path = tmp_path_factory.mktemp("episodes") / "episodes.json.gz"
@@ -166,7 +154,7 @@ def test_render_tool_draws_a_recording(two_episodes, tmp_path):
 
 def test_inspect_of_imported_video_without_depth_or_world(tmp_path, capsys):
     from nrns.data.realestate import RealEstateImportConfig, import_realestate
-    from tests.test_realestate import UNITS_PER_METRE, write_clip
+    from tests.helpers import UNITS_PER_METRE, write_clip
 
     write_clip(tmp_path)
     config = RealEstateImportConfig(cameras=tmp_path / "cameras", frames=tmp_path / "frames", height=30, width=40, scale=1.0 / UNITS_PER_METRE)
@@ -213,13 +201,13 @@ def test_grid_maps_put_navmap_row_zero_at_their_origin():
 
 
 def test_an_episode_that_raises_leaves_no_recording(two_episodes, tmp_path, monkeypatch):
-    import nrns.eval.runner as runner
+    from nrns.agent.nrns_agent import NRNSAgentSpec
 
-    real = runner.make_agent
+    real = NRNSAgentSpec.make
 
     class Failing:
         def __init__(self, agent):
-            self.agent, self.calls, self.log = agent, 0, agent.log
+            self.agent, self.calls = agent, 0
 
         def reset(self, goal_image):
             self.agent.reset(goal_image)
@@ -230,7 +218,7 @@ def test_an_episode_that_raises_leaves_no_recording(two_episodes, tmp_path, monk
                 raise RuntimeError("agent broke")
             return self.agent.act(observation)
 
-    monkeypatch.setattr(runner, "make_agent", lambda *args, **kwargs: Failing(real(*args, **kwargs)))
+    monkeypatch.setattr(NRNSAgentSpec, "make", lambda *args, **kwargs: Failing(real(*args, **kwargs)))
     with pytest.raises(RuntimeError, match="agent broke"):
         run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=50), tmp_path, workers=1, progress=False, record="all")
     assert not list((tmp_path / "recordings").iterdir())

@@ -74,7 +74,7 @@ def run_episode(episode) -> dict:
     agent.local.act = timed(agent.local.act, "G_LP", totals)
     for _ in range(_worker["max_steps"]):
         began = time.perf_counter()
-        action = agent.act(obs)
+        action = agent.act(obs).action
         totals["agent"] += time.perf_counter() - began
         steps += 1
         if action == Action.STOP:
@@ -126,7 +126,8 @@ def learned_agent(folder: Path, encoder_size: tuple[int, int] = (96, 128)):
     an encoder taking ``encoder_size`` (rows, columns) inputs."""
     import torch
 
-    from nrns.agent.nrns_agent import AgentSpec
+    from nrns.agent.modules import LearnedDistance, LearnedTarget
+    from nrns.agent.nrns_agent import NRNSAgentSpec
     from nrns.models.distance import DistanceNetwork
     from nrns.models.encoder import EncoderConfig
     from nrns.models.target import TargetNetwork
@@ -135,7 +136,8 @@ def learned_agent(folder: Path, encoder_size: tuple[int, int] = (96, 128)):
     distance, target = folder / "distance.pt", folder / "target.pt"
     torch.save(DistanceNetwork().state_dict(), distance)
     torch.save(TargetNetwork().state_dict(), target)
-    return AgentSpec(distance_checkpoint=distance, target_checkpoint=target, encoder=EncoderConfig(input_height=encoder_size[0], input_width=encoder_size[1]))
+    encoder = EncoderConfig(input_height=encoder_size[0], input_width=encoder_size[1])
+    return NRNSAgentSpec(target=LearnedTarget(target), distance=LearnedDistance(distance), encoder=encoder)
 
 
 def main() -> None:

@@ -31,7 +31,8 @@ def main() -> None:
 
     import torch
 
-    from nrns.agent.nrns_agent import AgentSpec
+    from nrns.agent.modules import OracleDistance, OracleExplorableArea, OracleTarget
+    from nrns.agent.nrns_agent import NRNSAgentSpec
     from nrns.eval.runner import run_episode
     from nrns.sim import make_simulator
 
@@ -39,7 +40,7 @@ def main() -> None:
     world, episodes = bench_episodes(args.scenes, args.per_setting)
     sim = make_simulator(world)
     with tempfile.TemporaryDirectory() as folder:
-        agents = {"learned (fresh weights)": learned_agent(Path(folder)), "all oracle": AgentSpec(explorable="oracle", target="oracle", distance="oracle")}
+        agents = {"learned (fresh weights)": learned_agent(Path(folder)), "all oracle": NRNSAgentSpec(OracleExplorableArea(), OracleTarget(), OracleDistance())}
         print(f"{len(episodes)} episodes in {args.scenes} apartment test scenes, 120x160, at most {args.max_steps} steps each, 1 process")
         print("\n| agent | steps | s without | s with recording | overhead | ms per step | MB per episode |\n|---|---|---|---|---|---|---|")
         for name, spec in agents.items():

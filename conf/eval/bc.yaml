@@ -3,8 +3,9 @@ world:
   building:
     family: apartment
 agent:
-  policy: bc
-  bc_checkpoint: runs/train/bc/checkpoints/network.pt
+  class_path: nrns.agent.behavior.BCAgentSpec
+  init_args:
+    checkpoint: runs/train/bc/checkpoints/network.pt
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

@@ -1,14 +1,22 @@
-# The NRNS agent with learned G_EA (depth), G_T and G_D (checkpoints from nrns train fit).
+# The NRNS agent with G_EA on depth, and G_T and G_D learned (checkpoints from nrns train fit).
 world:
   building:
     family: apartment
 agent:
-  explorable: learned
-  target: learned
-  distance: learned
-  distance_checkpoint: runs/train/distance/checkpoints/network.pt
-  target_checkpoint: runs/train/target/checkpoints/network.pt
-  switch_threshold: 0.5
+  class_path: nrns.agent.nrns_agent.NRNSAgentSpec
+  init_args:
+    explorable:
+      class_path: nrns.agent.modules.DepthExplorableArea
+    target:
+      class_path: nrns.agent.modules.LearnedTarget
+      init_args:
+        checkpoint: runs/train/target/checkpoints/network.pt
+    distance:
+      class_path: nrns.agent.modules.LearnedDistance
+      init_args:
+        checkpoint: runs/train/distance/checkpoints/network.pt
+        distance_cap: 7.5
+    switch_threshold: 0.5
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

@@ -4,10 +4,19 @@ world:
   building:
     family: apartment
 agent:
-  explorable: oracle
-  target: oracle
-  distance: oracle
-  switch_threshold: 0.5
+  class_path: nrns.agent.nrns_agent.NRNSAgentSpec
+  init_args:
+    explorable:
+      class_path: nrns.agent.modules.OracleExplorableArea
+      init_args:
+        detour: 1.5
+    target:
+      class_path: nrns.agent.modules.OracleTarget
+      init_args:
+        sight_distance: 2.0
+    distance:
+      class_path: nrns.agent.modules.OracleDistance
+    switch_threshold: 0.5
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

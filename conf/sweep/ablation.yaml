@@ -1,30 +1,41 @@
-# The paper's Table 3: which module limits NRNS. Every row starts from `agent` and swaps
-# modules for ground-truth oracles. Checkpoints from `nrns train fit` (conf/train/), episodes
-# from conf/eval/apartment_episodes.yaml. Resumable: rerun the same command to finish.
+# The paper's Table 3: which module limits NRNS. Every row starts from the learned `agent`
+# and swaps the modules it names for the ground-truth `oracles`. Checkpoints from
+# `nrns train fit` (conf/train/), episodes from conf/eval/apartment_episodes.yaml.
+# Resumable: rerun the same command to finish.
 world:
   building:
     family: apartment
 agent:
-  distance_checkpoint: runs/train/distance/checkpoints/network.pt
-  target_checkpoint: runs/train/target/checkpoints/network.pt
+  explorable:
+    class_path: nrns.agent.modules.DepthExplorableArea
+  target:
+    class_path: nrns.agent.modules.LearnedTarget
+    init_args:
+      checkpoint: runs/train/target/checkpoints/network.pt
+  distance:
+    class_path: nrns.agent.modules.LearnedDistance
+    init_args:
+      checkpoint: runs/train/distance/checkpoints/network.pt
   switch_threshold: 0.5
+oracles:
+  explorable:
+    class_path: nrns.agent.modules.OracleExplorableArea
+    init_args:
+      detour: 1.5
+  target:
+    class_path: nrns.agent.modules.OracleTarget
+    init_args:
+      sight_distance: 2.0
+  distance:
+    class_path: nrns.agent.modules.OracleDistance
 rows:
   - name: all oracle
-    explorable: oracle
-    target: oracle
-    distance: oracle
+    oracle: [explorable, target, distance]
   - name: G_EA learned
-    explorable: learned
-    target: oracle
-    distance: oracle
+    oracle: [target, distance]
   - name: G_EA + G_T learned
-    explorable: learned
-    target: learned
-    distance: oracle
+    oracle: [distance]
   - name: all learned
-    explorable: learned
-    target: learned
-    distance: learned
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

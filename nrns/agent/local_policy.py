@@ -22,7 +22,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from nrns.agent.explorable import add_counts, back_project
+
+from nrns.explorable import add_counts, back_project
 from nrns.geometry import Pose2, body_to_world, polar_to_body, relative_pose
 from nrns.sim.config import AgentConfig
 from nrns.sim.follower import descent_path, next_action
@@ -74,7 +75,9 @@ class LocalPlan:
 
 class LocalPolicy:
     """Steers toward one sub-goal at a time; `act` returns STOP when it is reached, or when
-    ``max_steps`` ran out or no path is left (then `reached` is False)."""
+    ``max_steps`` ran out or no path is left (then `reached` is False). ``revision`` counts
+    the plans made and paths walked again (``plan_revision``: at the current plan), so that
+    whoever reports plans can tell what changed."""
 
     def __init__(self, config: LocalPolicyConfig, agent: AgentConfig, hfov_deg: float, sensor_height: float):
         self.config = config
@@ -89,6 +92,7 @@ class LocalPolicy:
         self.reached = False
         self.plan: LocalPlan | None = None
         self.last_action: Action | None = None
+        self.revision = self.plan_revision = 0
 
     def start(self, odometry: Pose2, rho: float, phi: float) -> None:
         """A new sub-goal ``rho`` metres away at bearing ``phi`` from the current pose
@@ -198,6 +202,7 @@ class LocalPolicy:
         nearest = int(np.argmin(ahead))
         if ahead[nearest] > 2 * cell:
             plan.path = self._path(plan.navmap, plan.goal, pose)
+            self.revision += 1
             nearest = 0
         new = np.argwhere(occupied & ~plan.occupied)
         plan.occupied = occupied
@@ -222,6 +227,8 @@ class LocalPolicy:
         occupied = self.occupied(pose)
         if self.plan is None or self._plan_is_stale(occupied, pose):
             self.plan = self._make_plan(occupied, pose)
+            self.revision += 1
+            self.plan_revision = self.revision
         if self.plan is None:
             return Action.STOP
         self.steps += 1

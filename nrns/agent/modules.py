@@ -4,9 +4,12 @@
 - target (G_T): is the goal in sight, and where;
 - distance (G_D): how far each unexplored node is from the goal.
 
-Learned modules see only what the agent sees (depth, features, its pose estimate). Oracles
-are separate classes that get a `GroundTruth` handle; they are chosen by name in the agent
-config (`EXPLORABLE`, `TARGET`, `DISTANCE` registries), and nothing else gets that handle.
+Each module is a typed config of its own, chosen in the agent config with jsonargparse's
+``class_path`` (``--agent.target=OracleTarget --agent.target.sight_distance=3``), as the
+trainer's models are. `build` makes the module for one episode from a `ModuleContext`.
+Learned modules see only what the agent sees (depth, features, its pose estimate); oracles
+read the `GroundTruth` of the context, and nothing else gets it. `check` reads every file a
+module needs before any episode runs, so a bad checkpoint is found before workers start.
 """
 
 from __future__ import annotations
@@ -14,12 +17,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, ClassVar, Optional
 
 import numpy as np
 
-from nrns.agent.explorable import DIRECTIONS_DEG, ExplorableAreaConfig, free_directions
 from nrns.agent.topomap import TopologicalMap
+from nrns.config import Configurable
+from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions, frontier_spot
 from nrns.geometry import Pose2, compose, relative_pose
+from nrns.sim.config import CameraConfig
 from nrns.sim.protocol import Observation, Simulator
 
 
@@ -36,38 +42,131 @@ class GroundTruth:
         return compose(self.start, odometry_pose)
 
 
+@dataclass(frozen=True)
+class ModuleContext:
+    """What a module is built with for one episode: the camera, the episode's ground truth
+    (only for agents with oracles) and its seed."""
+
+    camera: CameraConfig
+    truth: GroundTruth | None = None
+    seed: int = 0
+
+
+class Module(Configurable):
+    """A module's config. ``kind`` (``learned``, ``oracle`` or ``random``) labels result
+    tables; ``needs_truth`` and ``needs_features`` say what the agent must provide."""
+
+    kind: ClassVar[str]
+    needs_truth: ClassVar[bool] = False
+    needs_features: ClassVar[bool] = False
+
+    def checkpoints(self) -> dict[str, Path | None]:
+        """Files the module reads, by init argument name."""
+        return {}
+
+    def check(self, key: str) -> None:
+        """Read every file the module needs; errors name ``key`` (where the config gives it)."""
+
+    def _truth(self, context: ModuleContext) -> GroundTruth:
+        if context.truth is None:
+            raise ValueError(f"{type(self).__name__} is an oracle and needs the episode's ground truth")
+        return context.truth
+
+
+class ExplorableModule(Module):
+    """G_EA: ``build(context)(observation)`` gives the free bearings (radians, left positive)."""
+
+    def build(self, context: ModuleContext) -> Callable[[Observation], np.ndarray]:
+        raise NotImplementedError
+
+
+class TargetModule(Module):
+    """G_T: ``build(context)(current_feature, goal_feature, observation)`` gives a
+    `TargetEstimate`."""
+
+    def build(self, context: ModuleContext) -> Callable[[np.ndarray | None, np.ndarray | None, Observation], "TargetEstimate"]:
+        raise NotImplementedError
+
+
+class DistanceModule(Module):
+    """G_D: ``build(context)(topomap, goal_feature)`` gives metres to the goal per node."""
+
+    def build(self, context: ModuleContext) -> Callable[[TopologicalMap, np.ndarray | None], np.ndarray]:
+        raise NotImplementedError
+
+
+class LearnedModule(Module):
+    """A module running a network trained by ``nrns train fit`` (its ``network.pt``)."""
+
+    kind = "learned"
+    needs_features = True
+
+    def __init__(self, checkpoint: Optional[Path] = None):
+        self.checkpoint = checkpoint
+
+    def checkpoints(self) -> dict[str, Path | None]:
+        return {"checkpoint": self.checkpoint}
+
+    def network_class(self):
+        raise NotImplementedError
+
+    def network(self, key: str | None = None):
+        from nrns.models.checkpoints import load_network
+
+        return load_network(self.network_class(), self.checkpoint, key or f"{type(self).__name__}.checkpoint")
+
+    def check(self, key: str) -> None:
+        self.network(f"{key}.checkpoint")
+
+
 # ------------------------------------------------------------------------ explorable
 
 
-class DepthExplorableArea:
-    """G_EA from the depth image (`nrns.agent.explorable`)."""
+class DepthExplorableArea(ExplorableModule):
+    """G_EA from the depth image (`nrns.explorable`).
 
-    def __init__(self, hfov_deg: float, sensor_height: float, config: ExplorableAreaConfig = ExplorableAreaConfig(), frontier_distance: float = 1.0, truth: GroundTruth | None = None):
-        self.hfov_deg, self.sensor_height, self.config = hfov_deg, sensor_height, config
+    Args:
+        area: the heuristic's settings.
+    """
 
-    def __call__(self, observation: Observation) -> np.ndarray:
-        return free_directions(observation.depth, self.hfov_deg, self.sensor_height, self.config)
+    kind = "learned"
+
+    def __init__(self, area: ExplorableAreaConfig = ExplorableAreaConfig()):
+        self.area = area
+
+    def build(self, context: ModuleContext) -> Callable[[Observation], np.ndarray]:
+        camera = context.camera
+        return lambda observation: free_directions(observation.depth, camera.hfov_deg, camera.sensor_height, self.area)
 
 
-class OracleExplorableArea:
+class OracleExplorableArea(ExplorableModule):
     """G_EA from the world's navigation map: a direction is explorable when the spot where
-    its unexplored node would go (``frontier_distance`` ahead of the true pose) is
-    navigable and at most ``detour`` times that far to walk to."""
+    its unexplored node would go is navigable and at most ``detour`` times as far to walk
+    to as it is away.
 
-    def __init__(self, hfov_deg: float, sensor_height: float, config: ExplorableAreaConfig = ExplorableAreaConfig(), frontier_distance: float = 1.0, truth: GroundTruth | None = None, detour: float = 1.5):
-        if truth is None:
-            raise ValueError("the explorable-area oracle needs ground truth")
-        self.truth, self.reach, self.detour = truth, frontier_distance, detour
+    Args:
+        detour: walking distance to the spot over its straight-line distance, at most.
+    """
 
-    def __call__(self, observation: Observation) -> np.ndarray:
-        sim = self.truth.sim
-        pose = sim.true_pose
-        free = []
-        for angle in np.radians(DIRECTIONS_DEG):
-            spot = compose(pose, Pose2(self.reach * math.cos(angle), self.reach * math.sin(angle), 0.0)).xy
-            if sim.is_navigable(spot) and sim.geodesic_distance(spot, pose.xy) <= self.detour * self.reach:
-                free.append(angle)
-        return np.array(free)
+    kind = "oracle"
+    needs_truth = True
+
+    def __init__(self, detour: float = 1.5):
+        self.detour = detour
+
+    def build(self, context: ModuleContext) -> Callable[[Observation], np.ndarray]:
+        sim = self._truth(context).sim
+
+        def explorable(observation: Observation) -> np.ndarray:
+            pose = sim.true_pose
+            free = []
+            for angle in np.radians(DIRECTIONS_DEG):
+                spot = frontier_spot(pose, angle)
+                if sim.is_navigable(spot.xy) and sim.geodesic_distance(spot.xy, pose.xy) <= self.detour * FRONTIER_DISTANCE:
+                    free.append(angle)
+            return np.array(free)
+
+        return explorable
 
 
 # ---------------------------------------------------------------------------- target
@@ -80,111 +179,132 @@ class TargetEstimate:
     bearing: float  # radians, left positive
 
 
-class LearnedTarget:
-    """G_T on (current feature, goal feature)."""
+class LearnedTarget(LearnedModule, TargetModule):
+    """G_T on (current feature, goal feature).
 
-    def __init__(self, checkpoint: Path | None, truth: GroundTruth | None = None):
-        import torch
+    Args:
+        checkpoint: network.pt of a trained G_T (conf/train/target.yaml).
+    """
 
-        from nrns.models.checkpoints import load_network
+    def network_class(self):
         from nrns.models.target import TargetNetwork
 
-        self.network = load_network(TargetNetwork, checkpoint, "a learned G_T needs agent.target_checkpoint")
-        self._torch = torch
+        return TargetNetwork
 
-    def __call__(self, current_feature: np.ndarray, goal_feature: np.ndarray, observation: Observation) -> TargetEstimate:
-        torch = self._torch
-        with torch.inference_mode():
-            out = self.network(torch.as_tensor(current_feature)[None], torch.as_tensor(goal_feature)[None])
-        return TargetEstimate(float(torch.sigmoid(out["switch_logit"])[0]), float(out["distance"][0]), float(out["bearing"][0]))
+    def build(self, context: ModuleContext):
+        import torch
+
+        network = self.network()
+
+        def target(current_feature, goal_feature, observation) -> TargetEstimate:
+            with torch.inference_mode():
+                out = network(torch.as_tensor(current_feature)[None], torch.as_tensor(goal_feature)[None])
+            return TargetEstimate(float(torch.sigmoid(out["switch_logit"])[0]), float(out["distance"][0]), float(out["bearing"][0]))
+
+        return target
 
 
-class OracleTarget:
-    """G_T from the true goal: in sight when within ``sight_distance``, inside the field of
-    view and not hidden behind anything the camera sees; distance and bearing are the true
-    ones."""
+def goal_unblocked(depth: np.ndarray, hfov_deg: float, distance: float, bearing: float, tolerance: float = 0.25) -> bool:
+    """Whether nothing stands between the camera and a place ``distance`` metres away at
+    ``bearing``: the depth image's middle row, in that place's column, reaches as far."""
+    rows, cols = depth.shape
+    focal = (cols / 2) / math.tan(math.radians(hfov_deg) / 2)
+    col = int(np.clip(math.floor(cols / 2 - focal * math.tan(bearing)), 0, cols - 1))
+    return bool(depth[rows // 2, col] >= distance * math.cos(bearing) - tolerance)
 
-    def __init__(self, checkpoint: Path | None = None, truth: GroundTruth | None = None, sight_distance: float = 2.0, hfov_deg: float = 120.0):
-        if truth is None:
-            raise ValueError("the target oracle needs ground truth")
-        self.truth, self.sight_distance, self.half_fov = truth, sight_distance, math.radians(hfov_deg) / 2
 
-    def __call__(self, current_feature, goal_feature, observation) -> TargetEstimate:
-        pose = self.truth.sim.true_pose
-        rel = relative_pose(pose, self.truth.goal)
-        distance, bearing = math.hypot(rel.x, rel.y), math.atan2(rel.y, rel.x)
-        visible = distance <= self.sight_distance and abs(bearing) <= self.half_fov and self._unblocked(observation.depth, distance, bearing)
-        return TargetEstimate(1.0 if visible else 0.0, distance, bearing)
+class OracleTarget(TargetModule):
+    """G_T from the true goal: in sight when within ``sight_distance``, inside the camera's
+    field of view and not hidden behind anything the camera sees; distance and bearing are
+    the true ones.
 
-    def _unblocked(self, depth: np.ndarray, distance: float, bearing: float, tolerance: float = 0.25) -> bool:
-        """Whether nothing stands between the camera and the goal place: the depth image's
-        middle row, in the goal's column, reaches at least as far as the goal."""
-        rows, cols = depth.shape
-        focal = (cols / 2) / math.tan(self.half_fov)
-        col = int(np.clip(math.floor(cols / 2 - focal * math.tan(bearing)), 0, cols - 1))
-        return bool(depth[rows // 2, col] >= distance * math.cos(bearing) - tolerance)
+    Args:
+        sight_distance: metres within which the goal counts as in sight.
+    """
+
+    kind = "oracle"
+    needs_truth = True
+
+    def __init__(self, sight_distance: float = 2.0):
+        self.sight_distance = sight_distance
+
+    def build(self, context: ModuleContext):
+        truth, hfov_deg = self._truth(context), context.camera.hfov_deg
+
+        def target(current_feature, goal_feature, observation) -> TargetEstimate:
+            rel = relative_pose(truth.sim.true_pose, truth.goal)
+            distance, bearing = math.hypot(rel.x, rel.y), math.atan2(rel.y, rel.x)
+            visible = distance <= self.sight_distance and abs(bearing) <= math.radians(hfov_deg) / 2 and goal_unblocked(observation.depth, hfov_deg, distance, bearing)
+            return TargetEstimate(1.0 if visible else 0.0, distance, bearing)
+
+        return target
 
 
 # -------------------------------------------------------------------------- distance
 
 
-class LearnedDistance:
-    """G_D on the topological map and the goal feature: metres per node."""
+class LearnedDistance(LearnedModule, DistanceModule):
+    """G_D on the topological map and the goal feature: metres per node.
 
-    def __init__(self, checkpoint: Path | None, truth: GroundTruth | None = None, seed: int = 0, distance_cap: float = 7.5):
-        import torch
+    Args:
+        checkpoint: network.pt of a trained G_D (conf/train/distance.yaml).
+        distance_cap: the cap D of the label ``1 - min(d, D)/D`` it was trained with.
+    """
 
-        from nrns.models.checkpoints import load_network
+    def __init__(self, checkpoint: Optional[Path] = None, distance_cap: float = 7.5):
+        super().__init__(checkpoint)
+        self.distance_cap = distance_cap
+
+    def network_class(self):
         from nrns.models.distance import DistanceNetwork
 
-        self.network = load_network(DistanceNetwork, checkpoint, "a learned G_D needs agent.distance_checkpoint")
-        self.cap = distance_cap
-        self._torch = torch
+        return DistanceNetwork
 
-    def __call__(self, topomap: TopologicalMap, goal_feature: np.ndarray) -> np.ndarray:
+    def build(self, context: ModuleContext):
+        import torch
+
         from nrns.models.distance import label_to_distance
 
-        torch = self._torch
-        arrays = topomap.graph_arrays()
-        with torch.inference_mode():
-            label = self.network(
-                torch.from_numpy(arrays["x"]),
-                torch.from_numpy(arrays["edge_index"]),
-                torch.from_numpy(arrays["edge_attr"]),
-                torch.as_tensor(goal_feature)[None],
-                torch.zeros(len(topomap), dtype=torch.long),
-            )
-        return label_to_distance(label, self.cap).numpy()
+        network = self.network()
+
+        def distance(topomap: TopologicalMap, goal_feature) -> np.ndarray:
+            arrays = topomap.graph_arrays()
+            with torch.inference_mode():
+                label = network(
+                    torch.from_numpy(arrays["x"]),
+                    torch.from_numpy(arrays["edge_index"]),
+                    torch.from_numpy(arrays["edge_attr"]),
+                    torch.as_tensor(goal_feature)[None],
+                    torch.zeros(len(topomap), dtype=torch.long),
+                )
+            return label_to_distance(label, self.distance_cap).numpy()
+
+        return distance
 
 
-class OracleDistance:
+class OracleDistance(DistanceModule):
     """G_D from true geodesic distances of the nodes' (estimated) positions to the goal."""
 
-    def __init__(self, checkpoint: Path | None = None, truth: GroundTruth | None = None, seed: int = 0):
-        if truth is None:
-            raise ValueError("the distance oracle needs ground truth")
-        self.truth = truth
+    kind = "oracle"
+    needs_truth = True
 
-    def __call__(self, topomap: TopologicalMap, goal_feature: np.ndarray) -> np.ndarray:
-        distances = []
-        for node in topomap.nodes:
-            world = self.truth.to_world(node.pose)
-            d = self.truth.sim.geodesic_distance(world.xy, self.truth.goal.xy) if self.truth.sim.is_navigable(world.xy) else math.inf
-            distances.append(d)
-        return np.array(distances)
+    def build(self, context: ModuleContext):
+        truth = self._truth(context)
+        sim = truth.sim
+
+        def distance(topomap: TopologicalMap, goal_feature) -> np.ndarray:
+            spots = [truth.to_world(node.pose).xy for node in topomap.nodes]
+            return np.array([sim.geodesic_distance(xy, truth.goal.xy) if sim.is_navigable(xy) else math.inf for xy in spots])
+
+        return distance
 
 
-class RandomDistance:
+class RandomDistance(DistanceModule):
     """The random-frontier baseline: a random score per node, so a random unexplored node
     becomes the sub-goal (seeded per episode)."""
 
-    def __init__(self, checkpoint: Path | None = None, truth: GroundTruth | None = None, seed: int = 0):
-        self.rng = np.random.default_rng(seed)
+    kind = "random"
 
-    def __call__(self, topomap: TopologicalMap, goal_feature: np.ndarray) -> np.ndarray:
-        return self.rng.uniform(0.0, 100.0, size=len(topomap))
-
-
-EXPLORABLE = {"learned": DepthExplorableArea, "oracle": OracleExplorableArea}
-TARGET = {"learned": LearnedTarget, "oracle": OracleTarget}
-DISTANCE = {"learned": LearnedDistance, "oracle": OracleDistance, "random": RandomDistance}
+    def build(self, context: ModuleContext):
+        rng = np.random.default_rng(context.seed)
+        return lambda topomap, goal_feature: rng.uniform(0.0, 100.0, size=len(topomap))

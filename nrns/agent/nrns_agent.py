@@ -21,140 +21,122 @@ full look around, it goes back to the nearest explored node not yet looked all a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, Optional, Protocol
+from typing import Optional
 
 import numpy as np
 
-from nrns.agent.explorable import ExplorableAreaConfig
 from nrns.agent.local_policy import LocalPolicy, LocalPolicyConfig
-from nrns.agent.modules import DISTANCE, EXPLORABLE, TARGET, GroundTruth
+from nrns.agent.modules import (
+    DepthExplorableArea,
+    DistanceModule,
+    ExplorableModule,
+    GroundTruth,
+    LearnedDistance,
+    LearnedTarget,
+    ModuleContext,
+    TargetModule,
+)
+from nrns.agent.spec import AgentSpec
 from nrns.agent.topomap import MapConfig, TopologicalMap
-from nrns.geometry import Pose2, relative_pose
+from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
+from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE
+from nrns.geometry import relative_pose
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
 
 LOOKS_PER_PLACE = 3  # quarter turns: with the first view, all around
+MODULE_SLOTS = ("explorable", "target", "distance")
 
 
-class Agent(Protocol):
-    """What the evaluator runs: NRNS, its oracle variants and the baselines alike. ``log``
-    holds a line per decision, and why (recordings show it)."""
-
-    log: list[str]
-
-    def reset(self, goal_image: np.ndarray) -> None:
-        """Start an episode whose goal is the place ``goal_image`` (RGB) was taken from."""
-
-    def act(self, observation: Observation) -> Action:
-        """The next action."""
-
-
-@dataclass
-class AgentSpec:
-    """Which agent, which modules it uses, and their settings.
+class NRNSAgentSpec(AgentSpec):
+    """The NRNS agent: its three modules, each learned or an oracle, and its settings.
 
     Args:
-        policy: ``nrns`` (Algorithm 1 with the modules below) or ``bc`` (the BC w/ ResNet +
-            GRU baseline; it uses only ``bc_checkpoint`` and ``encoder``).
-        explorable: G_EA, ``learned`` (depth heuristic) or ``oracle`` (navigation map).
-        target: G_T, ``learned`` or ``oracle`` (true goal position and visibility).
-        distance: G_D, ``learned``, ``oracle`` (true geodesics) or ``random`` (the
-            random-frontier baseline).
-        distance_checkpoint: network.pt of a trained G_D (for ``distance: learned``).
-        target_checkpoint: network.pt of a trained G_T (for ``target: learned``).
-        bc_checkpoint: network.pt of a trained BC network (for ``policy: bc``).
-        encoder: the image encoder the checkpoints were trained with.
+        explorable: G_EA (``DepthExplorableArea``, the default, or ``OracleExplorableArea``).
+        target: G_T (``LearnedTarget``, the default, or ``OracleTarget``).
+        distance: G_D (``LearnedDistance``, the default, ``OracleDistance`` or
+            ``RandomDistance``, the random-frontier baseline).
+        encoder: the image encoder the learned modules were trained with.
         switch_threshold: G_T switch probability at which the agent heads for the goal.
         stop_radius: when G_LP gives up on the predicted goal position this close to it,
             the agent stops there anyway (success counts within 1 m).
         look_around: turn to look again where the frontier in view leads nowhere closer.
         map: topological map merging thresholds.
         local_policy: G_LP settings.
-        explorable_area: G_EA settings.
     """
 
-    policy: Literal["nrns", "bc"] = "nrns"
-    explorable: Literal["learned", "oracle"] = "learned"
-    target: Literal["learned", "oracle"] = "learned"
-    distance: Literal["learned", "oracle", "random"] = "learned"
-    distance_checkpoint: Optional[Path] = None
-    target_checkpoint: Optional[Path] = None
-    bc_checkpoint: Optional[Path] = None
-    encoder: EncoderConfig = field(default_factory=EncoderConfig)
-    switch_threshold: float = 0.5
-    stop_radius: float = 0.75
-    map: MapConfig = field(default_factory=MapConfig)
-    local_policy: LocalPolicyConfig = field(default_factory=LocalPolicyConfig)
-    explorable_area: ExplorableAreaConfig = field(default_factory=ExplorableAreaConfig)
-    look_around: bool = True
+    def __init__(
+        self,
+        explorable: Optional[ExplorableModule] = None,
+        target: Optional[TargetModule] = None,
+        distance: Optional[DistanceModule] = None,
+        encoder: EncoderConfig = EncoderConfig(),
+        switch_threshold: float = 0.5,
+        stop_radius: float = 0.75,
+        look_around: bool = True,
+        map: MapConfig = MapConfig(),
+        local_policy: LocalPolicyConfig = LocalPolicyConfig(),
+    ):
+        self.explorable = explorable if explorable is not None else DepthExplorableArea()
+        self.target = target if target is not None else LearnedTarget()
+        self.distance = distance if distance is not None else LearnedDistance()
+        self.encoder = encoder
+        self.switch_threshold = switch_threshold
+        self.stop_radius = stop_radius
+        self.look_around = look_around
+        self.map = map
+        self.local_policy = local_policy
 
     @property
-    def uses_ground_truth(self) -> bool:
-        return self.policy == "nrns" and "oracle" in (self.explorable, self.target, self.distance)
+    def modules(self) -> dict[str, ExplorableModule | TargetModule | DistanceModule]:
+        return {slot: getattr(self, slot) for slot in MODULE_SLOTS}
 
-    @property
-    def needs_features(self) -> bool:
-        """Whether any network reads image features (the BC network, a learned G_T or G_D;
-        oracles do not, so they skip the encoder)."""
-        return self.policy == "bc" or "learned" in (self.target, self.distance)
-
-    @property
-    def checkpoints(self) -> str:
-        """The checkpoints this agent reads, for results headers."""
-        nrns = self.policy == "nrns"
-        return (f"G_D {self.distance_checkpoint if nrns and self.distance == 'learned' else '-'}, "
-                f"G_T {self.target_checkpoint if nrns and self.target == 'learned' else '-'}, "
-                f"BC {self.bc_checkpoint if self.policy == 'bc' else '-'}, encoder {self.encoder.description}")
+    def with_modules(self, **modules) -> "NRNSAgentSpec":
+        """This agent with some modules swapped (``explorable=``, ``target=``, ``distance=``)."""
+        settings = {name: getattr(self, name) for name in self.settings()["init_args"]}
+        return NRNSAgentSpec(**{**settings, **modules})
 
     @property
     def label(self) -> str:
-        if self.policy == "bc":
-            return f"BC w/ ResNet + GRU ({self.bc_checkpoint})"
-        return f"G_EA {self.explorable}, G_T {self.target}, G_D {self.distance}"
+        return f"G_EA {self.explorable.kind}, G_T {self.target.kind}, G_D {self.distance.kind}; switch threshold {self.switch_threshold}"
 
+    @property
+    def needs_truth(self) -> bool:
+        return any(m.needs_truth for m in self.modules.values())
 
-def make_agent(spec: AgentSpec, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0) -> Agent:
-    """The agent ``spec`` describes, ready for `Agent.reset`."""
-    if spec.policy == "bc":
-        from nrns.agent.behavior import BehaviorCloningAgent
+    @property
+    def needs_features(self) -> bool:
+        return any(m.needs_features for m in self.modules.values())
 
-        return BehaviorCloningAgent(spec.bc_checkpoint, spec.encoder)
-    return NRNSAgent(spec, camera, body, truth=truth, seed=seed)
+    def checkpoints(self) -> dict[str, Path | None]:
+        return {f"{slot}.{name}": path for slot, module in self.modules.items() for name, path in module.checkpoints().items()}
 
+    def check(self, key: str = "agent", module_keys: dict[str, str] | None = None) -> None:
+        for slot, module in self.modules.items():
+            module.check((module_keys or {}).get(slot, f"{key}.{slot}"))
+        super().check(key)
 
-@dataclass
-class Expansion:
-    """One expansion of the map and what was decided there, kept for recordings: the node
-    the agent stood at, its pose estimate, the bearings G_EA found free (radians), G_T's
-    switch probability, G_D's prediction per node (metres; None when G_T sent the agent to
-    the goal), the sub-goal chosen, or the explored node to go back to and look around from."""
-
-    node: int
-    pose: Pose2
-    free_bearings: np.ndarray
-    switch: float
-    predicted: np.ndarray | None = None
-    subgoal: int | None = None
-    revisit: int | None = None
+    def make(self, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0) -> "NRNSAgent":
+        return NRNSAgent(self, camera, body, truth=truth, seed=seed)
 
 
 class NRNSAgent:
-    def __init__(self, spec: AgentSpec, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0):
-        if spec.uses_ground_truth and truth is None:
+    def __init__(self, spec: NRNSAgentSpec, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0):
+        if spec.needs_truth and truth is None:
             raise ValueError(f"agent '{spec.label}' has oracle modules and needs ground truth")
         self.spec = spec
         self.body = body
-        self.explorable = EXPLORABLE[spec.explorable](camera.hfov_deg, camera.sensor_height, spec.explorable_area, frontier_distance=spec.map.frontier_distance, truth=truth)
-        self.target = TARGET[spec.target](spec.target_checkpoint, truth=truth)
-        self.distance = DISTANCE[spec.distance](spec.distance_checkpoint, truth=truth, seed=seed)
+        context = ModuleContext(camera, truth, seed)
+        self.explorable = spec.explorable.build(context)
+        self.target = spec.target.build(context)
+        self.distance = spec.distance.build(context)
         self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
         self._start_episode(None)
 
     def _start_episode(self, goal_feature: np.ndarray | None) -> None:
-        """Everything an episode builds up, emptied: map, sub-goals, turns, log."""
+        """Everything an episode builds up, emptied: map, sub-goals, turns, plans reported."""
         self.goal_feature = goal_feature
         self.map = TopologicalMap(self.spec.map)
         self.current: int | None = None
@@ -167,8 +149,9 @@ class NRNSAgent:
         self.looks = 0
         self.surveyed: list[np.ndarray] = []
         self.expected = math.inf
-        self.log: list[str] = []
-        self.expansion: Expansion | None = None
+        self.plan_reported = self.local.revision
+        self.lines: list[str] = []  # this step's decision log
+        self.expansion: dict | None = None  # this step's expansion, as it is decided
 
     def _encode(self, rgb: np.ndarray) -> np.ndarray | None:
         if not self.spec.needs_features:
@@ -180,7 +163,13 @@ class NRNSAgent:
     def reset(self, goal_image: np.ndarray) -> None:
         self._start_episode(self._encode(goal_image))
 
-    def act(self, observation: Observation) -> Action:
+    def act(self, observation: Observation) -> StepTrace:
+        self.lines, self.expansion = [], None
+        action = self._decide(observation)
+        expansion = ExpansionTrace(self.map.positions, self.map.explored, sorted(self.map.edges), **self.expansion) if self.expansion else None
+        return StepTrace(action, self.lines, expansion, self._plan_trace())
+
+    def _decide(self, observation: Observation) -> Action:
         if self.turns_left:
             self.turns_left -= 1
             if self.turns_left:
@@ -192,10 +181,20 @@ class NRNSAgent:
                 return action
         return self._expand_and_decide(observation)
 
+    def _plan_trace(self) -> PlanTrace | None:
+        """G_LP's plan when it made one or walked it again since the last report, while
+        driving (a finished sub-goal's plan stays with G_LP until the next one starts)."""
+        local, plan = self.local, self.local.plan
+        if not self.navigating or plan is None or local.revision == self.plan_reported:
+            return None
+        cells = np.where(plan.occupied, 100, np.where(plan.navmap.navigable, 0, 60)) if local.plan_revision > self.plan_reported else None
+        self.plan_reported = local.revision
+        return PlanTrace(local.frame, plan.path, plan.goal, local.origin, local.config.cell_size, cells)
+
     def _expand_and_decide(self, observation: Observation) -> Action:
         pose = observation.odometry
         feature = self._encode(observation.rgb)
-        node = self.map.add_explored(pose, feature, observation.rgb, observation.depth, previous=self.current)
+        node = self.map.add_explored(pose, feature, previous=self.current)
         self.current = node
         if self.subgoal is not None and not self.map.nodes[self.subgoal].explored:
             # G_LP stopped short of it (or at a snapped spot that merged elsewhere): tried.
@@ -205,13 +204,15 @@ class NRNSAgent:
         for bearing in free:
             self.map.add_frontier(node, float(bearing), seen_from=pose)
         estimate = self.target(feature, self.goal_feature, observation)
-        self.expansion = Expansion(node, pose, np.asarray(free, dtype=float), estimate.switch)
+        directions = np.radians(DIRECTIONS_DEG)
+        free_flags = np.isclose(directions[:, None], np.reshape(free, (1, -1))).any(axis=1)
+        self.expansion = {"pose": pose, "directions": directions, "free": free_flags, "frontier_distance": FRONTIER_DISTANCE, "switch": estimate.switch}
         if estimate.switch >= self.spec.switch_threshold and node != self.goal_unreachable_from:
             self.heading_for_goal = True
-            self.log.append(f"goal in sight (switch {estimate.switch:.2f}): drive {estimate.distance:.2f} m at {math.degrees(estimate.bearing):.0f} deg")
+            self.lines.append(f"goal in sight (switch {estimate.switch:.2f}): drive {estimate.distance:.2f} m at {math.degrees(estimate.bearing):.0f} deg")
             return self._navigate(observation, estimate.distance, estimate.bearing)
         predicted = self.distance(self.map, self.goal_feature)
-        self.expansion.predicted = predicted
+        self.expansion["predicted"] = predicted
         candidates = [i for i, n in enumerate(self.map.nodes) if not n.explored and i not in self.failed and math.isfinite(predicted[i])]
         travel = self.map.travel_costs(node)
         if not candidates:
@@ -222,9 +223,9 @@ class NRNSAgent:
         best = candidates[int(np.argmin(score))]
         if self.spec.look_around and self.looks < LOOKS_PER_PLACE and (math.isinf(self.expected) or predicted[best] >= self.expected - 0.1):
             return self._look_around(pose, f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than expected here ({self.expected:.2f} m)")
-        self.subgoal = self.expansion.subgoal = best
+        self.subgoal = self.expansion["subgoal"] = best
         self.looks, self.expected = 0, float(predicted[best])
-        self.log.append(f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m")
+        self.lines.append(f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m")
         return self._navigate_to(observation, self.subgoal)
 
     def _look_around(self, pose, reason: str) -> Action:
@@ -234,7 +235,7 @@ class NRNSAgent:
         if self.looks == LOOKS_PER_PLACE:
             self.surveyed.append(pose.xy)
         self.turns_left = int(round(90.0 / self.body.turn_deg)) - 1
-        self.log.append(f"{reason}: look around")
+        self.lines.append(f"{reason}: look around")
         return Action.TURN_LEFT
 
     def _revisit(self, observation: Observation, travel: np.ndarray) -> Action:
@@ -244,11 +245,11 @@ class NRNSAgent:
         unsurveyed = [i for i, n in enumerate(self.map.nodes) if n.explored and math.isfinite(travel[i]) and i != self.current
                       and all(np.linalg.norm(n.pose.xy - p) > radius for p in self.surveyed)]
         if not unsurveyed:
-            self.log.append("no unexplored node left anywhere: turn")
+            self.lines.append("no unexplored node left anywhere: turn")
             return Action.TURN_LEFT
-        node = self.expansion.revisit = min(unsurveyed, key=lambda i: travel[i])
+        node = self.expansion["revisit"] = min(unsurveyed, key=lambda i: travel[i])
         self.looks, self.expected = 0, math.inf
-        self.log.append(f"no unexplored node left here: back to node {node} ({travel[node]:.2f} m) to look around there")
+        self.lines.append(f"no unexplored node left here: back to node {node} ({travel[node]:.2f} m) to look around there")
         return self._navigate_to(observation, node)
 
     def _navigate_to(self, observation: Observation, node: int) -> Action:
@@ -270,15 +271,15 @@ class NRNSAgent:
         self.navigating = False
         if self.heading_for_goal:
             if self.local.reached:
-                self.log.append("reached the predicted goal position: stop")
+                self.lines.append("reached the predicted goal position: stop")
                 return Action.STOP
             remaining = self.local.remaining(observation.odometry)
             if remaining <= self.spec.stop_radius:
-                self.log.append(f"stuck {remaining:.2f} m from the predicted goal position, within the stop radius: stop")
+                self.lines.append(f"stuck {remaining:.2f} m from the predicted goal position, within the stop radius: stop")
                 return Action.STOP
             self.heading_for_goal = False
             self.goal_unreachable_from = self.current
-            self.log.append("could not reach the predicted goal position: explore on")
+            self.lines.append("could not reach the predicted goal position: explore on")
         elif self.subgoal is not None and not self.local.reached:
-            self.log.append(f"gave up on sub-goal {self.subgoal}")
+            self.lines.append(f"gave up on sub-goal {self.subgoal}")
         return None

@@ -1,9 +1,9 @@
-"""The agent's topological map: explored nodes (pose, feature, RGB-D), unexplored nodes (pose
-only), edges between them, node merging, and travel cost over the graph.
+"""The agent's topological map: explored nodes (pose, feature), unexplored nodes (pose only),
+edges between them, node merging, and travel cost over the graph.
 
-Poses are the agent's own estimates (odometry), never ground truth. The map turns into the
-tensors G_D reads exactly as the passive video graphs do: zero features on unexplored nodes,
-16-number relative poses on directed edges.
+Poses are the agent's own estimates (odometry), never ground truth. Unexplored nodes go
+where G_EA puts them (`nrns.explorable.frontier_spot`), and the map turns into the arrays G_D
+reads through the function passive-video graphs use (`nrns.data.graphs.graph_arrays`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,9 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from nrns.geometry import Pose2, compose, relative_transform, wrap_angle
+from nrns.data.graphs import graph_arrays
+from nrns.explorable import frontier_spot
+from nrns.geometry import Pose2
 
 
 @dataclass(frozen=True)
@@ -26,12 +28,10 @@ class MapConfig:
         merge_distance: metres within which a new node is an existing one.
         merge_heading_deg: an explored node merges only with explored nodes facing within
             this many degrees (a place seen in another direction is another view).
-        frontier_distance: metres from a node to the unexplored nodes G_EA adds.
     """
 
     merge_distance: float = 0.5
     merge_heading_deg: float = 45.0
-    frontier_distance: float = 1.0
 
 
 @dataclass
@@ -39,8 +39,6 @@ class Node:
     pose: Pose2
     explored: bool
     feature: np.ndarray | None = None
-    rgb: np.ndarray | None = None
-    depth: np.ndarray | None = None
 
 
 @dataclass
@@ -72,7 +70,7 @@ class TopologicalMap:
         index = int(np.argmin(distance))
         return index if distance[index] <= self.config.merge_distance else None
 
-    def add_explored(self, pose: Pose2, feature: np.ndarray, rgb: np.ndarray | None = None, depth: np.ndarray | None = None, previous: int | None = None) -> int:
+    def add_explored(self, pose: Pose2, feature: np.ndarray | None, previous: int | None = None) -> int:
         """Record the agent's current place. It merges into an explored node close by and
         facing alike, or turns an unexplored node close by into an explored one, or becomes
         a new node; ``previous`` (the node the agent came from) is connected to it."""
@@ -84,22 +82,20 @@ class TopologicalMap:
             if node is None:
                 node = self._nearest(pose.xy, ~self.explored)
         if node is None:
-            self.nodes.append(Node(pose, True, feature, rgb, depth))
+            self.nodes.append(Node(pose, True, feature))
             node = len(self.nodes) - 1
         elif not self.nodes[node].explored:
-            self.nodes[node] = Node(pose, True, feature, rgb, depth)
+            self.nodes[node] = Node(pose, True, feature)
         if previous is not None:
             self.connect(previous, node)
         return node
 
     def add_frontier(self, parent: int, bearing: float, seen_from: Pose2 | None = None) -> int:
-        """An unexplored node ``frontier_distance`` away at ``bearing`` (radians, left
-        positive) from the pose ``seen_from`` (default: the parent's; it differs when the
-        agent's place merged into a node recorded facing elsewhere), linked to ``parent``,
-        or only an edge to a node that is already there."""
-        d = self.config.frontier_distance
-        origin = self.nodes[parent].pose if seen_from is None else seen_from
-        spot = compose(origin, Pose2(d * math.cos(bearing), d * math.sin(bearing), bearing))
+        """An unexplored node where G_EA puts the one of ``bearing`` (radians, left
+        positive) seen from the pose ``seen_from`` (default: the parent's; it differs when
+        the agent's place merged into a node recorded facing elsewhere), linked to
+        ``parent``, or only an edge to a node that is already there."""
+        spot = frontier_spot(self.nodes[parent].pose if seen_from is None else seen_from, bearing)
         others = np.ones(len(self), dtype=bool)
         others[parent] = False
         node = self._nearest(spot.xy, others)
@@ -125,16 +121,8 @@ class TopologicalMap:
     def graph_arrays(self, feature_dim: int = 512) -> dict[str, np.ndarray]:
         """x (zeros on unexplored nodes), edge_index and edge_attr (both directions) as G_D
         reads them."""
-        x = np.zeros((len(self), feature_dim), dtype=np.float32)
+        features = np.zeros((len(self), feature_dim), dtype=np.float32)
         for i, node in enumerate(self.nodes):
-            if node.explored and node.feature is not None:
-                x[i] = node.feature
-        pairs = sorted(self.edges) + sorted((b, a) for a, b in self.edges)
-        edge_index = np.array(pairs, dtype=np.int64).T.reshape(2, -1)
-        edge_attr = np.array([relative_transform(self.nodes[a].pose, self.nodes[b].pose).ravel() for a, b in pairs], dtype=np.float32).reshape(-1, 16)
-        return {"x": x, "edge_index": edge_index, "edge_attr": edge_attr}
-
-    def heading_to(self, source: int, target: int) -> float:
-        """Bearing of ``target`` from ``source``'s pose (radians, left positive)."""
-        s, t = self.nodes[source].pose, self.nodes[target].pose
-        return wrap_angle(math.atan2(t.y - s.y, t.x - s.x) - s.heading)
+            if node.feature is not None:
+                features[i] = node.feature
+        return graph_arrays([n.pose for n in self.nodes], features, self.explored, self.edges)

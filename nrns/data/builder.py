@@ -11,7 +11,6 @@ other settings is refused instead of mixing two datasets.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -22,52 +21,24 @@ from nrns.data.shards import (
     manifest_entry,
     manifest_text,
     parse_manifest_line,
+    read_manifest,
     read_shard,
 )
-from nrns.journal import run_journaled
-from nrns.runinfo import atomic_write_text
+from nrns.journal import read_journal, run_journaled
+from nrns.runinfo import atomic_write_text, check_or_write_settings
 
 JOURNAL = "manifest.partial.jsonl"
 DATASET_INFO = "dataset.json"
 
 
-def _first_difference(a, b, prefix: str = "") -> str:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for key in sorted(set(a) | set(b)):
-            if a.get(key) != b.get(key):
-                return _first_difference(a.get(key), b.get(key), f"{prefix}.{key}" if prefix else key)
-    return prefix or "the file"
-
-
-def check_or_write_info(root: Path, settings: dict) -> None:
-    path = root / DATASET_INFO
-    info = json.loads(json.dumps({"format_version": FORMAT_VERSION, "settings": settings}))
-    if path.exists():
-        existing = json.loads(path.read_text())
-        if existing != info:
-            raise ValueError(
-                f"{path}: this dataset was made with other settings ({_first_difference(existing, info)} differs); "
-                "use another output folder or the same config"
-            )
-        return
-    atomic_write_text(path, json.dumps(info, indent=2, sort_keys=True) + "\n")
-
-
 def finished_entries(root: Path, planned: dict[str, str]) -> dict[str, dict]:
     """Manifest entries of the planned videos (id -> shard file) that are already done."""
     done: dict[str, dict] = {}
-    for name in (MANIFEST, JOURNAL):
-        path = root / name
-        if not path.exists():
-            continue
-        for number, line in enumerate(path.read_text().splitlines(), start=1):
-            try:
-                entry = parse_manifest_line(path, number, line)
-            except ShardError:
-                continue  # a line cut short by a kill: that video is looked at below
-            shard = root / entry["file"]
-            if planned.get(entry["video_id"]) == entry["file"] and shard.is_file() and shard.stat().st_size == entry["bytes"]:
-                done[entry["video_id"]] = entry
+    entries = (read_manifest(root / MANIFEST) if (root / MANIFEST).exists() else []) + read_journal(root / JOURNAL, parse_manifest_line)
+    for entry in entries:
+        shard = root / entry["file"]
+        if planned.get(entry["video_id"]) == entry["file"] and shard.is_file() and shard.stat().st_size == entry["bytes"]:
+            done[entry["video_id"]] = entry
     for video_id, file in planned.items():
         shard = root / file
         if video_id not in done and shard.is_file():
@@ -78,6 +49,11 @@ def finished_entries(root: Path, planned: dict[str, str]) -> dict[str, dict]:
             if video.video_id == video_id:
                 done[video_id] = {"file": file, **manifest_entry(shard, video)}
     return done
+
+
+def check_dataset_settings(root: Path, settings: dict) -> None:
+    """``dataset.json`` records the settings of a dataset; other ones are refused."""
+    check_or_write_settings(Path(root) / DATASET_INFO, {"format_version": FORMAT_VERSION, "settings": settings}, "a dataset")
 
 
 def remove_temporaries(root: Path) -> None:
@@ -106,7 +82,7 @@ def build_dataset(
 
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    check_or_write_info(root, settings)
+    check_dataset_settings(root, settings)
     remove_temporaries(root)
     done = finished_entries(root, planned)
     pending = [video_id for video_id in planned if video_id not in done]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from collections import Counter
 from pathlib import Path
 from typing import Optional
@@ -12,6 +11,7 @@ from jsonargparse.typing import PositiveInt
 from nrns.data.graphs import GraphConfig
 from nrns.data.realestate import RealEstateImportConfig
 from nrns.data.videos import VideoGenerationConfig
+from nrns.errors import ConfigError, GraphError
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
 
@@ -37,6 +37,16 @@ def videos(
     print(f"{out}: {len(entries)} videos, {frames} frames")
 
 
+def _check_generation(kwargs: dict) -> None:
+    from nrns.data.builder import check_dataset_settings
+    from nrns.data.videos import generation_settings
+
+    check_dataset_settings(kwargs["out"], generation_settings(kwargs["world"], kwargs["videos"]))
+
+
+videos.prepare = _check_generation
+
+
 def import_realestate(
     source: RealEstateImportConfig = RealEstateImportConfig(),
     out: Path = Path("runs/data/realestate10k"),
@@ -54,6 +64,16 @@ def import_realestate(
 
     entries = run_import(source, out, workers=workers)
     print(f"{out}: {len(entries)} clips, {sum(e['frames'] for e in entries)} frames")
+
+
+def _check_import(kwargs: dict) -> None:
+    from nrns.data.builder import check_dataset_settings
+    from nrns.data.realestate import import_settings
+
+    check_dataset_settings(kwargs["out"], import_settings(kwargs["source"]))
+
+
+import_realestate.prepare = _check_import
 
 
 def graphs(dataset: Path = Path("runs/data/apartment_videos"), encoder: EncoderConfig = EncoderConfig(), graph: GraphConfig = GraphConfig()) -> None:
@@ -78,7 +98,16 @@ def _graphs_folder(kwargs: dict) -> Path:
     return graphs_dir(kwargs["dataset"], encoder_key(kwargs["encoder"]))
 
 
+def _check_graphs(kwargs: dict) -> None:
+    from nrns.data.graphs import check_graph_settings
+    from nrns.data.shards import VideoDataset
+
+    VideoDataset(kwargs["dataset"])
+    check_graph_settings(kwargs["dataset"], kwargs["encoder"], kwargs["graph"])
+
+
 graphs.output_folder = _graphs_folder
+graphs.prepare = _check_graphs
 
 
 def inspect(dataset: Path, video: str, out: Path, graphs: Optional[Path] = None) -> int:
@@ -97,18 +126,18 @@ def inspect(dataset: Path, video: str, out: Path, graphs: Optional[Path] = None)
     from nrns.viz.video import dataset_world, record_video
 
     if Path(out).suffix != ".rrd":
-        raise ValueError(f"{out}: a recording file must end in .rrd")
+        raise ConfigError(f"{out}: a recording file must end in .rrd (out)")
     data = VideoDataset(dataset)
     clip = data.load(video)
     if graphs is None:
         found = sorted(Path(dataset).glob(f"graphs/*/{video}.npz"))
         if len(found) > 1:
-            raise ValueError(f"{Path(dataset) / 'graphs'}: {len(found)} graph folders have video {video!r} ({', '.join(str(p.parent.name) for p in found)}); choose one with --graphs")
+            raise ConfigError(f"{Path(dataset) / 'graphs'}: {len(found)} graph folders have video {video!r} ({', '.join(str(p.parent.name) for p in found)}); choose one with --graphs")
         graph_path = found[0] if found else None
     else:
         graph_path = Path(graphs) / f"{video}.npz"
         if not graph_path.is_file():
-            raise FileNotFoundError(f"{graph_path}: no graph of video {video!r} in {graphs}")
+            raise GraphError(f"{graph_path}: no graph of video {video!r} in {graphs}")
     graph = VideoGraph.load(graph_path) if graph_path is not None else None
     world = dataset_world(dataset)
     navmap = None
@@ -131,25 +160,27 @@ inspect.output_folder = lambda kwargs: None  # OUT is a file; the recording carr
 
 
 def info(path: Path) -> int:
-    """Print what a dataset holds (videos, frames, scenes, metres walked) and flag every
-    broken shard; the exit status is 1 when any is broken.
+    """Print what a dataset holds (videos, frames, scenes, metres walked), after reading
+    every shard, and flag every broken one; the exit status is 1 when any is broken (the
+    totals are then the manifest's, not verified).
 
     Args:
         path: dataset folder.
     """
-    from nrns.data.shards import ShardError, VideoDataset
+    from nrns.data.shards import VideoDataset
 
-    try:
-        dataset = VideoDataset(path)
-    except ShardError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
+    dataset = VideoDataset(path)
+    broken = dataset.verify()
     entries = dataset.entries
     scenes = Counter(e["scene"] for e in entries)
     frames = sum(e["frames"] for e in entries)
     with_depth = sum(e["has_depth"] for e in entries)
     sizes = Counter((e["height"], e["width"]) for e in entries)
     print(f"dataset   {path}")
+    if broken:
+        print(f"verified  no: {len(broken)} of {len(entries)} shards are broken, the totals below are the manifest's")
+    else:
+        print(f"verified  yes: all {len(entries)} shards read back intact")
     print(f"videos    {len(entries)}")
     print(f"frames    {frames}")
     print(f"scenes    {len(scenes)}")
@@ -158,7 +189,6 @@ def info(path: Path) -> int:
     print("sizes     " + ", ".join(f"{h}x{w} ({n})" for (h, w), n in sorted(sizes.items())))
     size = sum(e["bytes"] for e in entries)
     print(f"bytes     {size} ({size / max(frames, 1):.0f} per frame)")
-    broken = dataset.verify()
     if broken:
         print(f"broken    {len(broken)} shards")
         for video_id, reason in broken.items():

@@ -1,32 +1,30 @@
 """Encoder features of a dataset's frames, computed once and cached beside the dataset.
 
-``DATASET/features/<encoder key>/<video_id>.npy`` holds float32 (T, 512) features; the key
-names the encoder checkpoint's hash (or its random seed) and the input resolution, so other
-weights never read stale features. Files are written atomically; a rerun computes only
-what is missing.
+``DATASET/features/<encoder key>/<video_id>.npz`` holds ``features``, float32 (T, 512), and
+``source_sha256``, the checksum of the shard they were computed from; the key names the
+encoder checkpoint's hash (or its random seed) and the input resolution, so other weights
+never read stale features. Files are written atomically. A cache is rebuildable: a rerun
+computes what is missing, and a cache that is damaged, or that was made from a shard since
+replaced, is said and computed again.
 """
 
 from __future__ import annotations
 
-import io
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from nrns.data.npz import read_npz, scalar_text, write_npz
 from nrns.data.shards import VideoDataset
+from nrns.errors import FeatureError
 from nrns.models.encoder import FEATURE_DIM, EncoderConfig, build_encoder, encode_frames, encoder_key
-from nrns.runinfo import atomic_write_bytes, atomic_write_text
+from nrns.runinfo import atomic_write_text
 
 
 def features_dir(dataset_root: Path, encoder: EncoderConfig) -> Path:
     return Path(dataset_root) / "features" / encoder_key(encoder)
-
-
-def _save(path: Path, array: np.ndarray) -> None:
-    buffer = io.BytesIO()
-    np.save(buffer, array, allow_pickle=False)
-    atomic_write_bytes(path, buffer.getvalue())
 
 
 class FeatureStore:
@@ -38,35 +36,56 @@ class FeatureStore:
         self.encoder = encoder
 
     def path(self, video_id: str) -> Path:
-        return self.folder / f"{video_id}.npy"
+        return self.folder / f"{video_id}.npz"
 
     def get(self, video_id: str) -> np.ndarray:
+        """The (T, 512) features of a video, checked: readable, of the video's frame count,
+        finite, and made from the shard the dataset holds now."""
         path = self.path(video_id)
         if not path.is_file():
-            raise FileNotFoundError(f"{path}: features not computed; run compute() first")
-        features = np.load(path, allow_pickle=False)
+            raise FeatureError(f"{path}: features not computed; run `nrns data graphs --dataset {self.dataset.root}` (or compute())")
+        arrays = read_npz(path, FeatureError)
+        for name in ("features", "source_sha256"):
+            if name not in arrays:
+                raise FeatureError(f"{path}: field {name} is missing")
+        features = arrays["features"]
         frames = self.dataset.entry(video_id)["frames"]
         if features.shape != (frames, FEATURE_DIM) or features.dtype != np.float32:
-            raise ValueError(f"{path}: features have {features.dtype} {features.shape}, expected float32 {(frames, FEATURE_DIM)}")
+            raise FeatureError(f"{path}: field features is {features.dtype} {features.shape}, expected float32 {(frames, FEATURE_DIM)}")
+        if not np.isfinite(features).all():
+            raise FeatureError(f"{path}: field features is not finite")
+        change = self.dataset.source_change(video_id, scalar_text(path, arrays, "source_sha256", FeatureError), path)
+        if change is not None:
+            raise FeatureError(f"{path}: {change}")
         return features
 
-    def missing(self) -> list[str]:
-        return [v for v in self.dataset.video_ids if not self.path(v).is_file()]
+    def stale(self) -> list[str]:
+        """Videos whose cache is missing or unusable; each unusable one is said on stderr."""
+        stale = []
+        for video_id in self.dataset.video_ids:
+            if not self.path(video_id).is_file():
+                stale.append(video_id)
+                continue
+            try:
+                self.get(video_id)
+            except FeatureError as error:
+                print(f"{error}; computing it again", file=sys.stderr)
+                stale.append(video_id)
+        return stale
 
     def compute(self, progress: bool = True) -> "FeatureStore":
-        """Encode every video that has no cached features yet."""
+        """Encode every video whose cache is missing or unusable."""
         import torch
         from tqdm import tqdm
 
-        self.folder.mkdir(parents=True, exist_ok=True)
         description = {"encoder": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(self.encoder).items()}}
         atomic_write_text(self.folder / "encoder.json", json.dumps(description, indent=2, sort_keys=True) + "\n")
-        todo = self.missing()
+        todo = self.stale()
         if not todo:
             return self
         encoder = build_encoder(self.encoder)
         with torch.inference_mode():
             for video_id in tqdm(todo, desc=f"features -> {self.folder}", unit="video", disable=not progress):
-                video = self.dataset.load(video_id)
-                _save(self.path(video_id), encode_frames(encoder, video.rgb).numpy().astype(np.float32))
+                features = encode_frames(encoder, self.dataset.load(video_id).rgb).numpy().astype(np.float32)
+                write_npz(self.path(video_id), {"features": features, "source_sha256": np.array(self.dataset.entry(video_id)["sha256"])})
         return self

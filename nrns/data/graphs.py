@@ -6,7 +6,7 @@ frames, depth and odometry; never the true pose).
   and the pose and depth of its exemplar frame.
 - Consecutive frames in different clusters connect those clusters; every edge carries the
   flattened 4x4 relative pose from its source node to its target node (16 numbers).
-- Unexplored nodes: G_EA (`nrns.agent.explorable`, the agent's own code) on each node's
+- Unexplored nodes: G_EA (`nrns.explorable`, the agent's own code) on each node's
   depth frame; a free direction adds a node 1 m away, or only an edge when a node is already
   within ``merge_radius`` of that spot. Videos without depth (RealEstate10K) take those
   spots from their own trajectory instead: frames about 1 m from the node, within the
@@ -22,21 +22,27 @@ frames, depth and odometry; never the true pose).
 
 from __future__ import annotations
 
-import io
+import dataclasses
 import math
+import sys
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from nrns.agent.explorable import ExplorableAreaConfig, free_directions
-from nrns.data.shards import Video
-from nrns.geometry import Pose2, compose, relative_transform
-from nrns.runinfo import atomic_write_bytes
+from nrns.data.npz import read_npz, scalar_text, write_npz
+from nrns.data.shards import MANIFEST, Video, VideoDataset
+from nrns.errors import GraphError, ShardError
+from nrns.explorable import FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions, frontier_spot
+from nrns.geometry import Pose2, relative_transform
+from nrns.runinfo import check_or_write_settings
 
-FRONTIER_DISTANCE = 1.0
 RETRY_DAMPINGS = (0.95, 0.98)  # where affinity propagation oscillates at the configured damping
+
+
+class ClusteringError(ValueError):
+    """A video's frames cannot be clustered (affinity propagation never converged)."""
 
 
 @dataclass
@@ -55,6 +61,7 @@ class GraphConfig:
         merge_radius: metres within which a frontier spot reuses an existing node.
         hfov_deg: camera field of view (for G_EA and for trajectory frontiers).
         sensor_height: camera height in metres (for G_EA).
+        explorable_area: G_EA's settings, as the agent's (`nrns.explorable`).
     """
 
     feature_weight: float = 1.0
@@ -65,6 +72,7 @@ class GraphConfig:
     merge_radius: float = 0.5
     hfov_deg: float = 120.0
     sensor_height: float = 1.25
+    explorable_area: ExplorableAreaConfig = field(default_factory=ExplorableAreaConfig)
 
 
 @dataclass
@@ -73,12 +81,14 @@ class VideoGraph:
 
     ``first_frame[n]`` is the first frame at which the trajectory is in explored node ``n``
     (-1 for unexplored nodes); ``parent[n]`` is the explored node an unexplored node was
-    added from (-1 for explored ones); ``frame[n]`` is an explored node's exemplar frame.
+    added from (-1 for explored ones); ``frame[n]`` is an explored node's exemplar frame;
+    ``source_sha256`` is the checksum of the shard the graph was built from ("" for a
+    graph not built from a dataset).
     """
 
     video_id: str
     scene: str
-    pose: np.ndarray  # (N, 3)
+    pose: np.ndarray  # (N, 3) float64
     explored: np.ndarray  # (N,) bool
     feature: np.ndarray  # (N, 512) float32, zero for unexplored nodes
     edge_index: np.ndarray  # (2, E) int64, both directions
@@ -88,25 +98,82 @@ class VideoGraph:
     first_frame: np.ndarray  # (N,) int32
     parent: np.ndarray  # (N,) int32
     cluster_of_frame: np.ndarray  # (T,) int32
+    source_sha256: str = ""
 
     @property
     def nodes(self) -> int:
         return len(self.pose)
 
     def save(self, path: Path) -> None:
-        buffer = io.BytesIO()
-        np.savez(buffer, video_id=np.array(self.video_id), scene=np.array(self.scene), **{
-            name: getattr(self, name)
-            for name in ("pose", "explored", "feature", "edge_index", "edge_attr", "distance", "frame", "first_frame", "parent", "cluster_of_frame")
-        })
-        atomic_write_bytes(path, buffer.getvalue())
+        arrays = {name: np.asarray(getattr(self, name)) for name in _GRAPH_FIELDS}
+        write_npz(path, {**arrays, **{name: np.array(getattr(self, name)) for name in _GRAPH_TEXT}})
 
     @classmethod
     def load(cls, path: Path) -> "VideoGraph":
-        with np.load(path, allow_pickle=False) as archive:
-            fields = {name: archive[name] for name in archive.files}
-        fields["video_id"], fields["scene"] = str(fields["video_id"]), str(fields["scene"])
-        return cls(**fields)
+        """Read and check a graph file: every field present, of its dtype and shape, finite,
+        node and frame indices in range; `GraphError` names the file and the field."""
+        arrays = read_npz(path, GraphError)
+        for name in (*_GRAPH_FIELDS, *_GRAPH_TEXT):
+            if name not in arrays:
+                raise GraphError(f"{path}: field {name} is missing")
+        text = {name: scalar_text(path, arrays, name, GraphError) for name in _GRAPH_TEXT}
+        _check_graph_arrays(path, arrays)
+        return cls(**{name: arrays[name] for name in _GRAPH_FIELDS}, **text)
+
+
+_GRAPH_TEXT = ("video_id", "scene", "source_sha256")
+_GRAPH_FIELDS = {
+    "pose": (np.float64, ("N", 3)),
+    "explored": (np.bool_, ("N",)),
+    "feature": (np.float32, ("N", None)),
+    "edge_index": (np.int64, (2, "E")),
+    "edge_attr": (np.float32, ("E", 16)),
+    "distance": (np.float32, ("N", "N")),
+    "frame": (np.int32, ("N",)),
+    "first_frame": (np.int32, ("N",)),
+    "parent": (np.int32, ("N",)),
+    "cluster_of_frame": (np.int32, ("T",)),
+}
+
+
+def _check_graph_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Dtypes and shapes (N nodes, E edges, T frames), finiteness and index ranges."""
+    first = {"N": ("pose", 0), "E": ("edge_index", 1), "T": ("cluster_of_frame", 0)}
+    sizes = {d: arrays[name].shape[axis] if arrays[name].ndim > axis else -1 for d, (name, axis) in first.items()}
+    for name, (dtype, dims) in _GRAPH_FIELDS.items():
+        array = arrays[name]
+        expected = tuple(array.shape[i] if d is None and i < array.ndim else sizes.get(d, d) for i, d in enumerate(dims))
+        if array.dtype != dtype or array.shape != expected:
+            raise GraphError(f"{path}: field {name} is {array.dtype} {array.shape}, expected {np.dtype(dtype)} {expected}")
+        if array.dtype.kind == "f" and not np.isfinite(array).all():
+            raise GraphError(f"{path}: field {name} is not finite")
+    nodes, frames, clusters = sizes["N"], sizes["T"], int(arrays["explored"].sum())
+    if not arrays["explored"][:clusters].all():
+        raise GraphError(f"{path}: field explored: explored nodes must come first")
+    ranges = {
+        "edge_index": (0, nodes),
+        "distance": (0.0, np.inf),
+        "frame": (-1, frames),
+        "first_frame": (-1, frames),
+        "parent": (-1, clusters),
+        "cluster_of_frame": (0, clusters),
+    }
+    for name, (low, high) in ranges.items():
+        if ((arrays[name] < low) | (arrays[name] >= high)).any():
+            raise GraphError(f"{path}: field {name} holds a value outside [{low}, {high}) ({nodes} nodes, {clusters} explored, {frames} frames)")
+
+
+def graph_arrays(poses: list[Pose2], features: np.ndarray, explored: np.ndarray, edges: set[tuple[int, int]]) -> dict[str, np.ndarray]:
+    """What G_D reads of a graph, from the agent's map and from a video alike: ``x``
+    (explored nodes' features, zeros on unexplored ones), ``edge_index`` (every undirected
+    edge ``(a, b)``, ``a < b``, in both directions: all ``a -> b`` in sorted order, then
+    their reverses) and ``edge_attr`` (each edge's flattened 4x4 pose of its target in its
+    source's frame)."""
+    x = np.where(np.asarray(explored)[:, None], features, 0.0).astype(np.float32)
+    pairs = sorted(edges) + sorted((b, a) for a, b in edges)
+    edge_index = np.array(pairs, dtype=np.int64).reshape(-1, 2).T.copy()
+    edge_attr = np.array([relative_transform(poses[a], poses[b]).ravel() for a, b in pairs], dtype=np.float32).reshape(-1, 16)
+    return {"x": x, "edge_index": edge_index, "edge_attr": edge_attr}
 
 
 # ------------------------------------------------------------------------- clustering
@@ -144,7 +211,7 @@ def cluster_frames(features: np.ndarray, odometry: np.ndarray, config: GraphConf
             except ConvergenceWarning:
                 continue
     else:
-        raise ValueError(f"affinity propagation did not converge on {frames} frames with damping {', '.join(map(str, dampings))}")
+        raise ClusteringError(f"affinity propagation did not converge on {frames} frames with damping {', '.join(map(str, dampings))}")
     exemplars = model.cluster_centers_indices_
     order = np.argsort([np.argmax(labels == k) for k in range(len(exemplars))], kind="stable")
     renumber = np.empty(len(order), dtype=np.int32)
@@ -156,8 +223,8 @@ def cluster_frames(features: np.ndarray, odometry: np.ndarray, config: GraphConf
 
 
 def _frontier_spots_from_depth(pose: Pose2, depth: np.ndarray, config: GraphConfig) -> list[Pose2]:
-    angles = free_directions(depth, config.hfov_deg, config.sensor_height, ExplorableAreaConfig())
-    return [compose(pose, Pose2(FRONTIER_DISTANCE * math.cos(a), FRONTIER_DISTANCE * math.sin(a), a)) for a in angles]
+    angles = free_directions(depth, config.hfov_deg, config.sensor_height, config.explorable_area)
+    return [frontier_spot(pose, a) for a in angles]
 
 
 def _frontier_spots_from_trajectory(pose: Pose2, odometry: np.ndarray, config: GraphConfig) -> list[Pose2]:
@@ -240,18 +307,16 @@ def build_graph(video: Video, features: np.ndarray, config: GraphConfig = GraphC
     feature = np.zeros((count, features.shape[1]), dtype=np.float32)
     for k in range(clusters):
         feature[k] = features[members[k]].mean(axis=0)
-    edge_list = sorted(edges) + sorted((b, a) for a, b in edges)
-    edge_index = np.array(edge_list, dtype=np.int64).T.reshape(2, -1)
-    edge_attr = np.array([relative_transform(all_poses[a], all_poses[b]).ravel() for a, b in edge_list], dtype=np.float32).reshape(-1, 16)
+    arrays = graph_arrays(all_poses, feature, explored, edges)
     distance = _trajectory_distances(_attachments(members, spots, odometry, config.merge_radius), odometry)
     return VideoGraph(
         video_id=video.video_id,
         scene=video.scene,
         pose=np.array([p.as_array() for p in all_poses]),
         explored=explored,
-        feature=feature,
-        edge_index=edge_index,
-        edge_attr=edge_attr,
+        feature=arrays["x"],
+        edge_index=arrays["edge_index"],
+        edge_attr=arrays["edge_attr"],
         distance=distance,
         frame=np.array(list(exemplars) + [-1] * len(spots), dtype=np.int32),
         first_frame=np.array([m[0] for m in members] + [-1] * len(spots), dtype=np.int32),
@@ -267,43 +332,76 @@ def graphs_dir(dataset_root: Path, encoder_key: str) -> Path:
     return Path(dataset_root) / "graphs" / encoder_key
 
 
+def check_graph_settings(dataset_root: Path, encoder, config: GraphConfig) -> None:
+    """``graphs.json`` records the graph settings of a graph folder; other ones are refused."""
+    from nrns.models.encoder import encoder_key
+
+    check_or_write_settings(graphs_dir(dataset_root, encoder_key(encoder)) / "graphs.json", {"graph": dataclasses.asdict(config)}, "graphs")
+
+
+def _graph_problem(path: Path, dataset: VideoDataset, video_id: str) -> str | None:
+    """Why the graph file of ``video_id`` cannot be used as it is (None when it can)."""
+    if not path.is_file():
+        return "missing"
+    try:
+        graph = VideoGraph.load(path)
+    except GraphError as error:
+        return str(error)
+    return dataset.source_change(video_id, graph.source_sha256, path)
+
+
 def build_graphs(dataset_root: Path, encoder, config: GraphConfig, progress: bool = True) -> Path:
     """Graphs of every video of a dataset, from cached features (computed when missing),
-    into ``DATASET/graphs/<encoder key>/``; finished graphs are kept on a rerun."""
-    import dataclasses
-    import json
-
+    into ``DATASET/graphs/<encoder key>/``. On a rerun, sound graphs of unchanged shards are
+    kept; a damaged graph, or one made from a shard since replaced, is said and built again."""
     from tqdm import tqdm
 
     from nrns.data.builder import remove_temporaries
     from nrns.data.features import FeatureStore
-    from nrns.data.shards import VideoDataset
     from nrns.models.encoder import encoder_key
-    from nrns.runinfo import atomic_write_text
 
     dataset = VideoDataset(dataset_root)
     store = FeatureStore(dataset, encoder).compute(progress=progress)
     folder = graphs_dir(dataset_root, encoder_key(encoder))
-    folder.mkdir(parents=True, exist_ok=True)
-    settings = json.dumps({"graph": dataclasses.asdict(config)}, indent=2, sort_keys=True) + "\n"
-    info = folder / "graphs.json"
-    if info.exists() and info.read_text() != settings:
-        raise ValueError(f"{info}: these graphs were built with other settings; remove the folder or use the same graph config")
-    atomic_write_text(info, settings)
+    check_graph_settings(dataset_root, encoder, config)
     remove_temporaries(folder)
-    todo = [v for v in dataset.video_ids if not (folder / f"{v}.npz").is_file()]
+    todo = []
+    for video_id in dataset.video_ids:
+        path = folder / f"{video_id}.npz"
+        problem = _graph_problem(path, dataset, video_id)
+        if problem is not None and problem != "missing":
+            print(f"{path}: {problem}; building it again", file=sys.stderr)
+        if problem is not None:
+            todo.append(video_id)
     for video_id in tqdm(todo, desc=f"graphs -> {folder}", unit="video", disable=not progress):
+        entry = dataset.entry(video_id)
+        video, features = dataset.load(video_id), store.get(video_id)
         try:
-            graph = build_graph(dataset.load(video_id), store.get(video_id), config)
-        except ValueError as error:
-            raise ValueError(f"{dataset.root / dataset.entry(video_id)['file']}: no graph for video {video_id}: {error}") from error
-        graph.save(folder / f"{video_id}.npz")
+            graph = build_graph(video, features, config)
+        except ClusteringError as error:
+            raise ShardError(f"{dataset.root / entry['file']}: no graph for video {video_id}: {error}") from error
+        dataclasses.replace(graph, source_sha256=entry["sha256"]).save(folder / f"{video_id}.npz")
     return folder
 
 
 def load_graphs(folder: Path) -> list[VideoGraph]:
+    """Every graph of a graph folder, each checked (`VideoGraph.load`). When the folder is
+    a dataset's (``DATASET/graphs/<key>/``), every video of the dataset must have its graph,
+    made from the shard the dataset holds now."""
     folder = Path(folder)
     paths = sorted(folder.glob("*.npz"))
     if not paths:
-        raise FileNotFoundError(f"{folder}: no graphs (*.npz); run `nrns data graphs` first")
-    return [VideoGraph.load(p) for p in paths]
+        raise GraphError(f"{folder}: no graphs (*.npz); run `nrns data graphs` first")
+    graphs = [VideoGraph.load(p) for p in paths]
+    root = folder.parent.parent
+    if not (root / MANIFEST).is_file():
+        return graphs
+    dataset = VideoDataset(root)
+    missing = sorted(set(dataset.video_ids) - {g.video_id for g in graphs})
+    if missing:
+        raise GraphError(f"{folder}: {len(missing)} videos of {root} have no graph ({', '.join(missing[:3])}...); run `nrns data graphs --dataset {root}` to finish")
+    for path, graph in zip(paths, graphs):
+        problem = dataset.source_change(graph.video_id, graph.source_sha256, path) if graph.video_id in dataset.video_ids else "its video is not in the dataset"
+        if problem is not None:
+            raise GraphError(f"{path}: {problem}; run `nrns data graphs --dataset {root}` to rebuild it")
+    return graphs

@@ -23,6 +23,7 @@ from jsonargparse.typing import PositiveFloat, PositiveInt
 
 from nrns.data.builder import build_dataset
 from nrns.data.shards import UNKNOWN_ACTION, Video, write_shard
+from nrns.errors import InputError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".webm", ".avi", ".mov")
@@ -53,7 +54,6 @@ class RealEstateImportConfig:
 @dataclass(frozen=True)
 class CameraTrack:
     clip: str
-    url: str
     timestamps: np.ndarray  # (T,) int64 microseconds
     world_to_camera: np.ndarray  # (T, 3, 4)
 
@@ -61,27 +61,30 @@ class CameraTrack:
 def read_camera_file(path: Path) -> CameraTrack:
     """Parse one camera file; errors name the file and the line."""
     path = Path(path)
-    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    try:
+        lines = [line for line in path.read_text().splitlines() if line.strip()]
+    except UnicodeDecodeError as error:
+        raise InputError(f"{path}: not a text camera file ({error})") from error
     if len(lines) < 3:
-        raise ValueError(f"{path}: expected a URL line and at least two camera lines, found {len(lines)} lines")
+        raise InputError(f"{path}: expected a URL line and at least two camera lines, found {len(lines)} lines")
     timestamps, matrices = [], []
     for number, line in enumerate(lines[1:], start=2):
         fields = line.split()
         if len(fields) != 19:
-            raise ValueError(f"{path}: line {number}: expected 19 numbers (timestamp, 6 intrinsics, 12 pose), got {len(fields)}")
+            raise InputError(f"{path}: line {number}: expected 19 numbers (timestamp, 6 intrinsics, 12 pose), got {len(fields)}")
         try:
             timestamp = int(fields[0])
             values = np.array([float(v) for v in fields[7:]], dtype=np.float64)
         except ValueError as error:
-            raise ValueError(f"{path}: line {number}: {error}") from error
+            raise InputError(f"{path}: line {number}: {error}") from error
         if not np.isfinite(values).all():
-            raise ValueError(f"{path}: line {number}: pose is not finite")
+            raise InputError(f"{path}: line {number}: pose is not finite")
         timestamps.append(timestamp)
         matrices.append(values.reshape(3, 4))
     timestamps = np.array(timestamps, dtype=np.int64)
     if np.any(np.diff(timestamps) <= 0):
-        raise ValueError(f"{path}: timestamps are not strictly increasing")
-    return CameraTrack(path.stem, lines[0].strip(), timestamps, np.stack(matrices))
+        raise InputError(f"{path}: timestamps are not strictly increasing")
+    return CameraTrack(path.stem, timestamps, np.stack(matrices))
 
 
 def planar_trajectory(world_to_camera: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -93,11 +96,11 @@ def planar_trajectory(world_to_camera: np.ndarray, scale: float = 1.0) -> np.nda
     forward = rotations[:, 2, :]
     up = -rotations[:, 1, :].mean(axis=0)
     if np.linalg.norm(up) < 1e-6:
-        raise ValueError("cannot find the up direction: the cameras' up axes cancel out")
+        raise InputError("cannot find the up direction: the cameras' up axes cancel out")
     up /= np.linalg.norm(up)
     x_axis = forward[0] - up * (forward[0] @ up)
     if np.linalg.norm(x_axis) < 1e-6:
-        raise ValueError("the first camera looks straight up or down; no heading can be defined")
+        raise InputError("the first camera looks straight up or down; no heading can be defined")
     x_axis /= np.linalg.norm(x_axis)
     y_axis = np.cross(up, x_axis)
     offsets = (centres - centres[0]) * scale
@@ -128,10 +131,10 @@ def _frames_from_folder(folder: Path, timestamps: np.ndarray) -> list[np.ndarray
     images = []
     for stamp in timestamps:
         if int(stamp) not in by_stamp:
-            raise ValueError(f"{folder}: no frame named {stamp} (.png or .jpg) for camera timestamp {stamp}")
+            raise InputError(f"{folder}: no frame named {stamp} (.png or .jpg) for camera timestamp {stamp}")
         image = cv2.imread(str(by_stamp[int(stamp)]), cv2.IMREAD_COLOR)
         if image is None:
-            raise ValueError(f"{by_stamp[int(stamp)]}: not a readable image")
+            raise InputError(f"{by_stamp[int(stamp)]}: not a readable image")
         images.append(image[..., ::-1])
     return images
 
@@ -141,7 +144,7 @@ def _frames_from_video(path: Path, timestamps: np.ndarray) -> list[np.ndarray]:
     clip's first timestamp."""
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
-        raise ValueError(f"{path}: OpenCV cannot open this video")
+        raise InputError(f"{path}: OpenCV cannot open this video")
     fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
     wanted = (timestamps - timestamps[0]) / 1e6
     decoded_times, images = [], []
@@ -158,13 +161,13 @@ def _frames_from_video(path: Path, timestamps: np.ndarray) -> list[np.ndarray]:
         images.append(image[..., ::-1])
     capture.release()
     if not images:
-        raise ValueError(f"{path}: no frames decoded")
+        raise InputError(f"{path}: no frames decoded")
     decoded_times = np.array(decoded_times)
     picked = []
     for t in wanted:
         nearest = int(np.argmin(np.abs(decoded_times - t)))
         if abs(decoded_times[nearest] - t) > 1.0 / fps:
-            raise ValueError(f"{path}: no frame within one frame interval of {t:.3f} s (video has {len(images)} frames at {fps:g} fps)")
+            raise InputError(f"{path}: no frame within one frame interval of {t:.3f} s (video has {len(images)} frames at {fps:g} fps)")
         picked.append(images[nearest])
     return picked
 
@@ -177,7 +180,7 @@ def clip_frames(frames_root: Path, clip: str, timestamps: np.ndarray) -> list[np
         video = frames_root / f"{clip}{suffix}"
         if video.is_file():
             return _frames_from_video(video, timestamps)
-    raise ValueError(f"{frames_root}: no frame folder {clip}/ and no video {clip}.mp4 (or .mkv, .webm, .avi, .mov)")
+    raise InputError(f"{frames_root}: no frame folder {clip}/ and no video {clip}.mp4 (or .mkv, .webm, .avi, .mov)")
 
 
 def import_clip(camera_file: Path, config: RealEstateImportConfig) -> Video:
@@ -185,8 +188,11 @@ def import_clip(camera_file: Path, config: RealEstateImportConfig) -> Video:
     keep = slice(None, None, config.stride)
     timestamps, matrices = track.timestamps[keep], track.world_to_camera[keep]
     if len(timestamps) < 2:
-        raise ValueError(f"{camera_file}: fewer than two frames after stride {config.stride}")
-    poses = planar_trajectory(matrices, config.scale)
+        raise InputError(f"{camera_file}: fewer than two frames after stride {config.stride}")
+    try:
+        poses = planar_trajectory(matrices, config.scale)
+    except InputError as error:
+        raise InputError(f"{camera_file}: {error}") from error
     images = [centre_crop_resize(i, config.height, config.width) for i in clip_frames(config.frames, track.clip, timestamps)]
     actions = np.full(len(images), UNKNOWN_ACTION, dtype=np.int8)
     return Video(
@@ -217,20 +223,24 @@ def _import_one(video_id: str) -> dict:
     return {"file": f"videos/re10k/{clip}.npz", **write_shard(path, video)}
 
 
+def import_settings(config: RealEstateImportConfig) -> dict:
+    """What an imported dataset's ``dataset.json`` remembers."""
+    return {"realestate10k": {"height": config.height, "width": config.width, "scale": config.scale, "stride": config.stride}}
+
+
 def import_realestate(config: RealEstateImportConfig, out: Path, workers: int | None = None, progress: bool = True) -> list[dict]:
     """Import every camera file under ``config.cameras`` into the dataset ``out``."""
     if not config.cameras.is_dir():
-        raise ValueError(f"{config.cameras}: camera folder does not exist")
+        raise InputError(f"{config.cameras}: camera folder does not exist")
     if not config.frames.is_dir():
-        raise ValueError(f"{config.frames}: frames folder does not exist")
+        raise InputError(f"{config.frames}: frames folder does not exist")
     clips = sorted(p.stem for p in config.cameras.glob("*.txt"))
     if not clips:
-        raise ValueError(f"{config.cameras}: no camera files (*.txt)")
+        raise InputError(f"{config.cameras}: no camera files (*.txt)")
     planned = {f"re10k_{clip}": f"videos/re10k/{clip}.npz" for clip in clips}
-    settings = {"realestate10k": {"height": config.height, "width": config.width, "scale": config.scale, "stride": config.stride}}
     return build_dataset(
         Path(out),
-        settings,
+        import_settings(config),
         planned,
         _import_one,
         workers,

@@ -9,27 +9,20 @@ written down in docs/data-format.md; `FORMAT_VERSION` changes when it does.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from nrns.runinfo import atomic_write_bytes
+from nrns.data.npz import read_npz, scalar_text, write_npz
+from nrns.errors import ShardError
 
 FORMAT_VERSION = 1
 DEPTH_UNIT = 0.001  # metres per uint16 step
 MAX_DEPTH = 65.535
 UNKNOWN_ACTION = -1
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-
-
-class ShardError(ValueError):
-    """A shard or the manifest is missing, truncated, corrupted or inconsistent; the
-    message names the file and the field."""
 
 
 @dataclass
@@ -116,19 +109,6 @@ def shard_arrays(video: Video) -> dict[str, np.ndarray]:
     return arrays
 
 
-def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Deterministic uncompressed ``.npz``, written to a temporary name and renamed."""
-    archive_bytes = io.BytesIO()
-    with zipfile.ZipFile(archive_bytes, "w", compression=zipfile.ZIP_STORED) as archive:
-        for name in sorted(arrays):
-            buffer = io.BytesIO()
-            np.lib.format.write_array(buffer, np.asarray(arrays[name]), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.external_attr = 0o644 << 16
-            archive.writestr(info, buffer.getvalue())
-    atomic_write_bytes(path, archive_bytes.getvalue())
-
-
 def write_shard(path: Path, video: Video) -> dict:
     """Write ``video`` to ``path``; returns its manifest entry (without ``file``)."""
     write_npz(path, shard_arrays(video))
@@ -155,6 +135,7 @@ def manifest_entry(path: Path, video: Video) -> dict:
 
 _REQUIRED = ("format_version", "video_id", "scene", "frame_index", "true_pose", "odometry", "action", "image_size", "rgb_png", "rgb_offsets")
 _DTYPES = {
+    "format_version": np.int32,
     "frame_index": np.int32,
     "true_pose": np.float64,
     "odometry": np.float64,
@@ -167,16 +148,24 @@ _DTYPES = {
 }
 
 
-def _decode_frames(path: Path, field: str, blob: np.ndarray, offsets: np.ndarray, frames: int, flags: int) -> list[np.ndarray]:
-    if len(offsets) != frames + 1 or offsets[0] != 0 or offsets[-1] != len(blob) or np.any(np.diff(offsets) <= 0):
+def _decode_frames(path: Path, field: str, arrays: dict[str, np.ndarray], shape: tuple[int, ...], dtype, flags: int) -> np.ndarray:
+    """The frames of ``{field}_png``, each checked to decode to ``shape`` and ``dtype``."""
+    blob, offsets = arrays[f"{field}_png"], arrays[f"{field}_offsets"]
+    frames = shape[0]
+    if blob.ndim != 1 or offsets.shape != (frames + 1,) or offsets[0] != 0 or offsets[-1] != len(blob) or np.any(np.diff(offsets) <= 0):
         raise ShardError(f"{path}: field {field}_offsets does not describe {frames} frames in {field}_png")
     images = []
     for t in range(frames):
-        image = cv2.imdecode(blob[offsets[t] : offsets[t + 1]], flags)
+        try:
+            image = cv2.imdecode(blob[offsets[t] : offsets[t + 1]], flags)
+        except cv2.error:
+            image = None
         if image is None:
             raise ShardError(f"{path}: field {field}_png: frame {t} is not a valid PNG")
+        if image.shape != shape[1:] or image.dtype != dtype:
+            raise ShardError(f"{path}: field {field}_png: frame {t} decodes to {image.dtype} {image.shape}, expected {np.dtype(dtype)} {shape[1:]}")
         images.append(image)
-    return images
+    return np.stack(images)
 
 
 _IMAGE_FIELDS = ("rgb_png", "rgb_offsets", "depth_png", "depth_offsets")
@@ -194,20 +183,22 @@ def _checked_arrays(path: Path, entry: dict | None, images: bool) -> dict[str, n
             raise ShardError(f"{path}: truncated or altered: {size} bytes, the manifest says {entry['bytes']}")
         if "sha256" in entry and sha256_file(path) != entry["sha256"]:
             raise ShardError(f"{path}: checksum mismatch: sha256 differs from the manifest's (file corrupted)")
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in archive.files if images or name not in _IMAGE_FIELDS}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as error:
-        raise ShardError(f"{path}: not a readable shard (truncated or corrupted): {error}") from error
+    wanted = None if images else tuple(name for name in (*_REQUIRED, *_DTYPES) if name not in _IMAGE_FIELDS)
+    arrays = read_npz(path, ShardError, wanted)
     for name in _REQUIRED:
         if name not in arrays and (images or name not in _IMAGE_FIELDS):
             raise ShardError(f"{path}: field {name} is missing")
-    version = int(arrays["format_version"])
-    if version != FORMAT_VERSION:
-        raise ShardError(f"{path}: field format_version is {version}, this reader reads {FORMAT_VERSION}")
     for name, dtype in _DTYPES.items():
         if name in arrays and arrays[name].dtype != dtype:
             raise ShardError(f"{path}: field {name} has dtype {arrays[name].dtype}, expected {np.dtype(dtype)}")
+    if arrays["format_version"].shape != () or int(arrays["format_version"]) != FORMAT_VERSION:
+        raise ShardError(f"{path}: field format_version is {arrays['format_version']}, this reader reads {FORMAT_VERSION}")
+    for name in ("video_id", "scene"):
+        scalar_text(path, arrays, name, ShardError)
+    if images and ("depth_png" in arrays) != ("depth_offsets" in arrays):
+        raise ShardError(f"{path}: fields depth_png and depth_offsets come together, one is missing")
+    if arrays["image_size"].shape != (2,) or (arrays["image_size"] <= 0).any():
+        raise ShardError(f"{path}: field image_size must be (height, width), positive, got {arrays['image_size']}")
     frame_index = arrays["frame_index"]
     frames = len(frame_index)
     if frame_index.ndim != 1 or frames == 0:
@@ -246,14 +237,10 @@ def read_shard(path: Path, entry: dict | None = None) -> Video:
     frame_index, action = arrays["frame_index"], arrays["action"]
     frames = len(frame_index)
     height, width = (int(v) for v in arrays["image_size"])
-    rgb = np.stack(_decode_frames(path, "rgb", arrays["rgb_png"], arrays["rgb_offsets"], frames, cv2.IMREAD_COLOR))[..., ::-1]
-    if rgb.shape != (frames, height, width, 3):
-        raise ShardError(f"{path}: field rgb_png decodes to shape {rgb.shape}, expected {(frames, height, width, 3)}")
+    rgb = _decode_frames(path, "rgb", arrays, (frames, height, width, 3), np.uint8, cv2.IMREAD_COLOR)[..., ::-1]
     depth = None
     if "depth_png" in arrays:
-        millimetres = np.stack(_decode_frames(path, "depth", arrays["depth_png"], arrays["depth_offsets"], frames, cv2.IMREAD_UNCHANGED))
-        if millimetres.dtype != np.uint16 or millimetres.shape != (frames, height, width):
-            raise ShardError(f"{path}: field depth_png decodes to {millimetres.dtype} {millimetres.shape}, expected uint16 {(frames, height, width)}")
+        millimetres = _decode_frames(path, "depth", arrays, (frames, height, width), np.uint16, cv2.IMREAD_UNCHANGED)
         depth = millimetres.astype(np.float32) * np.float32(DEPTH_UNIT)
     video = Video(
         video_id=str(arrays["video_id"]),
@@ -281,19 +268,30 @@ def _check_against_manifest(path: Path, found: dict, entry: dict) -> None:
 # ------------------------------------------------------------------------- manifest
 
 MANIFEST = "manifest.jsonl"
-_MANIFEST_KEYS = ("video_id", "file", "scene", "frames", "height", "width", "has_depth", "bytes", "sha256")
+_MANIFEST_TYPES = {"video_id": str, "file": str, "scene": str, "frames": int, "height": int, "width": int, "has_depth": bool, "bytes": int, "sha256": str}
 
 
 def parse_manifest_line(path: Path, number: int, line: str) -> dict:
+    """One manifest entry, every field of the right type (a count is a positive integer,
+    a checksum 64 hex digits)."""
     try:
         entry = json.loads(line)
     except json.JSONDecodeError as error:
         raise ShardError(f"{path}: line {number} is not valid JSON: {error}") from error
     if not isinstance(entry, dict):
         raise ShardError(f"{path}: line {number} is not a JSON object")
-    for key in _MANIFEST_KEYS:
+    for key, kind in _MANIFEST_TYPES.items():
         if key not in entry:
             raise ShardError(f"{path}: line {number}: field {key} is missing")
+        value, minimum = entry[key], 0 if key == "bytes" else 1
+        if kind is int and (isinstance(value, bool) or not isinstance(value, int) or value < minimum):
+            raise ShardError(f"{path}: line {number}: field {key} is {value!r}, expected an integer >= {minimum}")
+        if not isinstance(value, kind):
+            raise ShardError(f"{path}: line {number}: field {key} is {value!r}, expected a {kind.__name__}")
+    if len(entry["sha256"]) != 64 or not set(entry["sha256"]) <= set("0123456789abcdef"):
+        raise ShardError(f"{path}: line {number}: field sha256 is not 64 hex digits")
+    if not isinstance(entry.get("metres", 0.0), (int, float)) or isinstance(entry.get("metres"), bool):
+        raise ShardError(f"{path}: line {number}: field metres is {entry['metres']!r}, expected a number")
     return entry
 
 
@@ -301,8 +299,12 @@ def read_manifest(path: Path) -> list[dict]:
     path = Path(path)
     if not path.is_file():
         raise ShardError(f"{path}: manifest is missing")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as error:
+        raise ShardError(f"{path}: not UTF-8 text (corrupted): {error}") from error
     entries, seen = [], set()
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    for number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
         entry = parse_manifest_line(path, number, line)
@@ -351,6 +353,22 @@ class VideoDataset:
         """Poses, odometry and actions of a video (`read_motion`): no image decoded."""
         entry = self.entry(video_id)
         return read_motion(self.root / entry["file"], entry)
+
+    def source_change(self, video_id: str, sha256: str, derived: Path) -> str | None:
+        """Why ``derived``, a file made from the video's shard when the shard's checksum was
+        ``sha256`` (features, a graph), no longer matches the shard, or None: the manifest
+        lists another checksum (the video was made again), or the shard is missing or of
+        another size, or it was modified after ``derived`` and no longer hashes to
+        ``sha256`` (it was corrupted or replaced; hashed only then, as that is slow)."""
+        entry = self.entry(video_id)
+        shard = self.root / entry["file"]
+        if entry["sha256"] != sha256:
+            return f"made from another version of video {video_id} (the manifest lists another shard checksum)"
+        if not shard.is_file() or shard.stat().st_size != entry["bytes"]:
+            return f"its shard {shard} is missing or no longer of the manifest's size"
+        if shard.stat().st_mtime_ns > Path(derived).stat().st_mtime_ns and sha256_file(shard) != sha256:
+            return f"its shard {shard} was corrupted or replaced after this file was made from it"
+        return None
 
     def __iter__(self):
         for video_id in self.video_ids:

@@ -127,6 +127,11 @@ def _make_video(vid: str) -> dict:
     return {"file": shard_file(scene, index), **write_shard(path, video)}
 
 
+def generation_settings(world: WorldConfig, config: VideoGenerationConfig) -> dict:
+    """What a generated dataset's ``dataset.json`` remembers."""
+    return {"world": dataclasses.asdict(world), "videos": dataclasses.asdict(config)}
+
+
 def generate_videos(
     world: WorldConfig,
     config: VideoGenerationConfig,
@@ -143,10 +148,9 @@ def generate_videos(
     scenes = list(probe.scene_ids(config.split))[: config.scenes]
     probe.close()
     planned = {video_id(s, i): shard_file(s, i) for s in scenes for i in range(config.videos_per_scene)}
-    settings = {"world": dataclasses.asdict(world), "videos": dataclasses.asdict(config)}
     return build_dataset(
         Path(out),
-        settings,
+        generation_settings(world, config),
         planned,
         _make_video,
         workers,

@@ -2,22 +2,25 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Optional
 
+from jsonargparse import lazy_instance
 from jsonargparse.typing import PositiveInt
 
-from nrns.agent.nrns_agent import AgentSpec
+from nrns.agent.nrns_agent import NRNSAgentSpec
+from nrns.agent.spec import AgentSpec
 from nrns.eval.episodes import EpisodeGenerationConfig
-from nrns.eval.runner import EvalConfig, RecordMode
-from nrns.eval.sweep import TABLE3_ROWS, SweepRow
+from nrns.eval.runner import EvalConfig, RecordMode, prepare_evaluation
+from nrns.eval.sweep import TABLE3_ROWS, Oracles, SweepRow, prepare_sweep
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
 
 
 def run(
     world: WorldConfig = WorldConfig(),
-    agent: AgentSpec = AgentSpec(),
+    agent: AgentSpec = lazy_instance(NRNSAgentSpec),
     evaluation: EvalConfig = EvalConfig(),
     out: Path = Path("runs/eval/nrns"),
     workers: Optional[PositiveInt] = None,
@@ -28,7 +31,8 @@ def run(
 
     Args:
         world: the world (noise and sliding are stated above the results).
-        agent: modules (learned, oracle, random) and checkpoints.
+        agent: the agent (class_path NRNSAgentSpec, its modules learned, oracle or random,
+            and their checkpoints; or BCAgentSpec).
         evaluation: episode file, step limit, episodes per setting, seed.
         out: run folder.
         workers: worker processes; None uses every core.
@@ -41,10 +45,14 @@ def run(
     print((Path(out) / "results.md").read_text())
 
 
+run.prepare = lambda kwargs: prepare_evaluation(kwargs["world"], kwargs["agent"], kwargs["evaluation"], kwargs["out"])
+
+
 def sweep(
     world: WorldConfig = WorldConfig(),
-    agent: AgentSpec = AgentSpec(),
-    rows: list[SweepRow] = TABLE3_ROWS,
+    agent: NRNSAgentSpec = lazy_instance(NRNSAgentSpec),
+    oracles: Oracles = lazy_instance(Oracles),
+    rows: list[SweepRow] = [{k: v for k, v in dataclasses.asdict(row).items() if v is not None} for row in TABLE3_ROWS],
     evaluation: EvalConfig = EvalConfig(),
     out: Path = Path("runs/sweep/ablation"),
     workers: Optional[PositiveInt] = None,
@@ -55,8 +63,9 @@ def sweep(
 
     Args:
         world: the world (noise and sliding are stated above the results).
-        agent: the base agent: checkpoints and settings every row starts from.
-        rows: the grid; each row names the modules it swaps.
+        agent: the base agent (its modules, checkpoints and settings) every row starts from.
+        oracles: the ground-truth oracle of each module, for the rows that swap it in.
+        rows: the grid; each row names the modules it swaps for oracles, or gives its own.
         evaluation: episode file, step limit, episodes per setting, seed.
         out: sweep folder; each row runs in OUT/<row name>/.
         workers: worker processes; None uses every core.
@@ -65,8 +74,11 @@ def sweep(
     """
     from nrns.eval.sweep import run_sweep
 
-    run_sweep(world, agent, rows, evaluation, out, workers=workers, record=record)
+    run_sweep(world, agent, rows, evaluation, out, workers=workers, record=record, oracles=oracles)
     print((Path(out) / "results.md").read_text())
+
+
+sweep.prepare = lambda kwargs: prepare_sweep(kwargs["world"], kwargs["agent"], kwargs["rows"], kwargs["evaluation"], kwargs["out"], kwargs["oracles"])
 
 
 def episodes(world: WorldConfig = WorldConfig(), episodes: EpisodeGenerationConfig = EpisodeGenerationConfig(), out: Path = Path("runs/episodes/apartment_test")) -> None:

@@ -25,6 +25,7 @@ from typing import Literal, Optional
 import numpy as np
 from jsonargparse.typing import NonNegativeFloat, NonNegativeInt, PositiveInt
 
+from nrns.errors import ConfigError, EpisodeError
 from nrns.geometry import (
     Pose2,
     from_habitat_position,
@@ -79,6 +80,7 @@ class Episode:
 
     @classmethod
     def from_habitat(cls, record: dict, where: str) -> "Episode":
+        """An episode from its Habitat layout; `EpisodeError` names ``where`` and the field."""
         try:
             start_xy = from_habitat_position(record["start_position"])
             goal = record["goals"][0]
@@ -93,10 +95,14 @@ class Episode:
                 path_type=str(record["path_type"]),
                 difficulty=str(record["difficulty"]),
             )
-        except (KeyError, IndexError, TypeError, ValueError) as error:
-            raise ValueError(f"{where}: field {error} is missing or malformed (expected the Habitat episode layout)") from error
+        except (KeyError, IndexError, TypeError, ValueError, OverflowError) as error:
+            raise EpisodeError(f"{where}: field {error} is missing or malformed (expected the Habitat episode layout)") from error
+        numbers = {"start": episode.start.as_array(), "goal": episode.goal.as_array(), "info.geodesic_distance": episode.geodesic_distance, "info.euclidean_distance": episode.euclidean_distance}
+        for name, value in numbers.items():
+            if not np.isfinite(value).all():
+                raise EpisodeError(f"{where}: field {name} is not finite")
         if episode.path_type not in PATH_TYPES or episode.difficulty not in DIFFICULTIES:
-            raise ValueError(f"{where}: path_type {episode.path_type!r} / difficulty {episode.difficulty!r} not one of {PATH_TYPES} / {tuple(DIFFICULTIES)}")
+            raise EpisodeError(f"{where}: path_type {episode.path_type!r} / difficulty {episode.difficulty!r} not one of {PATH_TYPES} / {tuple(DIFFICULTIES)}")
         return episode
 
 
@@ -112,16 +118,23 @@ def save_episodes(path: Path, episodes: list[Episode]) -> None:
 
 
 def load_episodes(path: Path) -> list[Episode]:
+    """Every episode of a file, checked; `EpisodeError` names the file, episode and field."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: episode file does not exist")
+        raise EpisodeError(f"{path}: episode file does not exist")
     try:
         data = json.loads(gzip.decompress(path.read_bytes()))
-    except (OSError, EOFError, json.JSONDecodeError) as error:
-        raise ValueError(f"{path}: not a gzipped JSON episode file ({error})") from error
+    except (OSError, EOFError, zlib.error, ValueError) as error:  # ValueError: bad JSON, bad UTF-8
+        raise EpisodeError(f"{path}: not a gzipped JSON episode file ({error})") from error
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
-        raise ValueError(f"{path}: field episodes is missing (expected {{'episodes': [...]}})")
-    return [Episode.from_habitat(record, f"{path}: episode {i}") for i, record in enumerate(data["episodes"])]
+        raise EpisodeError(f"{path}: field episodes is missing (expected {{'episodes': [...]}})")
+    episodes = [Episode.from_habitat(record, f"{path}: episode {i}") for i, record in enumerate(data["episodes"])]
+    seen = set()
+    for i, episode in enumerate(episodes):
+        if episode.episode_id in seen:
+            raise EpisodeError(f"{path}: episode {i}: episode_id {episode.episode_id!r} appears twice")
+        seen.add(episode.episode_id)
+    return episodes
 
 
 @dataclass
@@ -193,5 +206,5 @@ def generate_episodes(sim: Simulator, config: EpisodeGenerationConfig) -> list[E
                 episodes.append(Episode(f"{scene}_ep{number:04d}", scene, start, goal, round(geodesic, 6), round(euclidean, 6), *setting))
     missing = {f"{p}/{d}": config.per_setting - n for (p, d), n in counts.items() if n < config.per_setting}
     if missing:
-        raise ValueError(f"not enough episodes in {len(scenes)} {config.split} scenes: missing {missing}; use more scenes (episodes.scenes) or fewer per setting")
+        raise ConfigError(f"not enough episodes in {len(scenes)} {config.split} scenes: missing {missing}; use more scenes (episodes.scenes) or fewer per setting")
     return episodes

@@ -3,9 +3,9 @@ a success and the distance travelled).
 
 Two success rules, reported side by side and labelled:
 - ``success`` (NRNS): the final position is within 1 m (Euclidean) of the goal, within
-  500 steps; calling stop is not needed.
-- ``habitat_success``: stop was called, within 500 steps, with the geodesic distance to the
-  goal within 1 m.
+  the episode's step limit (the paper's: 500); calling stop is not needed.
+- ``habitat_success``: stop was called, within the step limit, with the geodesic distance
+  to the goal within 1 m.
 SPL = success x shortest / max(shortest, taken), for each rule.
 """
 
@@ -17,14 +17,14 @@ from typing import Callable, ClassVar
 import numpy as np
 
 SUCCESS_DISTANCE = 1.0
-MAX_STEPS = 500
 
 
 @dataclass
 class EpisodeTrace:
     """What happened in one episode, from ground truth (metrics may read it; agents not).
 
-    ``positions`` are the true planar positions after reset and after every step.
+    ``positions`` are the true planar positions after reset and after every step;
+    ``max_steps`` is the episode's step limit.
     """
 
     positions: np.ndarray  # (steps + 1, 2)
@@ -33,6 +33,7 @@ class EpisodeTrace:
     called_stop: bool
     collisions: int
     geodesic_to_goal: Callable[[np.ndarray], float]
+    max_steps: int
 
     @property
     def steps(self) -> int:
@@ -87,23 +88,23 @@ class EuclideanDistanceToGoal(Metric):
 
 
 class Success(Metric):
-    """NRNS: within 1 m (Euclidean) at the end, within 500 steps; no stop needed."""
+    """NRNS: within 1 m (Euclidean) at the end, within the step limit; no stop needed."""
 
     name = "success"
     dependencies = ("euclidean_distance_to_goal", "steps")
 
     def compute(self, trace, done):
-        return float(done["euclidean_distance_to_goal"] <= SUCCESS_DISTANCE and done["steps"] <= MAX_STEPS)
+        return float(done["euclidean_distance_to_goal"] <= SUCCESS_DISTANCE and done["steps"] <= trace.max_steps)
 
 
 class HabitatSuccess(Metric):
-    """Habitat: stop called within 500 steps at a geodesic distance of at most 1 m."""
+    """Habitat: stop called within the step limit at a geodesic distance of at most 1 m."""
 
     name = "habitat_success"
     dependencies = ("distance_to_goal", "steps")
 
     def compute(self, trace, done):
-        return float(trace.called_stop and done["distance_to_goal"] <= SUCCESS_DISTANCE and done["steps"] <= MAX_STEPS)
+        return float(trace.called_stop and done["distance_to_goal"] <= SUCCESS_DISTANCE and done["steps"] <= trace.max_steps)
 
 
 class SPL(Metric):

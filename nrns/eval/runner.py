@@ -2,10 +2,13 @@
 
 Each finished episode is one JSON line in ``OUT/episodes.jsonl`` (metrics, settings, seed,
 timings), flushed as it lands; a rerun skips the episodes already there, so a killed
-evaluation resumes and ends with the same results. Every episode's randomness (noise,
-random baselines) derives from the run seed and its id, so results do not depend on the
-worker count. At the end ``results.md`` and ``results.csv`` give Success and SPL per path
-type x difficulty in the layout of the paper's tables, with the settings above.
+evaluation resumes and ends with the same results. ``OUT/evaluation.json`` remembers what
+changes results (world, agent, checkpoint and episode file checksums, step limit, seed): a
+rerun with other settings is refused, never merged. Every input file (episodes,
+checkpoints) is read before any worker starts. Every episode's randomness (noise, random
+baselines) derives from the run seed and its id, so results do not depend on the worker
+count. At the end ``results.md`` and ``results.csv`` give Success and SPL per path type x
+difficulty in the layout of the paper's tables, with the settings above.
 """
 
 from __future__ import annotations
@@ -25,16 +28,20 @@ import numpy as np
 from jsonargparse.typing import NonNegativeInt, PositiveInt
 
 from nrns.agent.modules import GroundTruth
-from nrns.agent.nrns_agent import AgentSpec, make_agent
+from nrns.agent.spec import AgentSpec
+from nrns.config import plain
+from nrns.data.shards import sha256_file
+from nrns.errors import RunFolderError
 from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
 from nrns.geometry import Pose2
-from nrns.journal import run_journaled
-from nrns.runinfo import atomic_write_text
+from nrns.journal import read_journal, run_journaled
+from nrns.runinfo import atomic_write_text, check_or_write_settings
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
 
 RESULTS = "episodes.jsonl"
+SETTINGS = "evaluation.json"
 
 
 @dataclass
@@ -72,8 +79,8 @@ def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed
     began = time.perf_counter()
     obs = sim.reset(episode.scene_id, episode.start, seed=seed)
     goal_rgb, _ = sim.render(episode.goal)
-    truth = GroundTruth(sim, episode.start, episode.goal) if spec.uses_ground_truth else None
-    agent = make_agent(spec, world.camera, world.agent, truth=truth, seed=seed)
+    truth = GroundTruth(sim, episode.start, episode.goal) if spec.needs_truth else None
+    agent = spec.make(world.camera, world.agent, truth=truth, seed=seed)
     agent.reset(goal_rgb)
     goal = episode.goal.xy
     recorder = None
@@ -85,27 +92,27 @@ def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed
     positions, collisions, called_stop = [sim.true_pose.xy], 0, False
     try:
         for step in range(max_steps):
-            action = agent.act(obs)
+            trace = agent.act(obs)
             if recorder is not None:
-                recorder.step(step, obs, sim.true_pose, agent, action, collisions)
-            if action == Action.STOP:
+                recorder.step(step, obs, sim.true_pose, trace, collisions)
+            if trace.action == Action.STOP:
                 called_stop = True
                 break
-            obs = sim.step(action)
+            obs = sim.step(trace.action)
             positions.append(sim.true_pose.xy)
             collisions += obs.collided
     except BaseException:
         if recorder is not None:
             recorder.close(keep=False)
         raise
-    trace = EpisodeTrace(np.array(positions), goal, episode.geodesic_distance, called_stop, collisions, lambda p: sim.geodesic_distance(p, goal))
+    outcome = EpisodeTrace(np.array(positions), goal, episode.geodesic_distance, called_stop, collisions, lambda p: sim.geodesic_distance(p, goal), max_steps)
     result = {
         "episode_id": episode.episode_id,
         "scene_id": episode.scene_id,
         "path_type": episode.path_type,
         "difficulty": episode.difficulty,
         "seed": seed,
-        "metrics": {k: round(v, 6) for k, v in evaluate(trace).items()},
+        "metrics": {k: round(v, 6) for k, v in evaluate(outcome).items()},
         "seconds": round(time.perf_counter() - began, 3),
     }
     if recorder is not None:
@@ -162,18 +169,48 @@ def select_episodes(config: EvalConfig) -> list[Episode]:
     return chosen
 
 
+def parse_record(path: Path, number: int, line: str) -> dict:
+    """One line of a results journal: an episode's record."""
+    try:
+        record = json.loads(line)
+    except json.JSONDecodeError as error:
+        raise RunFolderError(f"{path}: line {number} is not valid JSON ({error})") from error
+    if not isinstance(record, dict) or not isinstance(record.get("episode_id"), str) or not isinstance(record.get("metrics"), dict):
+        raise RunFolderError(f"{path}: line {number} is not an episode record (episode_id and metrics)")
+    return record
+
+
 def finished_records(path: Path) -> dict[str, dict]:
-    """Records of a results journal; a line cut short by a kill is dropped (redone)."""
-    records = {}
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                record = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if isinstance(record, dict) and "episode_id" in record and "metrics" in record:
-                records[record["episode_id"]] = record
-    return records
+    """Records of a results journal by episode id (`read_journal`: a last line cut short by
+    a kill is dropped and its episode runs again; damage elsewhere is refused)."""
+    return {record["episode_id"]: record for record in read_journal(path, parse_record)}
+
+
+def evaluation_settings(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> dict:
+    """What changes an evaluation's results, for ``OUT/evaluation.json``: the world, the
+    agent, the checksums of its checkpoints and of the episode file, the step limit and the
+    seed (not ``per_setting``: a resume may evaluate more of the same episodes)."""
+    files = {key: path for key, path in spec.checkpoints().items() if path is not None}
+    if spec.needs_features and spec.encoder.checkpoint is not None:
+        files["encoder.checkpoint"] = spec.encoder.checkpoint
+    return {
+        "world": plain(world),
+        "agent": spec.settings(),
+        "checksums": {key: sha256_file(path) for key, path in sorted(files.items())},
+        "episodes_sha256": sha256_file(config.episodes),
+        "max_steps": config.max_steps,
+        "seed": config.seed,
+    }
+
+
+def prepare_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, module_keys: dict[str, str] | None = None) -> list[Episode]:
+    """Check everything an evaluation reads before anything runs (the episode file, every
+    checkpoint, the settings of a folder resumed); returns the episodes to evaluate.
+    ``module_keys`` names the config key of each module, where not ``agent.<module>``."""
+    episodes = select_episodes(config)
+    spec.check("agent", module_keys or {})
+    check_or_write_settings(Path(out) / SETTINGS, evaluation_settings(world, spec, config), "an evaluation")
+    return episodes
 
 
 def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: RecordMode = "none") -> list[dict]:
@@ -184,14 +221,14 @@ def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out:
 
     out = Path(out)
     check_record(record, out / RECORDINGS)
-    out.mkdir(parents=True, exist_ok=True)
+    episodes = prepare_evaluation(world, spec, config, out)
     for unfinished in (out / RECORDINGS).glob("*.rrd.part"):
         unfinished.unlink()
-    episodes = select_episodes(config)
     journal = out / RESULTS
     wanted = {e.episode_id for e in episodes}
-    done = {k: v for k, v in finished_records(journal).items() if k in wanted}
-    atomic_write_text(journal, "".join(json.dumps(done[k], sort_keys=True) + "\n" for k in sorted(done)))
+    finished_before = finished_records(journal)
+    atomic_write_text(journal, "".join(json.dumps(finished_before[k], sort_keys=True) + "\n" for k in sorted(finished_before)))
+    done = {k: v for k, v in finished_before.items() if k in wanted}
     pending = [e for e in episodes if e.episode_id not in done]
     if done and pending and record != "none" and progress:
         print(f"{out}: {len(done)} episodes finished before are not recorded again", file=sys.stderr)
@@ -210,7 +247,7 @@ def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out:
 
 
 def settings_lines(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> list[str]:
-    return [f"agent: {spec.label}; switch threshold {spec.switch_threshold}", f"checkpoints: {spec.checkpoints}", *world_lines(world, config)]
+    return [f"agent: {spec.label}", f"checkpoints: {spec.checkpoint_text}", *world_lines(world, config)]
 
 
 def world_lines(world: WorldConfig, config: EvalConfig) -> list[str]:

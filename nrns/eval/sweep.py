@@ -10,40 +10,84 @@ oracle; G_EA learned; G_EA and G_T learned; all learned). A row runs into its ow
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Optional
 
-from nrns.agent.nrns_agent import AgentSpec
+from nrns.agent.modules import (
+    DistanceModule,
+    ExplorableModule,
+    OracleDistance,
+    OracleExplorableArea,
+    OracleTarget,
+    TargetModule,
+)
+from nrns.agent.nrns_agent import MODULE_SLOTS, NRNSAgentSpec
+from nrns.errors import ConfigError
 from nrns.eval.episodes import PATH_TYPES
-from nrns.eval.runner import SUCCESS_RULES, EvalConfig, RecordMode, csv_text, run_evaluation, summarise, table_head, table_row, world_lines
+from nrns.eval.runner import (
+    SUCCESS_RULES,
+    EvalConfig,
+    RecordMode,
+    csv_text,
+    prepare_evaluation,
+    run_evaluation,
+    summarise,
+    table_head,
+    table_row,
+    world_lines,
+)
 from nrns.runinfo import atomic_write_text
 from nrns.sim.config import WorldConfig
+
+Slot = Literal["explorable", "target", "distance"]
+
+
+class Oracles:
+    """The ground-truth oracle a sweep row swaps in for each module it names.
+
+    Args:
+        explorable: G_EA's oracle.
+        target: G_T's oracle.
+        distance: G_D's oracle.
+    """
+
+    def __init__(self, explorable: Optional[ExplorableModule] = None, target: Optional[TargetModule] = None, distance: Optional[DistanceModule] = None):
+        self.explorable = explorable if explorable is not None else OracleExplorableArea()
+        self.target = target if target is not None else OracleTarget()
+        self.distance = distance if distance is not None else OracleDistance()
 
 
 @dataclass
 class SweepRow:
-    """One agent of the grid: the base agent with these modules swapped.
+    """One agent of the grid: the base agent with some modules swapped.
 
     Args:
         name: the row's label in the table.
-        explorable: G_EA (``learned`` or ``oracle``); None keeps the base agent's.
-        target: G_T (``learned`` or ``oracle``); None keeps the base agent's.
-        distance: G_D (``learned``, ``oracle`` or ``random``); None keeps the base agent's.
-        distance_checkpoint: G_D network.pt; None keeps the base agent's.
-        target_checkpoint: G_T network.pt; None keeps the base agent's.
+        oracle: the modules replaced by the sweep's ground-truth oracles.
+        explorable: a G_EA of this row's own (``class_path``); None keeps the base agent's
+            (or its oracle, when named in ``oracle``).
+        target: a G_T of this row's own; None as for ``explorable``.
+        distance: a G_D of this row's own (``RandomDistance`` for the random-frontier
+            baseline); None as for ``explorable``.
     """
 
     name: str
-    explorable: Optional[Literal["learned", "oracle"]] = None
-    target: Optional[Literal["learned", "oracle"]] = None
-    distance: Optional[Literal["learned", "oracle", "random"]] = None
-    distance_checkpoint: Optional[Path] = None
-    target_checkpoint: Optional[Path] = None
+    oracle: list[Slot] = field(default_factory=list)
+    explorable: Optional[ExplorableModule] = None
+    target: Optional[TargetModule] = None
+    distance: Optional[DistanceModule] = None
 
-    def apply(self, base: AgentSpec) -> AgentSpec:
-        changes = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "name" and getattr(self, f.name) is not None}
-        return replace(base, **changes)
+    def apply(self, base: NRNSAgentSpec, oracles: Oracles, number: int) -> tuple[NRNSAgentSpec, dict[str, str]]:
+        """The row's agent (row ``number`` of the sweep), and the config key each of its
+        modules comes from (for errors)."""
+        swapped = {slot: getattr(oracles, slot) for slot in self.oracle}
+        own = {slot: getattr(self, slot) for slot in MODULE_SLOTS if getattr(self, slot) is not None}
+        both = sorted(set(swapped) & set(own))
+        if both:
+            raise ConfigError(f"rows[{number}] ({self.name}): {', '.join(both)} is both in oracle and given a module of its own")
+        keys = {slot: "oracles." + slot if slot in swapped else f"rows[{number}].{slot}" if slot in own else "agent." + slot for slot in MODULE_SLOTS}
+        return base.with_modules(**swapped, **own), keys
 
     @property
     def slug(self) -> str:
@@ -51,23 +95,33 @@ class SweepRow:
 
 
 TABLE3_ROWS = [
-    SweepRow("all oracle", explorable="oracle", target="oracle", distance="oracle"),
-    SweepRow("G_EA learned", explorable="learned", target="oracle", distance="oracle"),
-    SweepRow("G_EA + G_T learned", explorable="learned", target="learned", distance="oracle"),
-    SweepRow("all learned", explorable="learned", target="learned", distance="learned"),
+    SweepRow("all oracle", oracle=["explorable", "target", "distance"]),
+    SweepRow("G_EA learned", oracle=["target", "distance"]),
+    SweepRow("G_EA + G_T learned", oracle=["distance"]),
+    SweepRow("all learned"),
 ]
 
 
-def run_sweep(world: WorldConfig, base: AgentSpec, rows: list[SweepRow], config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: RecordMode = "none") -> dict[str, list[dict]]:
+def prepare_sweep(world: WorldConfig, base: NRNSAgentSpec, rows: list[SweepRow], config: EvalConfig, out: Path, oracles: Oracles | None = None) -> dict[str, NRNSAgentSpec]:
+    """Every row's agent, after checking what every row reads and the settings of every
+    row folder resumed (`prepare_evaluation`), before the first row runs."""
+    slugs = [row.slug for row in rows]
+    if len(set(slugs)) != len(slugs):
+        raise ConfigError(f"sweep rows need distinct names, got {[row.name for row in rows]}")
+    agents = {}
+    for number, row in enumerate(rows):
+        agents[row.name], keys = row.apply(base, oracles or Oracles(), number)
+        prepare_evaluation(world, agents[row.name], config, Path(out) / row.slug, keys)
+    return agents
+
+
+def run_sweep(world: WorldConfig, base: NRNSAgentSpec, rows: list[SweepRow], config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: RecordMode = "none", oracles: Oracles | None = None) -> dict[str, list[dict]]:
     """Evaluate every row (resumable; recordings, per ``record``, in each row's folder),
     then write the sweep's tables; returns each row's per-episode records."""
     out = Path(out)
-    slugs = [row.slug for row in rows]
-    if len(set(slugs)) != len(slugs):
-        raise ValueError(f"sweep rows need distinct names, got {[row.name for row in rows]}")
-    agents = {row.name: row.apply(base) for row in rows}
+    agents = prepare_sweep(world, base, rows, config, out, oracles)
     records = {row.name: run_evaluation(world, agents[row.name], config, out / row.slug, workers=workers, progress=progress, record=record) for row in rows}
-    described = [f"{row.name}: {agents[row.name].label}; checkpoints {agents[row.name].checkpoints} (episodes in {out / row.slug})" for row in rows]
+    described = [f"{row.name}: {agents[row.name].label}; checkpoints {agents[row.name].checkpoint_text} (episodes in {out / row.slug})" for row in rows]
     write_sweep_tables(out, rows, records, world_lines(world, config) + described)
     return records
 

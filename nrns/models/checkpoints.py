@@ -1,5 +1,6 @@
 """Plain network files: a network's state dict on CPU, written atomically, and read back
-into a fresh network with a clear error when the file is missing; networks for inference
+into a fresh network; a file that is missing, not a checkpoint, or of another network is a
+`CheckpointError` naming the file and the config key that gave it. Networks for inference
 are loaded once per process (`shared`)."""
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from typing import Callable
 import torch
 from torch import nn
 
+from nrns.errors import CheckpointError
 from nrns.runinfo import atomic_write_bytes
 
 
@@ -42,16 +44,42 @@ def shared(key: tuple, build: Callable[[], nn.Module]) -> nn.Module:
     return _shared[key]
 
 
-def load_network(make: Callable[[], nn.Module], checkpoint: Path | None, what: str) -> nn.Module:
-    """The network ``make`` builds, with the weights of ``checkpoint`` (a network.pt), in
-    eval mode, shared in this process (`shared`); ``what`` names the config key that gives
-    the file, for the error when it is None."""
-    if checkpoint is None:
-        raise ValueError(f"{what} is needed (a network.pt from nrns train fit)")
+def read_state_dict(path: Path | None, key: str) -> dict[str, torch.Tensor]:
+    """The tensors of a checkpoint file given by config key ``key`` (loaded with
+    ``weights_only=True``: no pickled code runs; a ``state_dict`` entry is unwrapped)."""
+    if path is None:
+        raise CheckpointError(f"{key} is needed (a network.pt from nrns train fit)")
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint file does not exist ({key})")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch.load raises a dozen types for bytes that are not a checkpoint
+        raise CheckpointError(f"{path}: not a checkpoint ({key}): torch cannot read it as a file of tensors ({type(error).__name__})") from error
+    if isinstance(state, dict) and isinstance(state.get("state_dict"), dict):
+        state = state["state_dict"]  # a training checkpoint that wraps its weights
+    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+        raise CheckpointError(f"{path}: not a state dict of tensors ({key})")
+    return state
+
+
+def load_state_dict(network: nn.Module, state: dict[str, torch.Tensor], path: Path, key: str) -> None:
+    """``state`` into ``network``, every key and shape matching."""
+    expected = network.state_dict()
+    missing, unexpected = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
+    wrong = [k for k in expected if k in state and state[k].shape != expected[k].shape]
+    if missing or unexpected or wrong:
+        raise CheckpointError(f"{path}: not a checkpoint of {type(network).__name__} ({key}): missing {missing[:3]}, unexpected {unexpected[:3]}, other shapes {wrong[:3]}")
+    network.load_state_dict(state)
+
+
+def load_network(make: Callable[[], nn.Module], checkpoint: Path | None, key: str) -> nn.Module:
+    """The network ``make`` builds, with the weights of ``checkpoint`` (a network.pt given
+    by config key ``key``), in eval mode, shared in this process (`shared`)."""
 
     def build() -> nn.Module:
         network = make()
-        network.load_state_dict(torch.load(checkpoint, map_location="cpu", weights_only=True))
+        load_state_dict(network, read_state_dict(checkpoint, key), checkpoint, key)
         return network.eval()
 
     return shared((make, file_version(checkpoint)), build)

@@ -19,7 +19,8 @@ from jsonargparse.typing import NonNegativeInt, PositiveInt
 from torch import nn
 from torch.nn import functional as F
 
-from nrns.models.checkpoints import file_version, save_state_dict, shared
+from nrns.errors import CheckpointError
+from nrns.models.checkpoints import file_version, load_state_dict, read_state_dict, shared
 
 FEATURE_DIM = 512
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -75,11 +76,9 @@ class ResNetEncoder(nn.Module):
 
 
 def trunk_state_dict(state: dict) -> dict:
-    """Keys of a torchvision ResNet18 trunk from a checkpoint: unwraps ``state_dict``,
-    strips ``module.`` (DataParallel) and ``trunk.`` (a saved `ResNetEncoder`), and drops
-    the ``fc`` classifier (365 Places classes)."""
-    if "state_dict" in state and isinstance(state["state_dict"], dict):
-        state = state["state_dict"]
+    """Keys of a torchvision ResNet18 trunk from a checkpoint's state dict: strips
+    ``module.`` (DataParallel) and ``trunk.`` (a saved `ResNetEncoder`), and drops the
+    ``fc`` classifier (365 Places classes)."""
     cleaned = {}
     for key, value in state.items():
         key = key.removeprefix("module.").removeprefix("trunk.")
@@ -88,47 +87,41 @@ def trunk_state_dict(state: dict) -> dict:
     return cleaned
 
 
-def load_trunk(encoder: ResNetEncoder, path: Path) -> None:
-    """Load a torchvision-format ResNet18 checkpoint into ``encoder``'s trunk."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: encoder checkpoint does not exist")
-    state = trunk_state_dict(torch.load(path, map_location="cpu", weights_only=True))
-    missing, unexpected = encoder.trunk.load_state_dict(state, strict=False)
-    if missing or unexpected:
-        raise ValueError(f"{path}: not a ResNet18 checkpoint (missing keys {missing[:3]}..., unexpected keys {unexpected[:3]}...)")
+def load_trunk(encoder: ResNetEncoder, path: Path, key: str = "encoder.checkpoint") -> None:
+    """Load a torchvision-format ResNet18 checkpoint (given by config key ``key``) into
+    ``encoder``'s trunk."""
+    state = trunk_state_dict(read_state_dict(path, key))
+    load_state_dict(encoder.trunk, state, path, key)
 
 
-def build_encoder(config: EncoderConfig) -> ResNetEncoder:
+def build_encoder(config: EncoderConfig, key: str = "encoder.checkpoint") -> ResNetEncoder:
+    """The encoder ``config`` describes; ``key`` is where the config gives its checkpoint."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         encoder = ResNetEncoder(config.input_height, config.input_width)
     if config.checkpoint is not None:
-        load_trunk(encoder, config.checkpoint)
+        load_trunk(encoder, config.checkpoint, key)
     return encoder.eval()
 
 
-def inference_encoder(config: EncoderConfig) -> ResNetEncoder:
+def inference_encoder(config: EncoderConfig, key: str = "agent.encoder.checkpoint") -> ResNetEncoder:
     """`build_encoder`'s encoder, built once per process for agents that only run it
     (`nrns.models.checkpoints.shared`). A checkpoint rewritten since is loaded again."""
-    key = ("encoder", file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
-    return shared(key, lambda: build_encoder(config))
+    version = ("encoder", file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
+    return shared(version, lambda: build_encoder(config, key))
 
 
 def encoder_key(config: EncoderConfig) -> str:
     """What cached features are keyed by: the checkpoint's hash (or the random seed) and
     the input resolution."""
     if config.checkpoint is not None:
+        if not Path(config.checkpoint).is_file():
+            raise CheckpointError(f"{config.checkpoint}: encoder checkpoint does not exist (encoder.checkpoint)")
         digest = hashlib.sha256(Path(config.checkpoint).read_bytes()).hexdigest()[:16]
         source = f"ckpt-{digest}"
     else:
         source = f"random-{config.seed}"
     return f"{source}-{config.input_height}x{config.input_width}"
-
-
-def save_trunk(encoder: ResNetEncoder, path: Path) -> None:
-    """Write the trunk as a torchvision-format ResNet18 state dict (no classifier)."""
-    save_state_dict(encoder.trunk, path)
 
 
 @torch.no_grad()

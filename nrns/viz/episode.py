@@ -20,7 +20,9 @@ Entity paths:
 - ``goal/rgb`` and ``episode/info`` (static), ``episode/result`` (static, at the end).
 
 Nodes and plans are the agent's own estimates, placed in the world through the true start
-pose (the origin of its odometry), so drift shows as an offset from the true path.
+pose (the origin of its odometry), so drift shows as an offset from the true path. The
+recorder is a sink: it reads the agent's `StepTrace` of each step and the `Simulator`
+protocol's types, never the agent itself.
 """
 
 from __future__ import annotations
@@ -31,9 +33,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from nrns.agent.explorable import DIRECTIONS_DEG
-from nrns.agent.local_policy import LocalPlan
-from nrns.agent.nrns_agent import Agent, Expansion, NRNSAgent
+from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
 from nrns.eval.episodes import Episode
 from nrns.geometry import Pose2, body_to_world, compose
 from nrns.sim.navmap import NavMap
@@ -42,8 +42,6 @@ from nrns.viz import draw
 from nrns.viz.blueprints import episode_blueprint
 
 SUCCESS_RADIUS = 1.0
-GEA_ANGLES = np.radians(DIRECTIONS_DEG)
-GEA_LABELS = {flag: [f"{d:+.0f} deg {'free' if flag else 'blocked'}" for d in DIRECTIONS_DEG] for flag in (False, True)}
 SEND_EVERY = 50  # steps of per-step entities buffered before they are sent as columns
 
 
@@ -57,10 +55,7 @@ class EpisodeRecorder:
         self.goal_field = navmap.geodesic_field(episode.goal.xy)
         self.trail = np.zeros((64, 3), dtype=np.float32)  # true positions so far, grown by doubling
         self.positions = 0
-        self.lines_logged = 0
-        self.expansion: Expansion | None = None
-        self.plan: LocalPlan | None = None  # the plan whose map was logged last
-        self.plan_path: np.ndarray | None = None  # and its path
+        self.plan_shown = False  # whether world/local holds a plan to clear at the next expansion
         self.columns = draw.StepColumns(self.stream, "step")
         s = self.stream
         s.log("world/map", draw.scene_map(navmap), static=True)
@@ -71,23 +66,21 @@ class EpisodeRecorder:
         s.log("goal/rgb", draw.jpeg(goal_rgb), static=True)
         s.log("episode/info", draw.markdown(f"Episode {episode.episode_id}", info), static=True)
 
-    def step(self, step: int, observation: Observation, true_pose: Pose2, agent: Agent, action: Action, collisions: int) -> None:
-        """What the agent saw at ``step`` and what it decided on it."""
+    def step(self, step: int, observation: Observation, true_pose: Pose2, trace: StepTrace, collisions: int) -> None:
+        """What the agent saw at ``step`` and what it decided on it (``trace``)."""
         s, columns = self.stream, self.columns
         s.set_time("step", sequence=step)
         columns.add("camera/rgb", step, draw.jpeg_bytes(observation.rgb))
         columns.add("camera/depth", step, draw.depth_millimetres(observation.depth))
         columns.add("world/estimate", step, draw.floor_points(compose(self.episode.start, observation.odometry).xy)[0])
         self._log_pose(step, true_pose, collisions)
-        if isinstance(agent, NRNSAgent):
-            if agent.expansion is not self.expansion:
-                self._log_expansion(step, agent)
-            self._log_plan(agent)
-        log = agent.log
-        for index in range(self.lines_logged, len(log)):
-            stops = action == Action.STOP and index == len(log) - 1
-            s.log("log", rr.TextLog(log[index], level="WARN" if stops else "INFO"))
-        self.lines_logged = len(log)
+        if trace.expansion is not None:
+            self._log_expansion(step, trace.expansion)
+        if trace.plan is not None:
+            self._log_plan(trace.plan)
+        for index, line in enumerate(trace.log):
+            stops = trace.action == Action.STOP and index == len(trace.log) - 1
+            s.log("log", rr.TextLog(line, level="WARN" if stops else "INFO"))
 
     def _log_pose(self, step: int, true_pose: Pose2, collisions: int) -> None:
         columns = self.columns
@@ -109,12 +102,11 @@ class EpisodeRecorder:
         value = self.goal_field[row, col] if inside else np.nan
         return float(value) if np.isfinite(value) else math.inf
 
-    def _log_expansion(self, step: int, agent: NRNSAgent) -> None:
-        s, start, expansion = self.stream, self.episode.start, agent.expansion
-        self.expansion = expansion
-        positions = body_to_world(start, agent.map.positions)
+    def _log_expansion(self, step: int, expansion: ExpansionTrace) -> None:
+        s, start = self.stream, self.episode.start
+        positions = body_to_world(start, expansion.positions)
         predicted = expansion.predicted
-        draw.log_graph(s, "world/graph", positions, agent.map.explored, agent.map.edges, predicted)
+        draw.log_graph(s, "world/graph", positions, expansion.explored, expansion.edges, predicted)
         if expansion.subgoal is not None:
             draw.highlight(s, "world/graph/subgoal", positions[expansion.subgoal], f"sub-goal {expansion.subgoal}: {predicted[expansion.subgoal]:.2f} m")
             self.columns.add("metrics/predicted_distance", step, float(predicted[expansion.subgoal]))
@@ -122,36 +114,31 @@ class EpisodeRecorder:
             draw.highlight(s, "world/graph/subgoal", positions[expansion.revisit], f"back to {expansion.revisit} to look around")
         else:
             draw.highlight(s, "world/graph/subgoal", None)
-        self._log_explorable(compose(start, expansion.pose), expansion.free_bearings, agent.spec.map.frontier_distance)
+        self._log_explorable(compose(start, expansion.pose), expansion)
         self.columns.add("metrics/switch", step, expansion.switch)
-        if self.plan is not None:
+        if self.plan_shown:
             s.log("world/local", rr.Clear(recursive=True))
-            self.plan = self.plan_path = None
+            self.plan_shown = False
 
-    def _log_explorable(self, seen_from: Pose2, free_bearings: np.ndarray, reach: float) -> None:
-        """G_EA's nine tested directions from where it looked, ``reach`` metres long, free
-        ones green."""
-        free = np.isclose(GEA_ANGLES[:, None], np.reshape(free_bearings, (1, -1))).any(axis=1)
-        ends = body_to_world(seen_from, reach * np.stack([np.cos(GEA_ANGLES), np.sin(GEA_ANGLES)], axis=1))
+    def _log_explorable(self, seen_from: Pose2, expansion: ExpansionTrace) -> None:
+        """G_EA's tested directions from where it looked, as far as its unexplored nodes go,
+        free ones green."""
+        angles, free = expansion.directions, expansion.free
+        ends = body_to_world(seen_from, expansion.frontier_distance * np.stack([np.cos(angles), np.sin(angles)], axis=1))
         rays = np.stack([np.broadcast_to(draw.floor_points(seen_from.xy), (len(ends), 3)), draw.floor_points(ends)], axis=1)
         colors = np.where(free[:, None], draw.FREE_COLOR, draw.BLOCKED_COLOR).astype(np.uint8)
-        self.stream.log("world/gea", rr.LineStrips3D(rays, colors=colors, radii=0.015, labels=[GEA_LABELS[bool(f)][i] for i, f in enumerate(free)]))
+        labels = [f"{math.degrees(a):+.0f} deg {'free' if f else 'blocked'}" for a, f in zip(angles, free)]
+        self.stream.log("world/gea", rr.LineStrips3D(rays, colors=colors, radii=0.015, labels=labels))
 
-    def _log_plan(self, agent: NRNSAgent) -> None:
-        """G_LP's map each time it makes a plan, and its path each time it makes or
-        re-walks one, while the agent drives (a finished sub-goal's plan stays with G_LP
-        until the next one starts)."""
-        plan = agent.local.plan
-        if not agent.navigating or plan is None or (plan is self.plan and plan.path is self.plan_path):
-            return
-        s, local = self.stream, agent.local
-        frame = compose(self.episode.start, local.frame)
-        if plan is not self.plan:
-            cells = np.where(plan.occupied, 100, np.where(plan.navmap.navigable, 0, 60))
-            s.log("world/local/map", draw.grid_map(cells, compose(frame, Pose2(local.origin[0], local.origin[1], 0.0)), local.config.cell_size))
+    def _log_plan(self, plan: PlanTrace) -> None:
+        """G_LP's map and goal when the plan is new, and its path."""
+        s = self.stream
+        frame = compose(self.episode.start, plan.frame)
+        if plan.cells is not None:
+            s.log("world/local/map", draw.grid_map(plan.cells, compose(frame, Pose2(plan.origin[0], plan.origin[1], 0.0)), plan.cell_size))
             s.log("world/local/goal", rr.Points3D(draw.floor_points(body_to_world(frame, plan.goal)), colors=draw.SUBGOAL_COLOR, radii=0.08, labels=["G_LP goal"]))
         s.log("world/local/path", rr.LineStrips3D([draw.floor_points(body_to_world(frame, plan.path))], colors=draw.SUBGOAL_COLOR, radii=0.025))
-        self.plan, self.plan_path = plan, plan.path
+        self.plan_shown = True
 
     def finish(self, step: int, true_pose: Pose2, collisions: int, record: dict, keep: bool) -> Path | None:
         """Log where the episode ended and its metrics; the file lands when ``keep``."""

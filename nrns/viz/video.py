@@ -27,6 +27,7 @@ import rerun as rr
 
 from nrns.data.graphs import VideoGraph
 from nrns.data.shards import Video
+from nrns.errors import ShardError
 from nrns.geometry import Pose2, body_to_world
 from nrns.sim.navmap import NavMap
 from nrns.viz import draw
@@ -42,7 +43,10 @@ def dataset_world(root: Path):
     from nrns.sim.config import WorldConfig
 
     path = Path(root) / DATASET_INFO
-    settings = json.loads(path.read_text()).get("settings", {}) if path.is_file() else {}
+    try:
+        settings = json.loads(path.read_text()).get("settings", {}) if path.is_file() else {}
+    except (ValueError, AttributeError) as error:  # bad JSON or UTF-8, or not an object
+        raise ShardError(f"{path}: not the dataset's settings ({error})") from error
     if "world" not in settings:
         return None
     parser = ArgumentParser()
@@ -50,7 +54,7 @@ def dataset_world(root: Path):
     try:
         return parser.instantiate(parser.parse_object({"world": settings["world"]})).world
     except Exception as error:  # jsonargparse reports any mismatch in its own error types
-        raise ValueError(f"{path}: settings.world is not a world config ({error})") from error
+        raise ShardError(f"{path}: settings.world is not a world config ({error})") from error
 
 
 def record_video(video: Video, graph: VideoGraph | None, navmap: NavMap | None, info: list[str], out: Path) -> Path:

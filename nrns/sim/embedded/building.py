@@ -17,6 +17,7 @@ from typing import Tuple
 
 import numpy as np
 from scipy import ndimage
+from scipy.cluster.hierarchy import DisjointSet
 
 from nrns.sim.config import BuildingConfig
 from nrns.sim.embedded.catalog import ROOM_TYPES, FurnitureTemplate
@@ -210,24 +211,6 @@ def _shared_edge(a: Rect, b: Rect):
     return None
 
 
-class _DisjointSets:
-    def __init__(self, count: int):
-        self.parent = list(range(count))
-
-    def find(self, i: int) -> int:
-        while self.parent[i] != i:
-            self.parent[i] = self.parent[self.parent[i]]
-            i = self.parent[i]
-        return i
-
-    def union(self, i: int, j: int) -> bool:
-        ri, rj = self.find(i), self.find(j)
-        if ri == rj:
-            return False
-        self.parent[ri] = rj
-        return True
-
-
 def _connect(rng, rects: list[Rect], corridor: list[bool], loop_probability: float) -> list[tuple]:
     """Doors: a random spanning tree over adjacent rooms (corridor links first), plus loops."""
     candidates = []
@@ -242,12 +225,12 @@ def _connect(rng, rects: list[Rect], corridor: list[bool], loop_probability: flo
             priority = 0.0 if both_corridor else (0.5 if corridor[i] or corridor[j] else 1.0)
             candidates.append((priority + rng.uniform(0.0, 0.5), i, j, edge, both_corridor))
     candidates.sort(key=lambda c: c[0])
-    sets, doors = _DisjointSets(len(rects)), []
+    sets, doors = DisjointSet(range(len(rects))), []
     for _, i, j, edge, both_corridor in candidates:
         extra = corridor[i] or corridor[j]
-        if sets.union(i, j) or rng.uniform() < (0.8 if extra else loop_probability):
+        if sets.merge(i, j) or rng.uniform() < (0.8 if extra else loop_probability):
             doors.append((i, j, edge, both_corridor))
-    if len({sets.find(i) for i in range(len(rects))}) != 1:
+    if sets.n_subsets != 1:
         return []
     return doors
 

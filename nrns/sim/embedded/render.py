@@ -10,10 +10,14 @@ the GL context); switching buildings rebuilds it.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 from ctypes import POINTER, byref
 
 import nrns.sim.embedded  # noqa: F401  (makes pyglet headless before miniworld loads)
+
+# isort: split
 import cv2
 import numpy as np
 import pyglet
@@ -136,7 +140,10 @@ class BuildingWorld(MiniWorldEnv):
 
     def __init__(self, building: Building, width: int, height: int):
         self.building = building
-        super().__init__(obs_width=width, obs_height=height, window_width=16, window_height=16)
+        # miniworld prints "Falling back to num_samples=4" for its own frame buffers, which
+        # are never used here (`_ColorDepthTarget` renders); keep that off every command's output.
+        with contextlib.redirect_stdout(io.StringIO()):
+            super().__init__(obs_width=width, obs_height=height, window_width=16, window_height=16)
 
     def load(self, building: Building) -> None:
         self.building = building

@@ -1,11 +1,14 @@
 """G_EA, the explorable-area heuristic: which of 9 directions are free for 3 m, from one
-depth image alone.
+depth image alone, and where the unexplored node of a free direction goes
+(`FRONTIER_DISTANCE` ahead). The agent and graph building on passive videos both use this
+module, so the frontier a G_D is trained on is the one it is asked about.
 
 The depth image is back-projected to points, points between ``min_height`` and
 ``max_height`` above the floor are counted into a top-down grid in the body frame (as the
 paper and Active Neural SLAM do), and each direction is blocked when any occupied cell lies
 within ``clearance`` of its ray before ``distance``. The agent uses this to add unexplored
-nodes; graph building uses the very same function on passive videos.
+nodes; graph building uses the very same function on passive videos. Back-projection and
+point counting are shared with G_LP's local map.
 """
 
 from __future__ import annotations
@@ -16,7 +19,16 @@ from functools import lru_cache
 
 import numpy as np
 
+from nrns.geometry import Pose2, compose
+
 DIRECTIONS_DEG = (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0)
+FRONTIER_DISTANCE = 1.0  # metres from a node to the unexplored node of a free direction
+
+
+def frontier_spot(origin: Pose2, bearing: float) -> Pose2:
+    """Where the unexplored node of direction ``bearing`` (radians, left positive) seen from
+    ``origin`` goes, facing that way."""
+    return compose(origin, Pose2(FRONTIER_DISTANCE * math.cos(bearing), FRONTIER_DISTANCE * math.sin(bearing), bearing))
 
 
 @dataclass(frozen=True)
