@@ -43,6 +43,8 @@ quickstart: install
 	@echo "The learned agent here is trained for seconds on 16 videos; docs/learning.md and docs/evaluation.md give the full-size runs."
 
 test: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
 
 bench: install

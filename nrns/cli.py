@@ -57,7 +57,11 @@ def _commands(group: str | None = None) -> list[tuple[str, tuple[str, str] | Non
 def _usage(group: str | None = None) -> str:
     lines = [f"usage: nrns {group or '<group>'} <command> [--config FILE] [--key=value ...]", "", "commands:"]
     for name, target in _commands(group):
-        doc = TRAIN if target is None else (getattr(importlib.import_module(target[0]), target[1]).__doc__ or "").strip().splitlines()[0]
+        doc = (
+            TRAIN
+            if target is None
+            else (getattr(importlib.import_module(target[0]), target[1]).__doc__ or "").strip().splitlines()[0]
+        )
         lines.append(f"  {name:<36} {doc}")
     lines += ["", "run 'nrns <group> <command> --help' for a command's options; 'nrns --version' for the version"]
     return "\n".join(lines)

@@ -37,8 +37,13 @@ class Configurable:
     def settings(self) -> dict:
         """The config as a config file writes it (``class_path`` and ``init_args``)."""
         kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-        names = [n for n, p in inspect.signature(type(self).__init__).parameters.items() if n != "self" and p.kind in kinds]
-        return {"class_path": f"{type(self).__module__}.{type(self).__name__}", "init_args": {n: plain(getattr(self, n)) for n in names}}
+        names = [
+            n for n, p in inspect.signature(type(self).__init__).parameters.items() if n != "self" and p.kind in kinds
+        ]
+        return {
+            "class_path": f"{type(self).__module__}.{type(self).__name__}",
+            "init_args": {n: plain(getattr(self, n)) for n in names},
+        }
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({', '.join(f'{k}={v!r}' for k, v in self.settings()['init_args'].items())})"
@@ -64,7 +69,10 @@ def check_override_order(prog: str, argv: list[str]) -> None:
     for arg in argv:
         if arg in ("--config", "-c") or arg.startswith("--config="):
             if override is not None:
-                raise ConfigError(f"{prog}: {override} comes before --config, whose file would replace it; put overrides after the config files")
+                raise ConfigError(
+                    f"{prog}: {override} comes before --config, whose file would replace it; put overrides after "
+                    "the config files"
+                )
         elif arg.startswith("--") and arg not in ("--help", "-h") and override is None:
             override = arg
 

@@ -54,15 +54,6 @@ class ExplorableAreaConfig:
     pixel_stride: int = 2
 
 
-@dataclass(frozen=True)
-class TopDownMap:
-    """Obstacle counts in a body-frame grid: rows along ``+x`` (forward) from 0, columns
-    along ``+y`` (left) centred on the agent."""
-
-    counts: np.ndarray
-    cell_size: float
-
-
 def back_project(depth: np.ndarray, hfov_deg: float, sensor_height: float, stride: int = 1) -> np.ndarray:
     """(N, 3) body-frame points ``(forward, left, height above floor)`` of valid depth pixels."""
     depth = np.asarray(depth, dtype=np.float32)[::stride, ::stride]
@@ -83,10 +74,14 @@ def add_counts(counts: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> None:
     """Add one to ``counts[row, col]`` per (row, col) pair, repeats included, in place (a
     bincount: about 15x faster than ``np.add.at`` for the few thousand points of a depth
     image)."""
-    counts += np.bincount(rows * counts.shape[1] + cols, minlength=counts.size).reshape(counts.shape).astype(counts.dtype)
+    counts += (
+        np.bincount(rows * counts.shape[1] + cols, minlength=counts.size).reshape(counts.shape).astype(counts.dtype)
+    )
 
 
-def top_down_map(points: np.ndarray, config: ExplorableAreaConfig) -> TopDownMap:
+def top_down_map(points: np.ndarray, config: ExplorableAreaConfig) -> np.ndarray:
+    """Obstacle counts in a body-frame grid: rows along ``+x`` (forward) from 0, columns
+    along ``+y`` (left) centred on the agent, ``config.cell_size`` metres per cell."""
     reach = config.distance + config.clearance
     cells = int(math.ceil(reach / config.cell_size))
     counts = np.zeros((cells, 2 * cells), dtype=np.int32)
@@ -96,11 +91,13 @@ def top_down_map(points: np.ndarray, config: ExplorableAreaConfig) -> TopDownMap
     cols = np.floor(pts[:, 1] / config.cell_size).astype(int) + cells
     inside = (rows >= 0) & (rows < counts.shape[0]) & (cols >= 0) & (cols < counts.shape[1])
     add_counts(counts, rows[inside], cols[inside])
-    return TopDownMap(counts, config.cell_size)
+    return counts
 
 
 @lru_cache(maxsize=8)
-def _corridor_masks(shape: tuple[int, int], cell_size: float, distance: float, clearance: float, directions: tuple[float, ...]) -> np.ndarray:
+def _corridor_masks(
+    shape: tuple[int, int], cell_size: float, distance: float, clearance: float, directions: tuple[float, ...]
+) -> np.ndarray:
     """(directions, rows, cols): cells within ``clearance`` of each ray, up to ``distance``."""
     rows, cols = shape
     x = (np.arange(rows) + 0.5) * cell_size
@@ -115,12 +112,14 @@ def _corridor_masks(shape: tuple[int, int], cell_size: float, distance: float, c
     return np.stack(masks)
 
 
-def free_directions(depth: np.ndarray, hfov_deg: float, sensor_height: float, config: ExplorableAreaConfig = ExplorableAreaConfig()) -> np.ndarray:
+def free_directions(
+    depth: np.ndarray, hfov_deg: float, sensor_height: float, config: ExplorableAreaConfig = ExplorableAreaConfig()
+) -> np.ndarray:
     """Angles (radians, left positive) among [0, +-15, +-30, +-45, +-60] degrees with
     ``config.distance`` metres of free space, judged from the depth image."""
     points = back_project(depth, hfov_deg, sensor_height, config.pixel_stride)
-    grid = top_down_map(points, config)
-    masks = _corridor_masks(grid.counts.shape, config.cell_size, config.distance, config.clearance, DIRECTIONS_DEG)
-    occupied = grid.counts >= config.min_points
+    counts = top_down_map(points, config)
+    masks = _corridor_masks(counts.shape, config.cell_size, config.distance, config.clearance, DIRECTIONS_DEG)
+    occupied = counts >= config.min_points
     blocked = (masks & occupied[None]).any(axis=(1, 2))
     return np.radians(np.array(DIRECTIONS_DEG)[~blocked])

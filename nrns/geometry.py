@@ -88,13 +88,6 @@ def relative_transform(origin: Pose2, target: Pose2) -> np.ndarray:
     return pose_to_matrix(relative_pose(origin, target))
 
 
-def world_to_body(pose: Pose2, points: np.ndarray) -> np.ndarray:
-    """Points (N, 2) in the world frame, expressed in the body frame of ``pose``."""
-    points = np.asarray(points, dtype=float).reshape(-1, 2) - pose.xy
-    c, s = math.cos(pose.heading), math.sin(pose.heading)
-    return points @ np.array([[c, -s], [s, c]])
-
-
 def body_to_world(pose: Pose2, points: np.ndarray) -> np.ndarray:
     """Points (N, 2) in the body frame of ``pose``, expressed in the world frame."""
     points = np.asarray(points, dtype=float).reshape(-1, 2)

@@ -26,7 +26,9 @@ def read_journal(path: Path, parse: Callable[[Path, int, str], dict]) -> list[di
     try:
         text = path.read_text()
     except UnicodeDecodeError as error:
-        raise RunFolderError(f"{path}: not UTF-8 text ({error}); the journal is damaged: remove it to start over") from error
+        raise RunFolderError(
+            f"{path}: not UTF-8 text ({error}); the journal is damaged: remove it to start over"
+        ) from error
     lines = text.splitlines()
     records = []
     for number, line in enumerate(lines, start=1):
@@ -35,7 +37,10 @@ def read_journal(path: Path, parse: Callable[[Path, int, str], dict]) -> list[di
         except InputError as error:
             if number == len(lines) and not text.endswith("\n"):
                 break
-            raise RunFolderError(f"{error}; the journal is damaged there (a kill only cuts the last line short): fix or remove that line, or use another output folder") from error
+            raise RunFolderError(
+                f"{error}; the journal is damaged there (a kill only cuts the last line short): fix or remove "
+                "that line, or use another output folder"
+            ) from error
     return records
 
 
@@ -74,6 +79,8 @@ def run_journaled(
             for item in pending:
                 finish(work(item))
         elif pending:
-            with multiprocessing.get_context("spawn").Pool(workers, initializer=initializer, initargs=tuple(initargs)) as pool:
+            with multiprocessing.get_context("spawn").Pool(
+                workers, initializer=initializer, initargs=tuple(initargs)
+            ) as pool:
                 for record in pool.imap_unordered(work, pending, chunksize=1):
                     finish(record)

@@ -18,8 +18,20 @@ from pathlib import Path
 from nrns.errors import RunFolderError
 
 PACKAGES = (
-    "nrns", "torch", "torchvision", "lightning", "torch-geometric", "jsonargparse", "omegaconf",
-    "rerun-sdk", "miniworld", "numpy", "scipy", "scikit-learn", "scikit-fmm", "opencv-python-headless",
+    "nrns",
+    "torch",
+    "torchvision",
+    "lightning",
+    "torch-geometric",
+    "jsonargparse",
+    "omegaconf",
+    "rerun-sdk",
+    "miniworld",
+    "numpy",
+    "scipy",
+    "scikit-learn",
+    "scikit-fmm",
+    "opencv-python-headless",
 )
 
 
@@ -61,8 +73,16 @@ def git_commit() -> dict[str, object]:
     """Commit of the source tree the package runs from, and whether it had local changes."""
     root = Path(__file__).resolve().parent.parent
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return {"commit": None, "dirty": None}
     return {"commit": commit, "dirty": bool(dirty)}
@@ -107,10 +127,19 @@ def check_or_write_settings(path: Path, settings: dict, what: str) -> None:
         try:
             existing = json.loads(path.read_text())
         except (UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise RunFolderError(f"{path}: not valid JSON ({error}); it records the settings of the {what} in this folder") from error
+            raise RunFolderError(
+                f"{path}: not valid JSON ({error}); it records the settings of the {what} in this folder"
+            ) from error
         if existing != wanted:
             key, before, now = first_difference(existing, wanted)
-            values = f": {json.dumps(before)} there, {json.dumps(now)} now" if not isinstance(before, dict) and not isinstance(now, dict) else ""
-            raise RunFolderError(f"{path}: this folder holds {what} made with other settings ({key} differs{values}); use another output folder or the same config")
+            values = (
+                f": {json.dumps(before)} there, {json.dumps(now)} now"
+                if not isinstance(before, dict) and not isinstance(now, dict)
+                else ""
+            )
+            raise RunFolderError(
+                f"{path}: this folder holds {what} made with other settings ({key} differs{values}); use another "
+                "output folder or the same config"
+            )
         return
     atomic_write_text(path, json.dumps(wanted, indent=2, sort_keys=True) + "\n")

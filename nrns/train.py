@@ -82,7 +82,15 @@ class NRNSCLI(LightningCLI):
         from nrns.runinfo import check_or_write_settings
 
         config = self.config[self.subcommand]
-        settings = json.loads(json.dumps({k: config[k].as_dict() if hasattr(config[k], "as_dict") else config[k] for k in ("model", "data", "seed_everything")}, default=str))
+        settings = json.loads(
+            json.dumps(
+                {
+                    k: config[k].as_dict() if hasattr(config[k], "as_dict") else config[k]
+                    for k in ("model", "data", "seed_everything")
+                },
+                default=str,
+            )
+        )
         check_or_write_settings(Path(self.trainer.default_root_dir) / "training.json", settings, "a training run")
 
 

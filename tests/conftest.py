@@ -44,6 +44,12 @@ def tiny_graphs(tmp_path_factory):
     folders = {}
     for split in ("train", "val"):
         root = tmp_path_factory.mktemp(f"videos_{split}")
-        generate_videos(world, VideoGenerationConfig(split=split, scenes=2, videos_per_scene=3, points=(3, 4)), root, workers=1, progress=False)
+        generate_videos(
+            world,
+            VideoGenerationConfig(split=split, scenes=2, videos_per_scene=3, points=(3, 4)),
+            root,
+            workers=1,
+            progress=False,
+        )
         folders[split] = build_graphs(root, encoder, GraphConfig(), progress=False)
     return folders

@@ -27,10 +27,27 @@ def rerun_verify(paths: list[Path]) -> None:
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-
 def all_oracle_agent(**settings) -> NRNSAgentSpec:
     """The NRNS agent with all three modules ground-truth oracles."""
-    return NRNSAgentSpec(explorable=OracleExplorableArea(), target=OracleTarget(), distance=OracleDistance(), **settings)
+    return NRNSAgentSpec(
+        explorable=OracleExplorableArea(), target=OracleTarget(), distance=OracleDistance(), **settings
+    )
+
+
+def evaluate(spec, episodes: Path, out: Path, max_steps: int, record: str = "none") -> list[dict]:
+    """`run_evaluation` of ``spec`` on an episode file in the default world, in this process."""
+    from nrns.eval.runner import EvalConfig, run_evaluation
+    from nrns.sim.config import WorldConfig
+
+    return run_evaluation(
+        WorldConfig(),
+        spec,
+        EvalConfig(episodes=episodes, max_steps=max_steps),
+        out,
+        workers=1,
+        progress=False,
+        record=record,
+    )
 
 
 def tiny_video(frames=5, depth=True, video_id="toy_v0000") -> Video:
@@ -60,9 +77,10 @@ def make_dataset(root, videos):
 
 def room_with_a_block():
     """An 8 x 6 m room with a 1.6 x 1.6 m block, 1 m high, in the middle."""
-    block = Furniture("block", 0, (3.2, 2.2, 4.8, 3.8), 1.0, (Part((3.2, 4.8), (2.2, 3.8), (0.0, 1.0), (0.6, 0.2, 0.2)),))
+    block = Furniture(
+        "block", 0, (3.2, 2.2, 4.8, 3.8), 1.0, (Part((3.2, 4.8), (2.2, 3.8), (0.0, 1.0), (0.6, 0.2, 0.2)),)
+    )
     return Building("apartment", 0, 2.6, (Room("living_room", 0.0, 0.0, 8.0, 6.0),), (), (block,), ())
-
 
 
 UNITS_PER_METRE = 2.5  # the SLAM scale of the hand-made clip

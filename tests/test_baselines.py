@@ -22,7 +22,7 @@ from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
 from nrns.viz.readback import recording_rows
-from tests.helpers import ROOT, all_oracle_agent, rerun_verify
+from tests.helpers import ROOT, all_oracle_agent, evaluate, rerun_verify
 
 ENCODER = EncoderConfig(input_height=48, input_width=64)
 
@@ -32,7 +32,13 @@ def datasets(tiny_graphs):
 
 
 def test_behavior_sequences_end_with_stop_at_the_goal_frame(tiny_graphs):
-    data = BehaviorData(train_dataset=datasets(tiny_graphs)["train"], val_dataset=datasets(tiny_graphs)["val"], encoder=ENCODER, sequences_per_video=5, max_length=12)
+    data = BehaviorData(
+        train_dataset=datasets(tiny_graphs)["train"],
+        val_dataset=datasets(tiny_graphs)["val"],
+        encoder=ENCODER,
+        sequences_per_video=5,
+        max_length=12,
+    )
     data.setup("fit")
     sequences = data.datasets["train"]
     assert len(sequences) == 6 * 5
@@ -48,19 +54,31 @@ def test_behavior_sequences_end_with_stop_at_the_goal_frame(tiny_graphs):
 
 def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tiny_graphs, tmp_path, apartment_sim):
     folders = datasets(tiny_graphs)
-    status = cli([
-        "train", "fit", "--config", str(ROOT / "conf/train/bc.yaml"), "--trainer.fast_dev_run=true",
-        f"--data.init_args.train_dataset={folders['train']}", f"--data.init_args.val_dataset={folders['val']}",
-        "--data.init_args.encoder.input_height=48", "--data.init_args.encoder.input_width=64",
-        f"--trainer.default_root_dir={tmp_path}", "--trainer.accelerator=cpu", "--trainer.enable_progress_bar=false",
-    ])
+    status = cli(
+        [
+            "train",
+            "fit",
+            "--config",
+            str(ROOT / "conf/train/bc.yaml"),
+            "--trainer.fast_dev_run=true",
+            f"--data.init_args.train_dataset={folders['train']}",
+            f"--data.init_args.val_dataset={folders['val']}",
+            "--data.init_args.encoder.input_height=48",
+            "--data.init_args.encoder.input_width=64",
+            f"--trainer.default_root_dir={tmp_path}",
+            "--trainer.accelerator=cpu",
+            "--trainer.enable_progress_bar=false",
+        ]
+    )
     assert status == 0
     checkpoint = tmp_path / "checkpoints" / "network.pt"
     BehaviorCloningNetwork().load_state_dict(torch.load(checkpoint, weights_only=True))
     episodes = tmp_path / "episodes.json.gz"
-    save_episodes(episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:2])
+    save_episodes(
+        episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:2]
+    )
     spec = BCAgentSpec(checkpoint=checkpoint, encoder=ENCODER)
-    records = run_evaluation(WorldConfig(), spec, EvalConfig(episodes=episodes, max_steps=20), tmp_path / "eval", workers=1, progress=False, record="all")
+    records = evaluate(spec, episodes, tmp_path / "eval", 20, record="all")
     assert len(records) == 2 and all(0 < r["metrics"]["steps"] <= 20 for r in records)
     assert "BC w/ ResNet + GRU" in (tmp_path / "eval" / "results.md").read_text()
     # Recordings of a map-less agent: what it saw and where it went, no graph.
@@ -68,7 +86,9 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
     assert len(recordings) == 2
     rerun_verify(recordings)
     rows = recording_rows(tmp_path / "eval" / "recordings" / f"{records[0]['episode_id']}.rrd")
-    assert len(rows["/camera/rgb"]) >= records[0]["metrics"]["steps"] and not any(e.startswith("/world/graph") for e in rows)
+    assert len(rows["/camera/rgb"]) >= records[0]["metrics"]["steps"] and not any(
+        e.startswith("/world/graph") for e in rows
+    )
 
 
 def test_bc_agent_needs_a_checkpoint():
@@ -89,7 +109,9 @@ def test_sweep_runs_every_row_into_one_table_and_resumes(sweep_episodes, tmp_pat
         SweepRow("random frontier", oracle=["explorable", "target"], distance=RandomDistance()),
     ]
     config = EvalConfig(episodes=sweep_episodes, max_steps=80)
-    records = run_sweep(WorldConfig(), NRNSAgentSpec(), rows, config, tmp_path, workers=1, progress=False, record="failures")
+    records = run_sweep(
+        WorldConfig(), NRNSAgentSpec(), rows, config, tmp_path, workers=1, progress=False, record="failures"
+    )
     assert set(records) == {"all oracle", "random frontier"}
     for row in rows:
         failed = sorted(f"{r['episode_id']}.rrd" for r in records[row.name] if r["metrics"]["success"] < 1)
@@ -97,7 +119,9 @@ def test_sweep_runs_every_row_into_one_table_and_resumes(sweep_episodes, tmp_pat
         rerun_verify(sorted((tmp_path / row.slug / "recordings").glob("*.rrd")))
     assert all(len(r) == 6 for r in records.values())
     table = list(csv.DictReader((tmp_path / "results.csv").open()))
-    assert {(r["agent"], r["path_type"], r["difficulty"]) for r in table} == {(a, p, d) for a in records for p in ("straight", "curved") for d in ("easy", "medium", "hard")}
+    assert {(r["agent"], r["path_type"], r["difficulty"]) for r in table} == {
+        (a, p, d) for a in records for p in ("straight", "curved") for d in ("easy", "medium", "hard")
+    }
     markdown = (tmp_path / "results.md").read_text()
     assert "| all oracle |" in markdown and "| random frontier |" in markdown and "G_D random" in markdown
     # Resume: drop one finished episode of one row; a rerun redoes only that one, same tables.

@@ -38,9 +38,12 @@ def test_families_room_counts_types_and_doors(family, low, high):
         kinds.update(r.kind for r in building.rooms)
         assert connected(building), f"{family} {seed}: rooms not all connected by doors"
         for door in building.doors:
-            edge = _shared_edge(*[
-                tuple(round(v / 0.1) for v in (r.x0, r.y0, r.x1, r.y1)) for r in (building.rooms[door.a], building.rooms[door.b])
-            ])
+            edge = _shared_edge(
+                *[
+                    tuple(round(v / 0.1) for v in (r.x0, r.y0, r.x1, r.y1))
+                    for r in (building.rooms[door.a], building.rooms[door.b])
+                ]
+            )
             assert edge is not None and edge[0] == door.axis
             assert edge[2] * 0.1 - 1e-9 <= door.lo < door.hi <= edge[3] * 0.1 + 1e-9
         assert all(r.kind in ROOM_TYPES for r in building.rooms)

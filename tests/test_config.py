@@ -16,7 +16,9 @@ def parse(argv):
 
 
 def test_config_file_and_dotted_overrides():
-    parsed = parse(["--config", str(CONF / "home.yaml"), "--world.camera.height=240", "--world.camera.width=320", "--seed=7"])
+    parsed = parse(
+        ["--config", str(CONF / "home.yaml"), "--world.camera.height=240", "--world.camera.width=320", "--seed=7"]
+    )
     world = parsed.kwargs["world"]
     assert world.building.family == "home"
     assert (world.camera.height, world.camera.width) == (240, 320)
@@ -78,7 +80,12 @@ def test_cli_reports_bad_config_with_exit_code(capsys):
 
 def test_cli_writes_run_info_and_preview(tmp_path):
     out = tmp_path / "preview"
-    assert main(["sim", "preview", "--config", str(CONF / "apartment.yaml"), "--seed", "3", "--views", "2", f"--out={out}"]) == 0
+    assert (
+        main(
+            ["sim", "preview", "--config", str(CONF / "apartment.yaml"), "--seed", "3", "--views", "2", f"--out={out}"]
+        )
+        == 0
+    )
     for name in ("config.yaml", "run.json", "topdown.png", "views.png"):
         assert (out / name).stat().st_size > 0, name
     info = json.loads((out / "run.json").read_text())

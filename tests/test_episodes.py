@@ -45,10 +45,21 @@ def test_heading_difference_wraps():
 
 
 def test_episode_files_round_trip_in_habitat_layout(tmp_path):
-    episode = Episode("s_ep0000", "apartment_00900", Pose2(1.0, 2.0, 0.3), Pose2(3.0, -1.0, -2.0), 3.7, 3.6, "curved", "medium")
+    episode = Episode(
+        "s_ep0000", "apartment_00900", Pose2(1.0, 2.0, 0.3), Pose2(3.0, -1.0, -2.0), 3.7, 3.6, "curved", "medium"
+    )
     save_episodes(tmp_path / "e.json.gz", [episode])
     raw = json.loads(gzip.decompress((tmp_path / "e.json.gz").read_bytes()))["episodes"][0]
-    assert set(raw) >= {"episode_id", "scene_id", "start_position", "start_rotation", "goals", "info", "path_type", "difficulty"}
+    assert set(raw) >= {
+        "episode_id",
+        "scene_id",
+        "start_position",
+        "start_rotation",
+        "goals",
+        "info",
+        "path_type",
+        "difficulty",
+    }
     assert raw["start_position"] == [1.0, 0.0, -2.0] and raw["info"]["geodesic_distance"] == 3.7
     back = load_episodes(tmp_path / "e.json.gz")[0]
     assert back.start.as_array() == pytest.approx(episode.start.as_array())

@@ -12,7 +12,6 @@ from nrns.geometry import (
     pose_to_matrix,
     relative_pose,
     relative_transform,
-    world_to_body,
     wrap_angle,
 )
 
@@ -47,10 +46,16 @@ def test_compose_and_relative_are_inverse():
         )
 
 
+def relative_points(pose, points):
+    """World points in ``pose``'s body frame, through 4x4 transforms (the inverse of body_to_world)."""
+    homogeneous = np.column_stack([points, np.zeros(len(points)), np.ones(len(points))])
+    return (np.linalg.inv(pose_to_matrix(pose)) @ homogeneous.T).T[:, :2]
+
+
 def test_body_world_points_round_trip():
     pose = Pose2(2.0, -1.0, 0.7)
     points = np.array([[1.0, 0.0], [0.0, 2.0], [-3.0, 1.5]])
-    np.testing.assert_allclose(world_to_body(pose, body_to_world(pose, points)), points, atol=1e-12)
+    np.testing.assert_allclose(relative_points(pose, body_to_world(pose, points)), points, atol=1e-12)
     np.testing.assert_allclose(body_to_world(pose, [[1.0, 0.0]])[0], [2.0 + math.cos(0.7), -1.0 + math.sin(0.7)])
 
 

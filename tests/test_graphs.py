@@ -1,6 +1,5 @@
 """Video to topological graph, on tiny hand-made videos with known answers."""
 
-
 import numpy as np
 import pytest
 
@@ -144,5 +143,8 @@ def test_graphs_command_builds_resumes_and_refuses_other_settings(tmp_path, caps
     assert (folder / "toy_v0000.npz").stat().st_mtime_ns == stamp
     config = (folder / "config.yaml").read_text()
     assert main(args + ["--graph.merge_radius=0.3"]) == 1
-    assert "graphs.json: this folder holds graphs made with other settings (graph.merge_radius differs: 0.5 there, 0.3 now)" in capsys.readouterr().err
+    assert (
+        "graphs.json: this folder holds graphs made with other settings (graph.merge_radius differs: 0.5 there, "
+        "0.3 now)" in capsys.readouterr().err
+    )
     assert (folder / "config.yaml").read_text() == config, "a refused run leaves the folder's config as it was"

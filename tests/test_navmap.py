@@ -42,7 +42,7 @@ def test_geodesic_at_least_euclidean_in_buildings(family):
     longer = 0
     for _ in range(40):
         a, b = navmap.sample_point(rng), navmap.sample_point(rng)
-        assert navmap.is_reachable(a) and navmap.is_reachable(b)
+        assert navmap.is_navigable(a) and navmap.is_navigable(b)
         geodesic, euclidean = navmap.geodesic_distance(a, b), float(np.linalg.norm(a - b))
         assert np.isfinite(geodesic)
         assert geodesic >= euclidean - 0.02
@@ -84,7 +84,11 @@ def test_segment_check_sees_furniture():
     assert navmap.segment_is_free(np.array([1.0, 1.0]), np.array([6.0, 1.0]))
     ends = np.array([[6.0, 3.0], [6.0, 1.0], [1.0, 5.0], [3.5, 3.0], [1.0, 1.0]])
     batched = navmap.segments_are_free(np.array([1.0, 1.0]), ends)
-    assert batched.tolist() == [navmap.segment_is_free(np.array([1.0, 1.0]), end) for end in ends] == [False, True, True, False, True]
+    assert (
+        batched.tolist()
+        == [navmap.segment_is_free(np.array([1.0, 1.0]), end) for end in ends]
+        == [False, True, True, False, True]
+    )
 
 
 def test_fields_of_goals_in_one_cell_do_not_depend_on_which_came_first():

@@ -22,11 +22,15 @@ def test_actuation_noise_matches_its_parameters():
     noise = NoiseConfig(actuation=True, multiplier=1.5)
     rng = np.random.default_rng(0)
     mean, std = stats(actuation_noise(Action.FORWARD, noise, rng) for _ in range(SAMPLES))
-    expected = 1.5 * np.array([noise.forward_along_std, noise.forward_lateral_std, math.radians(noise.forward_rotation_std_deg)])
+    expected = 1.5 * np.array(
+        [noise.forward_along_std, noise.forward_lateral_std, math.radians(noise.forward_rotation_std_deg)]
+    )
     np.testing.assert_allclose(std, expected, rtol=0.04)
     np.testing.assert_allclose(mean, 0.0, atol=4 * expected.max() / math.sqrt(SAMPLES))
     mean, std = stats(actuation_noise(Action.TURN_LEFT, noise, rng) for _ in range(SAMPLES))
-    expected = 1.5 * np.array([noise.turn_translation_std, noise.turn_translation_std, math.radians(noise.turn_rotation_std_deg)])
+    expected = 1.5 * np.array(
+        [noise.turn_translation_std, noise.turn_translation_std, math.radians(noise.turn_rotation_std_deg)]
+    )
     np.testing.assert_allclose(std, expected, rtol=0.04)
     assert actuation_noise(Action.STOP, noise, rng) == Pose2(0, 0, 0)
     assert actuation_noise(Action.FORWARD, NoiseConfig(actuation=False), rng) == Pose2(0, 0, 0)
@@ -36,7 +40,9 @@ def test_sensor_noise_matches_its_parameters():
     noise = NoiseConfig(sensor=True)
     rng = np.random.default_rng(1)
     mean, std = stats(sensor_noise(noise, rng) for _ in range(SAMPLES))
-    expected = np.array([noise.sensor_translation_std, noise.sensor_translation_std, math.radians(noise.sensor_rotation_std_deg)])
+    expected = np.array(
+        [noise.sensor_translation_std, noise.sensor_translation_std, math.radians(noise.sensor_rotation_std_deg)]
+    )
     np.testing.assert_allclose(std, expected, rtol=0.04)
     np.testing.assert_allclose(mean, 0.0, atol=4 * expected.max() / math.sqrt(SAMPLES))
 

@@ -1,6 +1,5 @@
 """RealEstate10K import of a small hand-made clip with a known trajectory."""
 
-
 import numpy as np
 import pytest
 
@@ -26,7 +25,9 @@ def test_planar_trajectory_recovers_the_known_walk():
 @pytest.mark.parametrize("as_video", [False, True])
 def test_import_of_a_hand_made_clip(tmp_path, as_video):
     trajectory = write_clip(tmp_path, as_video=as_video)
-    config = RealEstateImportConfig(cameras=tmp_path / "cameras", frames=tmp_path / "frames", height=30, width=40, scale=1.0 / UNITS_PER_METRE)
+    config = RealEstateImportConfig(
+        cameras=tmp_path / "cameras", frames=tmp_path / "frames", height=30, width=40, scale=1.0 / UNITS_PER_METRE
+    )
     entries = import_realestate(config, tmp_path / "out", workers=1, progress=False)
     assert [e["video_id"] for e in entries] == ["re10k_a1b2c3"]
     video = VideoDataset(tmp_path / "out").load("re10k_a1b2c3")
@@ -59,6 +60,14 @@ def test_bad_camera_files_and_missing_frames_are_named(tmp_path):
 def test_cli_names_a_missing_folder(tmp_path, capsys):
     from nrns.cli import main
 
-    status = main(["data", "import-realestate", f"--source.cameras={tmp_path / 'nope'}", f"--source.frames={tmp_path}", f"--out={tmp_path / 'out'}"])
+    status = main(
+        [
+            "data",
+            "import-realestate",
+            f"--source.cameras={tmp_path / 'nope'}",
+            f"--source.frames={tmp_path}",
+            f"--out={tmp_path / 'out'}",
+        ]
+    )
     assert status == 1
     assert "nope: camera folder does not exist" in capsys.readouterr().err

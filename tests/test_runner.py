@@ -71,11 +71,24 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
     run_evaluation(WorldConfig(), ORACLES, config, reference, workers=1, progress=False)
     killed = tmp_path / "killed"
     args = [
-        sys.executable, "-m", "nrns.cli", "eval", "run", f"--out={killed}", "--workers=1",
-        "--agent.explorable=OracleExplorableArea", "--agent.target=OracleTarget", "--agent.distance=OracleDistance",
-        f"--evaluation.episodes={episode_file}", "--evaluation.max_steps=120", "--evaluation.seed=1", "--record=all",
+        sys.executable,
+        "-m",
+        "nrns.cli",
+        "eval",
+        "run",
+        f"--out={killed}",
+        "--workers=1",
+        "--agent.explorable=OracleExplorableArea",
+        "--agent.target=OracleTarget",
+        "--agent.distance=OracleDistance",
+        f"--evaluation.episodes={episode_file}",
+        "--evaluation.max_steps=120",
+        "--evaluation.seed=1",
+        "--record=all",
     ]
-    process = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    process = subprocess.Popen(
+        args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     deadline = time.time() + 300
     while time.time() < deadline and process.poll() is None:
         if (killed / RESULTS).exists() and (killed / RESULTS).read_text().count("\n") >= 2:
@@ -98,12 +111,15 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
     assert "| Straight |" in table and "G_EA oracle, G_T oracle, G_D oracle" in table and "sliding on" in table
 
 
-@pytest.mark.parametrize("goal, depth_ahead, in_sight", [
-    (Pose2(3.5, 3.0, 0.0), 4.0, True),     # 1.5 m ahead, the view reaches 4 m
-    (Pose2(3.5, 3.0, 0.0), 0.8, False),    # a wall 0.8 m ahead hides it
-    (Pose2(4.5, 3.0, 0.0), 4.0, False),    # 2.5 m: beyond sight distance
-    (Pose2(1.0, 3.0, 0.0), 4.0, False),    # behind the agent
-])
+@pytest.mark.parametrize(
+    "goal, depth_ahead, in_sight",
+    [
+        (Pose2(3.5, 3.0, 0.0), 4.0, True),  # 1.5 m ahead, the view reaches 4 m
+        (Pose2(3.5, 3.0, 0.0), 0.8, False),  # a wall 0.8 m ahead hides it
+        (Pose2(4.5, 3.0, 0.0), 4.0, False),  # 2.5 m: beyond sight distance
+        (Pose2(1.0, 3.0, 0.0), 4.0, False),  # behind the agent
+    ],
+)
 def test_target_oracle_sees_the_goal_only_when_nothing_hides_it(apartment_sim, goal, depth_ahead, in_sight):
     from nrns.agent.modules import GroundTruth, ModuleContext, OracleTarget
     from nrns.sim.protocol import Observation

@@ -29,10 +29,18 @@ def hand_made_graph() -> VideoGraph:
         [[0, 1, 2, 1, 3], [1, 0, 1, 2, 2], [2, 1, 0, 3, 1], [1, 2, 3, 0, 4], [3, 2, 1, 4, 0]], dtype=np.float32
     )
     return VideoGraph(
-        video_id="toy_v0000", scene="toy", pose=pose, explored=np.array([1, 1, 1, 0, 0], bool), feature=feature,
-        edge_index=edge_index, edge_attr=np.zeros((edge_index.shape[1], 16), np.float32), distance=distance,
-        frame=np.array([0, 3, 6, -1, -1], np.int32), first_frame=np.array([0, 3, 6, -1, -1], np.int32),
-        parent=np.array([-1, -1, -1, 0, 2], np.int32), cluster_of_frame=np.repeat([0, 1, 2], 3).astype(np.int32),
+        video_id="toy_v0000",
+        scene="toy",
+        pose=pose,
+        explored=np.array([1, 1, 1, 0, 0], bool),
+        feature=feature,
+        edge_index=edge_index,
+        edge_attr=np.zeros((edge_index.shape[1], 16), np.float32),
+        distance=distance,
+        frame=np.array([0, 3, 6, -1, -1], np.int32),
+        first_frame=np.array([0, 3, 6, -1, -1], np.int32),
+        parent=np.array([-1, -1, -1, 0, 2], np.int32),
+        cluster_of_frame=np.repeat([0, 1, 2], 3).astype(np.int32),
     )
 
 
@@ -66,7 +74,10 @@ def test_sub_graph_later_and_candidates():
 
 
 def test_target_pairs_label_goals_in_sight():
-    pairs = {(round(p.distance, 3), round(p.bearing, 3)): p.switch for p in target_pairs(hand_made_graph(), positive_distance=1.5)}
+    pairs = {
+        (round(p.distance, 3), round(p.bearing, 3)): p.switch
+        for p in target_pairs(hand_made_graph(), positive_distance=1.5)
+    }
     assert pairs[(1.0, 0.0)] == 1.0  # node 1 seen from node 0: 1 m straight ahead
     assert pairs[(1.0, round(math.pi, 3))] == 0.0  # node 0 seen from node 1: behind
     assert (2.0, 0.0) not in pairs  # 2 m ahead: between in sight and clearly out of it
@@ -90,7 +101,15 @@ def test_networks_shapes_and_head_on_selected_nodes():
 
     torch.manual_seed(0)
     net = DistanceNetwork().eval()
-    graphs = [Data(x=torch.randn(n, 512), edge_index=torch.tensor([[0, 1], [1, 0]]), edge_attr=torch.randn(2, 16), goal=torch.randn(1, 512)) for n in (3, 5)]
+    graphs = [
+        Data(
+            x=torch.randn(n, 512),
+            edge_index=torch.tensor([[0, 1], [1, 0]]),
+            edge_attr=torch.randn(2, 16),
+            goal=torch.randn(1, 512),
+        )
+        for n in (3, 5)
+    ]
     batch = Batch.from_data_list(graphs)
     out = net(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch)
     assert out.shape == (8,) and torch.all((out > 0) & (out < 1))
@@ -120,17 +139,38 @@ def common(tiny_graphs, root):
 
 @pytest.mark.parametrize("model", ["distance", "target"])
 def test_fast_dev_run_through_the_cli(tiny_graphs, tmp_path, model):
-    assert cli(["train", "fit", "--config", str(ROOT / f"conf/train/{model}.yaml"), "--trainer.fast_dev_run=true", *common(tiny_graphs, tmp_path)]) == 0
+    assert (
+        cli(
+            [
+                "train",
+                "fit",
+                "--config",
+                str(ROOT / f"conf/train/{model}.yaml"),
+                "--trainer.fast_dev_run=true",
+                *common(tiny_graphs, tmp_path),
+            ]
+        )
+        == 0
+    )
     state = torch.load(tmp_path / "checkpoints" / "network.pt", weights_only=True)
     network = DistanceNetwork() if model == "distance" else TargetNetwork()
     network.load_state_dict(state)
 
 
 def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):
-    args = ["train", "fit", "--config", str(ROOT / "conf/train/distance.yaml"), *common(tiny_graphs, tmp_path), "--trainer.limit_train_batches=2"]
+    args = [
+        "train",
+        "fit",
+        "--config",
+        str(ROOT / "conf/train/distance.yaml"),
+        *common(tiny_graphs, tmp_path),
+        "--trainer.limit_train_batches=2",
+    ]
     assert cli(args + ["--trainer.max_epochs=1"]) == 0
     assert (tmp_path / "checkpoints" / "last.ckpt").is_file()
-    assert (tmp_path / "logs" / "version_0" / "config.yaml").is_file() and (tmp_path / "logs" / "version_0" / "run.json").is_file()
+    assert (tmp_path / "logs" / "version_0" / "config.yaml").is_file() and (
+        tmp_path / "logs" / "version_0" / "run.json"
+    ).is_file()
     assert cli(args + ["--trainer.max_epochs=2", "--ckpt_path=last"]) == 0
     assert (tmp_path / "logs" / "version_1" / "config.yaml").is_file()
     import csv
@@ -147,9 +187,19 @@ def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):
 
 def test_one_epoch_with_ddp_over_two_cpu_processes(tiny_graphs, tmp_path):
     args = [
-        sys.executable, "-m", "nrns.cli", "train", "fit", "--config", str(ROOT / "conf/train/distance.yaml"),
-        *common(tiny_graphs, tmp_path), "--trainer.strategy=ddp", "--trainer.devices=2",
-        "--trainer.max_epochs=1", "--trainer.limit_train_batches=2", "--trainer.limit_val_batches=1",
+        sys.executable,
+        "-m",
+        "nrns.cli",
+        "train",
+        "fit",
+        "--config",
+        str(ROOT / "conf/train/distance.yaml"),
+        *common(tiny_graphs, tmp_path),
+        "--trainer.strategy=ddp",
+        "--trainer.devices=2",
+        "--trainer.max_epochs=1",
+        "--trainer.limit_train_batches=2",
+        "--trainer.limit_val_batches=1",
     ]
     result = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -161,10 +211,19 @@ def test_encoder_pretraining_fast_dev_run_exports_a_loadable_encoder(tiny_graphs
     from nrns.models.encoder import EncoderConfig, build_encoder
 
     datasets = {split: folder.parent.parent for split, folder in tiny_graphs.items()}
-    status = cli([
-        "train", "fit", "--config", str(ROOT / "conf/train/encoder.yaml"), "--trainer.fast_dev_run=true",
-        f"--data.init_args.train_dataset={datasets['train']}", f"--data.init_args.val_dataset={datasets['val']}",
-        "--data.init_args.batch_size=8", f"--trainer.default_root_dir={tmp_path}", "--trainer.accelerator=cpu",
-    ])
+    status = cli(
+        [
+            "train",
+            "fit",
+            "--config",
+            str(ROOT / "conf/train/encoder.yaml"),
+            "--trainer.fast_dev_run=true",
+            f"--data.init_args.train_dataset={datasets['train']}",
+            f"--data.init_args.val_dataset={datasets['val']}",
+            "--data.init_args.batch_size=8",
+            f"--trainer.default_root_dir={tmp_path}",
+            "--trainer.accelerator=cpu",
+        ]
+    )
     assert status == 0
     build_encoder(EncoderConfig(checkpoint=tmp_path / "checkpoints" / "network.pt", input_height=48, input_width=64))

@@ -65,9 +65,19 @@ def test_videos_follow_the_paper_recipe(reference):
 def test_resume_after_kill_equals_uninterrupted_run(reference, tmp_path):
     root = tmp_path / "killed"
     args = [
-        sys.executable, "-m", "nrns.cli", "data", "videos", "--workers=1", f"--out={root}",
-        "--world.camera.height=60", "--world.camera.width=80",
-        "--videos.scenes=2", "--videos.videos_per_scene=2", "--videos.points=[2, 3]", "--videos.seed=3",
+        sys.executable,
+        "-m",
+        "nrns.cli",
+        "data",
+        "videos",
+        "--workers=1",
+        f"--out={root}",
+        "--world.camera.height=60",
+        "--world.camera.width=80",
+        "--videos.scenes=2",
+        "--videos.videos_per_scene=2",
+        "--videos.points=[2, 3]",
+        "--videos.seed=3",
     ]
     process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 120
@@ -112,8 +122,19 @@ class ProtocolOnly:
 
     def __init__(self, sim):
         self._sim = sim
-        for name in ("scene_ids", "load", "reset", "step", "geodesic_distance", "is_navigable",
-                     "navigation_map", "sample_navigable_point", "shortest_path_actions", "shortest_path_next_action", "render", "close"):
+        for name in (
+            "scene_ids",
+            "load",
+            "reset",
+            "step",
+            "geodesic_distance",
+            "is_navigable",
+            "navigation_map",
+            "sample_navigable_point",
+            "shortest_path_next_action",
+            "render",
+            "close",
+        ):
             setattr(self, name, getattr(sim, name))
 
     @property

@@ -10,12 +10,12 @@ import pytest
 
 from nrns.cli import main as cli
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
-from nrns.eval.runner import EvalConfig, run_evaluation
-from nrns.sim.config import WorldConfig
 from nrns.viz.readback import blueprint_views, latest_at, recording_rows
-from tests.helpers import ROOT, all_oracle_agent, rerun_verify
+from tests.helpers import ROOT, all_oracle_agent, evaluate, rerun_verify
 
 ORACLES = all_oracle_agent()
+
+
 @pytest.fixture(scope="module")
 def two_episodes(tmp_path_factory, apartment_sim):
     path = tmp_path_factory.mktemp("episodes") / "episodes.json.gz"
@@ -35,7 +35,7 @@ def text_of(rows: dict, entity: str) -> str:
 
 def test_episode_recording_holds_every_step_and_explains_itself(two_episodes, tmp_path):
     out = tmp_path / "eval"
-    records = run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=200), out, workers=1, progress=False, record="all")
+    records = evaluate(ORACLES, two_episodes, out, 200, record="all")
     paths = sorted((out / "recordings").glob("*.rrd"))
     assert [p.stem for p in paths] == sorted(r["episode_id"] for r in records)
     assert not list((out / "recordings").glob("*.part"))
@@ -45,10 +45,28 @@ def test_episode_recording_holds_every_step_and_explains_itself(two_episodes, tm
     steps = int(record["metrics"]["steps"])
     rows = recording_rows(out / "recordings" / f"{record['episode_id']}.rrd")
     expected = {
-        "/camera/rgb", "/camera/depth", "/goal/rgb", "/world/map", "/world/goal", "/world/agent", "/world/path", "/world/estimate",
-        "/world/graph/explored", "/world/graph/unexplored", "/world/graph/edges", "/world/graph/subgoal", "/world/gea",
-        "/world/local/map", "/world/local/path", "/metrics/geodesic_to_goal", "/metrics/collisions", "/metrics/switch",
-        "/metrics/predicted_distance", "/log", "/episode/info", "/episode/result",
+        "/camera/rgb",
+        "/camera/depth",
+        "/goal/rgb",
+        "/world/map",
+        "/world/goal",
+        "/world/agent",
+        "/world/path",
+        "/world/estimate",
+        "/world/graph/explored",
+        "/world/graph/unexplored",
+        "/world/graph/edges",
+        "/world/graph/subgoal",
+        "/world/gea",
+        "/world/local/map",
+        "/world/local/path",
+        "/metrics/geodesic_to_goal",
+        "/metrics/collisions",
+        "/metrics/switch",
+        "/metrics/predicted_distance",
+        "/log",
+        "/episode/info",
+        "/episode/result",
     }
     assert expected <= set(rows)
     # One observation per action the agent chose, the last one STOP; one pose per position.
@@ -61,7 +79,10 @@ def test_episode_recording_holds_every_step_and_explains_itself(two_episodes, tm
     assert temporal(rows, "/camera/depth")[0]["DepthImage:format"][0]["channel_datatype"] is not None
     assert len(latest_at(rows, "/world/path", steps)["LineStrips3D:strips"][0]) == steps + 1
     geodesic = [r["Scalars:scalars"][0] for r in temporal(rows, "/metrics/geodesic_to_goal")]
-    assert geodesic[0] == pytest.approx(record_geodesic(two_episodes, record["episode_id"]), abs=0.3) and geodesic[-1] <= 1.0
+    assert (
+        geodesic[0] == pytest.approx(record_geodesic(two_episodes, record["episode_id"]), abs=0.3)
+        and geodesic[-1] <= 1.0
+    )
     # The graph at every expansion, as batches, with G_D's distances on unexplored nodes.
     expansions = len(rows["/metrics/switch"])
     assert expansions >= 1
@@ -89,17 +110,19 @@ def record_geodesic(episode_file: Path, episode_id: str) -> float:
 
 
 def test_failures_mode_keeps_only_failed_episodes(two_episodes, tmp_path):
-    kept = run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=200), tmp_path / "ok", workers=1, progress=False, record="failures")
+    kept = evaluate(ORACLES, two_episodes, tmp_path / "ok", 200, record="failures")
     assert all(r["metrics"]["success"] == 1.0 for r in kept)
     assert not list((tmp_path / "ok" / "recordings").glob("*"))
-    failed = run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=3), tmp_path / "short", workers=1, progress=False, record="failures")
+    failed = evaluate(ORACLES, two_episodes, tmp_path / "short", 3, record="failures")
     assert all(r["metrics"]["success"] == 0.0 for r in failed)
     paths = sorted((tmp_path / "short" / "recordings").glob("*"))
     assert [p.name for p in paths] == sorted(f"{r['episode_id']}.rrd" for r in failed)
     rows = recording_rows(paths[0])
-    assert len(temporal(rows, "/camera/rgb")) == 3 and len(temporal(rows, "/world/agent")) == 4  # no STOP: the last position logged at the end
+    assert (
+        len(temporal(rows, "/camera/rgb")) == 3 and len(temporal(rows, "/world/agent")) == 4
+    )  # no STOP: the last position logged at the end
     rerun_verify(paths)
-    run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=3), tmp_path / "none", workers=1, progress=False, record="none")
+    evaluate(ORACLES, two_episodes, tmp_path / "none", 3, record="none")
     assert not (tmp_path / "none" / "recordings").exists()
 
 
@@ -118,17 +141,35 @@ def test_inspect_records_a_video_with_its_graph(tiny_graphs, tmp_path, capsys):
     graph = VideoGraph.load(tiny_graphs["train"] / f"{entry['video_id']}.npz")
     for entity in ("/camera/rgb", "/camera/depth", "/world/agent", "/metrics/cluster"):
         assert [r["frame"] for r in temporal(rows, entity, "frame")] == list(range(entry["frames"]))
-    assert [r["Scalars:scalars"][0] for r in temporal(rows, "/metrics/cluster", "frame")] == [float(c) for c in graph.cluster_of_frame]
+    assert [r["Scalars:scalars"][0] for r in temporal(rows, "/metrics/cluster", "frame")] == [
+        float(c) for c in graph.cluster_of_frame
+    ]
     assert "/world/path" not in rows and "/world/estimate" not in rows
-    for entity in ("/world/map", "/world/trajectory", "/world/frames", "/world/graph/explored", "/world/graph/unexplored", "/world/graph/edges", "/video/info"):
+    for entity in (
+        "/world/map",
+        "/world/trajectory",
+        "/world/frames",
+        "/world/graph/explored",
+        "/world/graph/unexplored",
+        "/world/graph/edges",
+        "/video/info",
+    ):
         assert len(rows[entity]) == 1 and rows[entity][0]["frame"] is None, entity
     assert len(rows["/world/graph/explored"][0]["Points3D:positions"]) == int(graph.explored.sum())
     assert len(rows["/world/graph/unexplored"][0]["Points3D:positions"]) == int((~graph.explored).sum())
     assert len(rows["/world/graph/edges"][0]["LineStrips3D:strips"]) == graph.edge_index.shape[1] // 2
     assert rows["/world/frames"][0]["Points3D:class_ids"] == [int(c) for c in graph.cluster_of_frame]
-    assert {(kind, origin) for kind, origin, _ in blueprint_views(out)} == {("2D", "camera/rgb"), ("2D", "camera/depth"), ("3D", "world"), ("TextDocument", "video"), ("TimeSeries", "metrics")}
+    assert {(kind, origin) for kind, origin, _ in blueprint_views(out)} == {
+        ("2D", "camera/rgb"),
+        ("2D", "camera/depth"),
+        ("3D", "world"),
+        ("TextDocument", "video"),
+        ("TimeSeries", "metrics"),
+    }
     info = latest_at(rows, "/video/info", 0, "frame")["TextDocument:text"][0]
-    assert entry["video_id"] in info and entry["scene"] in info and f"{int(graph.explored.sum())} explored nodes" in info
+    assert (
+        entry["video_id"] in info and entry["scene"] in info and f"{int(graph.explored.sum())} explored nodes" in info
+    )
 
 
 def test_inspect_names_what_is_wrong(tiny_graphs, tmp_path, capsys):
@@ -141,11 +182,23 @@ def test_inspect_names_what_is_wrong(tiny_graphs, tmp_path, capsys):
 
 
 def test_render_tool_draws_a_recording(two_episodes, tmp_path):
-    run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=30), tmp_path / "eval", workers=1, progress=False, record="all")
+    evaluate(ORACLES, two_episodes, tmp_path / "eval", 30, record="all")
     recording = sorted((tmp_path / "eval" / "recordings").glob("*.rrd"))[0]
     rerun_verify(sorted((tmp_path / "eval" / "recordings").glob("*.rrd")))
     out = tmp_path / "view.png"
-    subprocess.run([sys.executable, str(ROOT / "tools" / "render_recording.py"), str(recording), "--out", str(out), "--step", "10"], check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "tools" / "render_recording.py"),
+            str(recording),
+            "--out",
+            str(out),
+            "--step",
+            "10",
+        ],
+        check=True,
+        capture_output=True,
+    )
     from PIL import Image
 
     image = Image.open(out)
@@ -157,7 +210,9 @@ def test_inspect_of_imported_video_without_depth_or_world(tmp_path, capsys):
     from tests.helpers import UNITS_PER_METRE, write_clip
 
     write_clip(tmp_path)
-    config = RealEstateImportConfig(cameras=tmp_path / "cameras", frames=tmp_path / "frames", height=30, width=40, scale=1.0 / UNITS_PER_METRE)
+    config = RealEstateImportConfig(
+        cameras=tmp_path / "cameras", frames=tmp_path / "frames", height=30, width=40, scale=1.0 / UNITS_PER_METRE
+    )
     import_realestate(config, tmp_path / "re10k", workers=1, progress=False)
     out = tmp_path / "clip.rrd"
     assert cli(["data", "inspect", str(tmp_path / "re10k"), "--video=re10k_a1b2c3", f"--out={out}"]) == 0
@@ -172,18 +227,23 @@ def test_inspect_of_imported_video_without_depth_or_world(tmp_path, capsys):
 def test_recordings_carry_their_blueprint(two_episodes, tmp_path):
     from rerun.chunk import RrdReader
 
-    run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=5), tmp_path, workers=1, progress=False, record="all")
+    evaluate(ORACLES, two_episodes, tmp_path, 5, record="all")
     for path in (tmp_path / "recordings").glob("*.rrd"):
         reader = RrdReader(path)
         [store] = reader.recordings()
         assert store.recording_id.startswith(f"{path.stem}-")
         assert len(reader.blueprints()) == 1
         assert {(kind, origin) for kind, origin, _ in blueprint_views(path)} == {
-            ("2D", "camera/rgb"), ("2D", "camera/depth"), ("2D", "goal/rgb"), ("3D", "world"),
-            ("TimeSeries", "metrics"), ("TextLog", "log"), ("TextDocument", "episode"),
+            ("2D", "camera/rgb"),
+            ("2D", "camera/depth"),
+            ("2D", "goal/rgb"),
+            ("3D", "world"),
+            ("TimeSeries", "metrics"),
+            ("TextLog", "log"),
+            ("TextDocument", "episode"),
         }
     ids = [RrdReader(p).recordings()[0].recording_id for p in (tmp_path / "recordings").glob("*.rrd")]
-    run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=5), tmp_path / "again", workers=1, progress=False, record="all")
+    evaluate(ORACLES, two_episodes, tmp_path / "again", 5, record="all")
     rerun_verify(sorted(tmp_path.glob("**/*.rrd")))
     again = [RrdReader(p).recordings()[0].recording_id for p in (tmp_path / "again" / "recordings").glob("*.rrd")]
     assert not set(ids) & set(again), "two runs of an episode open side by side, not merged"
@@ -220,5 +280,5 @@ def test_an_episode_that_raises_leaves_no_recording(two_episodes, tmp_path, monk
 
     monkeypatch.setattr(NRNSAgentSpec, "make", lambda *args, **kwargs: Failing(real(*args, **kwargs)))
     with pytest.raises(RuntimeError, match="agent broke"):
-        run_evaluation(WorldConfig(), ORACLES, EvalConfig(episodes=two_episodes, max_steps=50), tmp_path, workers=1, progress=False, record="all")
+        evaluate(ORACLES, two_episodes, tmp_path, 50, record="all")
     assert not list((tmp_path / "recordings").iterdir())

@@ -94,11 +94,12 @@ def test_shortest_path_follower_reaches_its_goal(scene, apartment_config, home_c
     for _ in range(8):
         start = Pose2(*sim.sample_navigable_point(rng), rng.uniform(-math.pi, math.pi))
         goal = sim.sample_navigable_point(rng)
-        actions = sim.shortest_path_actions(start, goal)
-        assert actions[-1] == Action.STOP
         sim.reset(scene, start)
-        for action in actions:
+        actions = []
+        while (action := sim.shortest_path_next_action(goal)) != Action.STOP and len(actions) < 1000:
             sim.step(action)
+            actions.append(action)
+        assert action == Action.STOP
         assert np.linalg.norm(sim.true_pose.xy - goal) <= 0.25
         forward_length = 0.25 * actions.count(Action.FORWARD)
         assert forward_length <= 1.3 * sim.geodesic_distance(start.xy, goal) + 0.5

@@ -23,7 +23,8 @@ from nrns.data.videos import VideoGenerationConfig, generate_videos
 from nrns.sim.config import WorldConfig
 out, workers, scenes, per_scene = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 start = time.perf_counter()
-entries = generate_videos(WorldConfig(), VideoGenerationConfig(scenes=scenes, videos_per_scene=per_scene, seed=1), out, workers=workers, progress=False)
+config = VideoGenerationConfig(scenes=scenes, videos_per_scene=per_scene, seed=1)
+entries = generate_videos(WorldConfig(), config, out, workers=workers, progress=False)
 seconds = time.perf_counter() - start
 print(json.dumps({
     "seconds": seconds,
@@ -40,7 +41,10 @@ def run(out: Path, workers: int, scenes: int, per_scene: int) -> dict:
     """One generation in a fresh process, so that peak memory is its own."""
     result = subprocess.run(
         [sys.executable, "-c", _RUN, str(out), str(workers), str(scenes), str(per_scene)],
-        cwd=ROOT, capture_output=True, text=True, check=True,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     return json.loads(result.stdout.strip().splitlines()[-1])
 
@@ -67,7 +71,9 @@ def main() -> None:
     print(f"  disk size: {one['bytes'] / one['frames']:.0f} bytes per frame (PNG RGB + 16-bit PNG depth)")
     print("peak memory (2 workers, same scenes, 3x the videos):")
     for r in (small, two):
-        print(f"  {r['videos']:4d} videos: main {r['main_peak_mb']:6.1f} MB, largest worker {r['worker_peak_mb']:6.1f} MB")
+        print(
+            f"  {r['videos']:4d} videos: main {r['main_peak_mb']:6.1f} MB, largest worker {r['worker_peak_mb']:6.1f} MB"
+        )
 
 
 if __name__ == "__main__":

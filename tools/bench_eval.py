@@ -145,7 +145,14 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=4)
     parser.add_argument("--per-setting", type=int, default=4)
     parser.add_argument("--max-steps", type=int, default=150)
-    parser.add_argument("--encoder-size", type=int, nargs=2, default=(96, 128), metavar=("ROWS", "COLS"), help="encoder input (96 128 by default; 48 64 as conf/train/encoder.yaml pretrains)")
+    parser.add_argument(
+        "--encoder-size",
+        type=int,
+        nargs=2,
+        default=(96, 128),
+        metavar=("ROWS", "COLS"),
+        help="encoder input (96 128 by default; 48 64 as conf/train/encoder.yaml pretrains)",
+    )
     args = parser.parse_args()
 
     world, episodes = bench_episodes(args.scenes, args.per_setting)
@@ -157,8 +164,14 @@ def main() -> None:
         wall_1, one = measure(episodes, setup, 1)
         wall_2, two = measure(episodes, setup, 2)
 
-    print(f"{len(episodes)} episodes in {args.scenes} apartment test scenes, 120x160, learned agent (encoder input {args.encoder_size[0]}x{args.encoder_size[1]}), at most {args.max_steps} steps each")
-    print(f"agent steps/s: 1 worker {one['steps'] / wall_1:.1f}, 2 workers {two['steps'] / wall_2:.1f} ({(two['steps'] / wall_2) / (one['steps'] / wall_1):.2f}x), {one['steps']} steps")
+    print(
+        f"{len(episodes)} episodes in {args.scenes} apartment test scenes, 120x160, learned agent (encoder input "
+        f"{args.encoder_size[0]}x{args.encoder_size[1]}), at most {args.max_steps} steps each"
+    )
+    print(
+        f"agent steps/s: 1 worker {one['steps'] / wall_1:.1f}, 2 workers {two['steps'] / wall_2:.1f} "
+        f"({(two['steps'] / wall_2) / (one['steps'] / wall_1):.2f}x), {one['steps']} steps"
+    )
     totals, steps = one["totals"], one["steps"]
     whole = sum(totals[m] for m in MODULES)
     print("\n| module | ms per step | share |\n|---|---|---|")
@@ -166,10 +179,16 @@ def main() -> None:
         print(f"| {name} | {1000 * totals[name] / steps:.3f} | {100 * totals[name] / whole:.1f}% |")
     decision = sum(totals[m] for m in MODULES if m != "render") / steps
     render = totals["render"] / steps
-    print(f"\nagent decision time per step {1000 * decision:.3f} ms, render (simulator step) time per step {1000 * render:.3f} ms: ratio {decision / render:.2f} (goal <= 1)")
+    print(
+        f"\nagent decision time per step {1000 * decision:.3f} ms, render (simulator step) time per step "
+        f"{1000 * render:.3f} ms: ratio {decision / render:.2f} (goal <= 1)"
+    )
     encodes = totals["encoder calls"]
     without_encoder = decision - totals["encoder"] / steps
-    print(f"without the encoder (ResNet18, {encodes / steps:.2f} frames per step, {1000 * totals['encoder'] / max(encodes, 1):.1f} ms per frame): ratio {without_encoder / render:.2f}")
+    print(
+        f"without the encoder (ResNet18, {encodes / steps:.2f} frames per step, "
+        f"{1000 * totals['encoder'] / max(encodes, 1):.1f} ms per frame): ratio {without_encoder / render:.2f}"
+    )
 
 
 if __name__ == "__main__":

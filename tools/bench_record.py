@@ -18,8 +18,9 @@ os.environ.setdefault("LP_NUM_THREADS", "1")
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-import nrns.sim.embedded  # noqa: E402,F401  (headless pyglet before miniworld loads)
 from bench_eval import bench_episodes, learned_agent  # noqa: E402
+
+import nrns.sim.embedded  # noqa: E402,F401  (headless pyglet before miniworld loads)
 
 
 def main() -> None:
@@ -40,9 +41,18 @@ def main() -> None:
     world, episodes = bench_episodes(args.scenes, args.per_setting)
     sim = make_simulator(world)
     with tempfile.TemporaryDirectory() as folder:
-        agents = {"learned (fresh weights)": learned_agent(Path(folder)), "all oracle": NRNSAgentSpec(OracleExplorableArea(), OracleTarget(), OracleDistance())}
-        print(f"{len(episodes)} episodes in {args.scenes} apartment test scenes, 120x160, at most {args.max_steps} steps each, 1 process")
-        print("\n| agent | steps | s without | s with recording | overhead | ms per step | MB per episode |\n|---|---|---|---|---|---|---|")
+        agents = {
+            "learned (fresh weights)": learned_agent(Path(folder)),
+            "all oracle": NRNSAgentSpec(OracleExplorableArea(), OracleTarget(), OracleDistance()),
+        }
+        print(
+            f"{len(episodes)} episodes in {args.scenes} apartment test scenes, 120x160, at most {args.max_steps} "
+            "steps each, 1 process"
+        )
+        print(
+            "\n| agent | steps | s without | s with recording | overhead | ms per step | MB per episode "
+            "|\n|---|---|---|---|---|---|---|"
+        )
         for name, spec in agents.items():
             seconds = {"none": 0.0, "all": 0.0}
             steps = 0
@@ -56,7 +66,10 @@ def main() -> None:
                 steps += int(record["metrics"]["steps"])
             size = sum(p.stat().st_size for p in recordings.glob("*.rrd")) / len(episodes) / 1e6
             overhead = seconds["all"] / seconds["none"] - 1
-            print(f"| {name} | {steps} | {seconds['none']:.2f} | {seconds['all']:.2f} | {100 * overhead:+.1f}% | {1000 * (seconds['all'] - seconds['none']) / steps:.2f} | {size:.2f} |")
+            print(
+                f"| {name} | {steps} | {seconds['none']:.2f} | {seconds['all']:.2f} | {100 * overhead:+.1f}% | "
+                f"{1000 * (seconds['all'] - seconds['none']) / steps:.2f} | {size:.2f} |"
+            )
     sim.close()
     print("\ngoal: overhead at most +25%")
 

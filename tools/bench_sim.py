@@ -90,13 +90,17 @@ def main() -> None:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     print(f"scene {args.scene}, {args.steps} steps per figure, one core, LP_NUM_THREADS={os.environ['LP_NUM_THREADS']}")
-    header = f"{'resolution':>10} {'render/s':>9} {'step/s':>8} {'bare rgb/s':>11} {'bare rgbd/s':>12} {'step/bare rgb':>14} {'step/bare rgbd':>15}"
+    header = (
+        f"{'resolution':>10} {'render/s':>9} {'step/s':>8} {'bare rgb/s':>11} {'bare rgbd/s':>12}"
+        f" {'step/bare rgb':>14} {'step/bare rgbd':>15}"
+    )
     print(header)
     for height, width in ((120, 160), (480, 640)):
         steps = args.steps if height <= 120 else max(100, args.steps // 5)
         r = bench(args.scene, height, width, steps)
         print(
-            f"{f'{height}x{width}':>10} {r['render']:9.0f} {r['step']:8.0f} {r['bare_rgb']:11.0f} {r['bare_rgbd']:12.0f}"
+            f"{f'{height}x{width}':>10} {r['render']:9.0f} {r['step']:8.0f} {r['bare_rgb']:11.0f} "
+            f"{r['bare_rgbd']:12.0f}"
             f" {r['step'] / r['bare_rgb']:14.2f} {r['step'] / r['bare_rgbd']:15.2f}"
         )
 

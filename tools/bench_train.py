@@ -47,7 +47,9 @@ class Stepper:
     def __init__(self, module: DistanceModule, batch_size: int, nodes: int):
         generator = torch.Generator().manual_seed(batch_size)
         self.batch_size = batch_size
-        self.batches = [Batch.from_data_list([synthetic_graph(nodes, generator) for _ in range(batch_size)]) for _ in range(8)]
+        self.batches = [
+            Batch.from_data_list([synthetic_graph(nodes, generator) for _ in range(batch_size)]) for _ in range(8)
+        ]
         self.module = module
         self.optimizer = module.configure_optimizers()
         self.steps = 0
@@ -86,10 +88,16 @@ def main() -> None:
     for round_ in range(args.rounds):
         for size, stepper in steppers.items():
             rates[size].append(stepper.graphs_per_second(args.seconds))
-        print(f"  round {round_ + 1}: batch 1 {rates[1][-1]:7.1f} graphs/s, batch 32 {rates[32][-1]:7.1f} graphs/s, ratio {rates[32][-1] / rates[1][-1]:.2f}x")
+        print(
+            f"  round {round_ + 1}: batch 1 {rates[1][-1]:7.1f} graphs/s, batch 32 {rates[32][-1]:7.1f} graphs/s, "
+            f"ratio {rates[32][-1] / rates[1][-1]:.2f}x"
+        )
     median = {size: statistics.median(values) for size, values in rates.items()}
     ratios = [b / a for a, b in zip(rates[1], rates[32])]
-    print(f"  median: batch 1 {median[1]:.1f} graphs/s, batch 32 {median[32]:.1f} graphs/s, ratio {statistics.median(ratios):.2f}x")
+    print(
+        f"  median: batch 1 {median[1]:.1f} graphs/s, batch 32 {median[32]:.1f} graphs/s, ratio "
+        f"{statistics.median(ratios):.2f}x"
+    )
 
 
 if __name__ == "__main__":

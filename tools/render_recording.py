@@ -37,7 +37,10 @@ def image_of(row: dict | None) -> np.ndarray | None:
         return cv2.imdecode(np.array(row["EncodedImage:blob"][0], dtype=np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
     if "DepthImage:buffer" in row:
         shape = row["DepthImage:format"][0]
-        depth = np.frombuffer(bytes(row["DepthImage:buffer"][0]), dtype=np.uint16).reshape(shape["height"], shape["width"]) / row["DepthImage:meter"][0]
+        depth = (
+            np.frombuffer(bytes(row["DepthImage:buffer"][0]), dtype=np.uint16).reshape(shape["height"], shape["width"])
+            / row["DepthImage:meter"][0]
+        )
         scaled = np.clip(depth / max(float(depth.max()), 1e-6) * 255, 0, 255).astype(np.uint8)
         return cv2.applyColorMap(scaled, cv2.COLORMAP_TURBO)[..., ::-1]
     return None
@@ -92,7 +95,11 @@ class TopDown:
         colors = row.get("Points3D:colors") or [0xFFFFFFFF]
         names = row.get("Points3D:labels") or []
         for i, (x, y) in enumerate(self.px(row["Points3D:positions"])):
-            self.draw.ellipse([x - radius, y - radius, x + radius, y + radius], fill=rgba(colors[min(i, len(colors) - 1)]), outline=(0, 0, 0))
+            self.draw.ellipse(
+                [x - radius, y - radius, x + radius, y + radius],
+                fill=rgba(colors[min(i, len(colors) - 1)]),
+                outline=(0, 0, 0),
+            )
             if labels and i < len(names):
                 self.draw.text((x + radius + 1, y - 6), names[i], fill=(255, 255, 255))
 
@@ -119,7 +126,9 @@ def render(path: Path, step: int | None) -> Image.Image:
     sheet = Image.new("RGB", (PANEL * 4 // 3 + WORLD + TEXT, WORLD), (24, 24, 28))
     pen = ImageDraw.Draw(sheet)
     font = ImageFont.load_default()
-    for i, (entity, title) in enumerate((("/camera/rgb", "RGB"), ("/camera/depth", "depth"), ("/goal/rgb", "goal image"))):
+    for i, (entity, title) in enumerate(
+        (("/camera/rgb", "RGB"), ("/camera/depth", "depth"), ("/goal/rgb", "goal image"))
+    ):
         pixels = image_of(at(entity))
         if pixels is not None:
             sheet.paste(Image.fromarray(pixels).resize((PANEL * 4 // 3, PANEL)), (0, i * PANEL))

@@ -46,7 +46,9 @@ class BCAgentSpec(AgentSpec):
         self.network(f"{key}.checkpoint")
         super().check(key)
 
-    def make(self, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0) -> "BehaviorCloningAgent":
+    def make(
+        self, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0
+    ) -> "BehaviorCloningAgent":
         return BehaviorCloningAgent(self.network(), self.encoder)
 
 
@@ -63,7 +65,13 @@ class BehaviorCloningAgent:
 
     def act(self, observation: Observation) -> StepTrace:
         with torch.inference_mode():
-            logits, self.hidden = self.network(encode_frame(self.encoder, observation.rgb)[:, None], self.goal, self.hidden)
+            logits, self.hidden = self.network(
+                encode_frame(self.encoder, observation.rgb)[:, None], self.goal, self.hidden
+            )
         action = Action(int(logits[0, -1].argmax()))
-        lines = [f"the BC network chose stop (p = {float(logits[0, -1].softmax(0)[action]):.2f})"] if action == Action.STOP else []
+        lines = (
+            [f"the BC network chose stop (p = {float(logits[0, -1].softmax(0)[action]):.2f})"]
+            if action == Action.STOP
+            else []
+        )
         return StepTrace(action, lines)

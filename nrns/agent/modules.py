@@ -84,7 +84,9 @@ class TargetModule(Module):
     """G_T: ``build(context)(current_feature, goal_feature, observation)`` gives a
     `TargetEstimate`."""
 
-    def build(self, context: ModuleContext) -> Callable[[np.ndarray | None, np.ndarray | None, Observation], "TargetEstimate"]:
+    def build(
+        self, context: ModuleContext
+    ) -> Callable[[np.ndarray | None, np.ndarray | None, Observation], "TargetEstimate"]:
         raise NotImplementedError
 
 
@@ -162,7 +164,10 @@ class OracleExplorableArea(ExplorableModule):
             free = []
             for angle in np.radians(DIRECTIONS_DEG):
                 spot = frontier_spot(pose, angle)
-                if sim.is_navigable(spot.xy) and sim.geodesic_distance(spot.xy, pose.xy) <= self.detour * FRONTIER_DISTANCE:
+                if (
+                    sim.is_navigable(spot.xy)
+                    and sim.geodesic_distance(spot.xy, pose.xy) <= self.detour * FRONTIER_DISTANCE
+                ):
                     free.append(angle)
             return np.array(free)
 
@@ -199,12 +204,16 @@ class LearnedTarget(LearnedModule, TargetModule):
         def target(current_feature, goal_feature, observation) -> TargetEstimate:
             with torch.inference_mode():
                 out = network(torch.as_tensor(current_feature)[None], torch.as_tensor(goal_feature)[None])
-            return TargetEstimate(float(torch.sigmoid(out["switch_logit"])[0]), float(out["distance"][0]), float(out["bearing"][0]))
+            return TargetEstimate(
+                float(torch.sigmoid(out["switch_logit"])[0]), float(out["distance"][0]), float(out["bearing"][0])
+            )
 
         return target
 
 
-def goal_unblocked(depth: np.ndarray, hfov_deg: float, distance: float, bearing: float, tolerance: float = 0.25) -> bool:
+def goal_unblocked(
+    depth: np.ndarray, hfov_deg: float, distance: float, bearing: float, tolerance: float = 0.25
+) -> bool:
     """Whether nothing stands between the camera and a place ``distance`` metres away at
     ``bearing``: the depth image's middle row, in that place's column, reaches as far."""
     rows, cols = depth.shape
@@ -234,7 +243,11 @@ class OracleTarget(TargetModule):
         def target(current_feature, goal_feature, observation) -> TargetEstimate:
             rel = relative_pose(truth.sim.true_pose, truth.goal)
             distance, bearing = math.hypot(rel.x, rel.y), math.atan2(rel.y, rel.x)
-            visible = distance <= self.sight_distance and abs(bearing) <= math.radians(hfov_deg) / 2 and goal_unblocked(observation.depth, hfov_deg, distance, bearing)
+            visible = (
+                distance <= self.sight_distance
+                and abs(bearing) <= math.radians(hfov_deg) / 2
+                and goal_unblocked(observation.depth, hfov_deg, distance, bearing)
+            )
             return TargetEstimate(1.0 if visible else 0.0, distance, bearing)
 
         return target
@@ -294,7 +307,9 @@ class OracleDistance(DistanceModule):
 
         def distance(topomap: TopologicalMap, goal_feature) -> np.ndarray:
             spots = [truth.to_world(node.pose).xy for node in topomap.nodes]
-            return np.array([sim.geodesic_distance(xy, truth.goal.xy) if sim.is_navigable(xy) else math.inf for xy in spots])
+            return np.array(
+                [sim.geodesic_distance(xy, truth.goal.xy) if sim.is_navigable(xy) else math.inf for xy in spots]
+            )
 
         return distance
 

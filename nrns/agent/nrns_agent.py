@@ -100,7 +100,8 @@ class NRNSAgentSpec(AgentSpec):
 
     @property
     def label(self) -> str:
-        return f"G_EA {self.explorable.kind}, G_T {self.target.kind}, G_D {self.distance.kind}; switch threshold {self.switch_threshold}"
+        kinds = f"G_EA {self.explorable.kind}, G_T {self.target.kind}, G_D {self.distance.kind}"
+        return f"{kinds}; switch threshold {self.switch_threshold}"
 
     @property
     def needs_truth(self) -> bool:
@@ -111,19 +112,32 @@ class NRNSAgentSpec(AgentSpec):
         return any(m.needs_features for m in self.modules.values())
 
     def checkpoints(self) -> dict[str, Path | None]:
-        return {f"{slot}.{name}": path for slot, module in self.modules.items() for name, path in module.checkpoints().items()}
+        return {
+            f"{slot}.{name}": path
+            for slot, module in self.modules.items()
+            for name, path in module.checkpoints().items()
+        }
 
     def check(self, key: str = "agent", module_keys: dict[str, str] | None = None) -> None:
         for slot, module in self.modules.items():
             module.check((module_keys or {}).get(slot, f"{key}.{slot}"))
         super().check(key)
 
-    def make(self, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0) -> "NRNSAgent":
+    def make(
+        self, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0
+    ) -> "NRNSAgent":
         return NRNSAgent(self, camera, body, truth=truth, seed=seed)
 
 
 class NRNSAgent:
-    def __init__(self, spec: NRNSAgentSpec, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0):
+    def __init__(
+        self,
+        spec: NRNSAgentSpec,
+        camera: CameraConfig,
+        body: AgentConfig,
+        truth: GroundTruth | None = None,
+        seed: int = 0,
+    ):
         if spec.needs_truth and truth is None:
             raise ValueError(f"agent '{spec.label}' has oracle modules and needs ground truth")
         self.spec = spec
@@ -166,7 +180,11 @@ class NRNSAgent:
     def act(self, observation: Observation) -> StepTrace:
         self.lines, self.expansion = [], None
         action = self._decide(observation)
-        expansion = ExpansionTrace(self.map.positions, self.map.explored, sorted(self.map.edges), **self.expansion) if self.expansion else None
+        expansion = (
+            ExpansionTrace(self.map.positions, self.map.explored, sorted(self.map.edges), **self.expansion)
+            if self.expansion
+            else None
+        )
         return StepTrace(action, self.lines, expansion, self._plan_trace())
 
     def _decide(self, observation: Observation) -> Action:
@@ -187,7 +205,11 @@ class NRNSAgent:
         local, plan = self.local, self.local.plan
         if not self.navigating or plan is None or local.revision == self.plan_reported:
             return None
-        cells = np.where(plan.occupied, 100, np.where(plan.navmap.navigable, 0, 60)) if local.plan_revision > self.plan_reported else None
+        cells = (
+            np.where(plan.occupied, 100, np.where(plan.navmap.navigable, 0, 60))
+            if local.plan_revision > self.plan_reported
+            else None
+        )
         self.plan_reported = local.revision
         return PlanTrace(local.frame, plan.path, plan.goal, local.origin, local.config.cell_size, cells)
 
@@ -206,14 +228,27 @@ class NRNSAgent:
         estimate = self.target(feature, self.goal_feature, observation)
         directions = np.radians(DIRECTIONS_DEG)
         free_flags = np.isclose(directions[:, None], np.reshape(free, (1, -1))).any(axis=1)
-        self.expansion = {"pose": pose, "directions": directions, "free": free_flags, "frontier_distance": FRONTIER_DISTANCE, "switch": estimate.switch}
+        self.expansion = {
+            "pose": pose,
+            "directions": directions,
+            "free": free_flags,
+            "frontier_distance": FRONTIER_DISTANCE,
+            "switch": estimate.switch,
+        }
         if estimate.switch >= self.spec.switch_threshold and node != self.goal_unreachable_from:
             self.heading_for_goal = True
-            self.lines.append(f"goal in sight (switch {estimate.switch:.2f}): drive {estimate.distance:.2f} m at {math.degrees(estimate.bearing):.0f} deg")
+            self.lines.append(
+                f"goal in sight (switch {estimate.switch:.2f}): drive {estimate.distance:.2f} m at "
+                f"{math.degrees(estimate.bearing):.0f} deg"
+            )
             return self._navigate(observation, estimate.distance, estimate.bearing)
         predicted = self.distance(self.map, self.goal_feature)
         self.expansion["predicted"] = predicted
-        candidates = [i for i, n in enumerate(self.map.nodes) if not n.explored and i not in self.failed and math.isfinite(predicted[i])]
+        candidates = [
+            i
+            for i, n in enumerate(self.map.nodes)
+            if not n.explored and i not in self.failed and math.isfinite(predicted[i])
+        ]
         travel = self.map.travel_costs(node)
         if not candidates:
             if self.looks < LOOKS_PER_PLACE:
@@ -221,11 +256,21 @@ class NRNSAgent:
             return self._revisit(observation, travel)
         score = np.array([predicted[i] + travel[i] for i in candidates])
         best = candidates[int(np.argmin(score))]
-        if self.spec.look_around and self.looks < LOOKS_PER_PLACE and (math.isinf(self.expected) or predicted[best] >= self.expected - 0.1):
-            return self._look_around(pose, f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than expected here ({self.expected:.2f} m)")
+        if (
+            self.spec.look_around
+            and self.looks < LOOKS_PER_PLACE
+            and (math.isinf(self.expected) or predicted[best] >= self.expected - 0.1)
+        ):
+            return self._look_around(
+                pose,
+                f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than expected here "
+                f"({self.expected:.2f} m)",
+            )
         self.subgoal = self.expansion["subgoal"] = best
         self.looks, self.expected = 0, float(predicted[best])
-        self.lines.append(f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m")
+        self.lines.append(
+            f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m"
+        )
         return self._navigate_to(observation, self.subgoal)
 
     def _look_around(self, pose, reason: str) -> Action:
@@ -242,14 +287,22 @@ class NRNSAgent:
         """Nothing left to explore from here, all around: go back to the nearest explored
         node (along the graph) whose place was not looked all around yet."""
         radius = self.spec.map.merge_distance
-        unsurveyed = [i for i, n in enumerate(self.map.nodes) if n.explored and math.isfinite(travel[i]) and i != self.current
-                      and all(np.linalg.norm(n.pose.xy - p) > radius for p in self.surveyed)]
+        unsurveyed = [
+            i
+            for i, n in enumerate(self.map.nodes)
+            if n.explored
+            and math.isfinite(travel[i])
+            and i != self.current
+            and all(np.linalg.norm(n.pose.xy - p) > radius for p in self.surveyed)
+        ]
         if not unsurveyed:
             self.lines.append("no unexplored node left anywhere: turn")
             return Action.TURN_LEFT
         node = self.expansion["revisit"] = min(unsurveyed, key=lambda i: travel[i])
         self.looks, self.expected = 0, math.inf
-        self.lines.append(f"no unexplored node left here: back to node {node} ({travel[node]:.2f} m) to look around there")
+        self.lines.append(
+            f"no unexplored node left here: back to node {node} ({travel[node]:.2f} m) to look around there"
+        )
         return self._navigate_to(observation, node)
 
     def _navigate_to(self, observation: Observation, node: int) -> Action:
@@ -275,7 +328,9 @@ class NRNSAgent:
                 return Action.STOP
             remaining = self.local.remaining(observation.odometry)
             if remaining <= self.spec.stop_radius:
-                self.lines.append(f"stuck {remaining:.2f} m from the predicted goal position, within the stop radius: stop")
+                self.lines.append(
+                    f"stuck {remaining:.2f} m from the predicted goal position, within the stop radius: stop"
+                )
                 return Action.STOP
             self.heading_for_goal = False
             self.goal_unreachable_from = self.current

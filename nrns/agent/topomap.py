@@ -77,7 +77,9 @@ class TopologicalMap:
         node = None
         if len(self):
             headings = np.array([n.pose.heading for n in self.nodes])
-            alike = self.explored & (np.abs(np.angle(np.exp(1j * (headings - pose.heading)))) <= math.radians(self.config.merge_heading_deg))
+            alike = self.explored & (
+                np.abs(np.angle(np.exp(1j * (headings - pose.heading)))) <= math.radians(self.config.merge_heading_deg)
+            )
             node = self._nearest(pose.xy, alike)
             if node is None:
                 node = self._nearest(pose.xy, ~self.explored)
@@ -115,7 +117,9 @@ class TopologicalMap:
             return costs
         a, b = np.array(sorted(self.edges)).T
         length = np.linalg.norm(self.positions[a] - self.positions[b], axis=1)
-        graph = csr_matrix((np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(count, count))
+        graph = csr_matrix(
+            (np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(count, count)
+        )
         return dijkstra(graph, directed=True, indices=source)
 
     def graph_arrays(self, feature_dim: int = 512) -> dict[str, np.ndarray]:

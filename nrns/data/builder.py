@@ -34,10 +34,16 @@ DATASET_INFO = "dataset.json"
 def finished_entries(root: Path, planned: dict[str, str]) -> dict[str, dict]:
     """Manifest entries of the planned videos (id -> shard file) that are already done."""
     done: dict[str, dict] = {}
-    entries = (read_manifest(root / MANIFEST) if (root / MANIFEST).exists() else []) + read_journal(root / JOURNAL, parse_manifest_line)
+    entries = (read_manifest(root / MANIFEST) if (root / MANIFEST).exists() else []) + read_journal(
+        root / JOURNAL, parse_manifest_line
+    )
     for entry in entries:
         shard = root / entry["file"]
-        if planned.get(entry["video_id"]) == entry["file"] and shard.is_file() and shard.stat().st_size == entry["bytes"]:
+        if (
+            planned.get(entry["video_id"]) == entry["file"]
+            and shard.is_file()
+            and shard.stat().st_size == entry["bytes"]
+        ):
             done[entry["video_id"]] = entry
     for video_id, file in planned.items():
         shard = root / file
@@ -53,7 +59,9 @@ def finished_entries(root: Path, planned: dict[str, str]) -> dict[str, dict]:
 
 def check_dataset_settings(root: Path, settings: dict) -> None:
     """``dataset.json`` records the settings of a dataset; other ones are refused."""
-    check_or_write_settings(Path(root) / DATASET_INFO, {"format_version": FORMAT_VERSION, "settings": settings}, "a dataset")
+    check_or_write_settings(
+        Path(root) / DATASET_INFO, {"format_version": FORMAT_VERSION, "settings": settings}, "a dataset"
+    )
 
 
 def remove_temporaries(root: Path) -> None:

@@ -76,7 +76,11 @@ def _check_import(kwargs: dict) -> None:
 import_realestate.prepare = _check_import
 
 
-def graphs(dataset: Path = Path("runs/data/apartment_videos"), encoder: EncoderConfig = EncoderConfig(), graph: GraphConfig = GraphConfig()) -> None:
+def graphs(
+    dataset: Path = Path("runs/data/apartment_videos"),
+    encoder: EncoderConfig = EncoderConfig(),
+    graph: GraphConfig = GraphConfig(),
+) -> None:
     """Build a topological graph per video (features cached beside the dataset first) into
     DATASET/graphs/<encoder key>/; resumable.
 
@@ -132,7 +136,10 @@ def inspect(dataset: Path, video: str, out: Path, graphs: Optional[Path] = None)
     if graphs is None:
         found = sorted(Path(dataset).glob(f"graphs/*/{video}.npz"))
         if len(found) > 1:
-            raise ConfigError(f"{Path(dataset) / 'graphs'}: {len(found)} graph folders have video {video!r} ({', '.join(str(p.parent.name) for p in found)}); choose one with --graphs")
+            raise ConfigError(
+                f"{Path(dataset) / 'graphs'}: {len(found)} graph folders have video {video!r} "
+                f"({', '.join(str(p.parent.name) for p in found)}); choose one with --graphs"
+            )
         graph_path = found[0] if found else None
     else:
         graph_path = Path(graphs) / f"{video}.npz"
@@ -149,9 +156,18 @@ def inspect(dataset: Path, video: str, out: Path, graphs: Optional[Path] = None)
         navmap = sim.navigation_map()
         sim.close()
     entry = data.entry(video)
-    info = [f"dataset: {dataset}", f"scene: {clip.scene}", f"frames: {clip.frames}, {clip.metres_walked:.1f} m walked, depth {'yes' if clip.depth is not None else 'no'}, {entry['height']}x{entry['width']}", f"graph file: {graph_path or '-'}"]
+    info = [
+        f"dataset: {dataset}",
+        f"scene: {clip.scene}",
+        f"frames: {clip.frames}, {clip.metres_walked:.1f} m walked, depth "
+        f"{'yes' if clip.depth is not None else 'no'}, {entry['height']}x{entry['width']}",
+        f"graph file: {graph_path or '-'}",
+    ]
     written = record_video(clip, graph, navmap, info, Path(out))
-    print(f"{written}: video {video}, {clip.frames} frames" + (f", graph of {graph.nodes} nodes" if graph is not None else ", no graph (run `nrns data graphs` first)"))
+    print(
+        f"{written}: video {video}, {clip.frames} frames"
+        + (f", graph of {graph.nodes} nodes" if graph is not None else ", no graph (run `nrns data graphs` first)")
+    )
     return 0
 
 

@@ -75,7 +75,13 @@ class _SplitData(L.LightningDataModule):
         raise NotImplementedError
 
     def _loader(self, dataset: Dataset, shuffle: bool):
-        return DataLoader(dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, drop_last=self.drop_last, num_workers=self.hparams.num_workers)
+        return DataLoader(
+            dataset,
+            batch_size=self.hparams.batch_size,
+            shuffle=shuffle,
+            drop_last=self.drop_last,
+            num_workers=self.hparams.num_workers,
+        )
 
     def setup(self, stage: str) -> None:
         wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("predict",)}[stage]
@@ -153,7 +159,9 @@ class DistanceData(_GraphFolderData):
     def _loader(self, dataset: Dataset, shuffle: bool):
         from torch_geometric.loader import DataLoader as GraphLoader
 
-        return GraphLoader(dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, num_workers=self.hparams.num_workers)
+        return GraphLoader(
+            dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, num_workers=self.hparams.num_workers
+        )
 
 
 def _balanced(pairs: list, count: int, rng: np.random.Generator) -> list:
@@ -175,8 +183,12 @@ class _TargetPairs(Dataset):
             by_scene[graph.scene] += target_pairs(graph, positive_distance)
         rng = np.random.default_rng(seed)
         pairs = [pair for scene in sorted(by_scene) for pair in _balanced(by_scene[scene], per_scene, rng)]
-        self.current = torch.tensor(np.stack([p.current for p in pairs]) if pairs else np.zeros((0, FEATURE_DIM)), dtype=torch.float32)
-        self.goal = torch.tensor(np.stack([p.goal for p in pairs]) if pairs else np.zeros((0, FEATURE_DIM)), dtype=torch.float32)
+        self.current = torch.tensor(
+            np.stack([p.current for p in pairs]) if pairs else np.zeros((0, FEATURE_DIM)), dtype=torch.float32
+        )
+        self.goal = torch.tensor(
+            np.stack([p.goal for p in pairs]) if pairs else np.zeros((0, FEATURE_DIM)), dtype=torch.float32
+        )
         self.switch = torch.tensor([p.switch for p in pairs], dtype=torch.float32)
         self.distance = torch.tensor([p.distance for p in pairs], dtype=torch.float32)
         self.bearing = torch.tensor([p.bearing for p in pairs], dtype=torch.float32)
@@ -226,7 +238,9 @@ class TargetData(_GraphFolderData):
         return _TargetPairs(load_graphs(folder), self.hparams.samples_per_scene, seed, self.hparams.positive_distance)
 
 
-def pose_positive_pairs(odometry: np.ndarray, max_distance: float, max_heading_deg: float, min_gap: int = 2) -> np.ndarray:
+def pose_positive_pairs(
+    odometry: np.ndarray, max_distance: float, max_heading_deg: float, min_gap: int = 2
+) -> np.ndarray:
     """(P, 2) frame index pairs of one video that are close in pose but at least
     ``min_gap`` frames apart (so that a pair is more than two copies of one view)."""
     xy, heading = odometry[:, :2], odometry[:, 2]

@@ -43,7 +43,9 @@ class FeatureStore:
         finite, and made from the shard the dataset holds now."""
         path = self.path(video_id)
         if not path.is_file():
-            raise FeatureError(f"{path}: features not computed; run `nrns data graphs --dataset {self.dataset.root}` (or compute())")
+            raise FeatureError(
+                f"{path}: features not computed; run `nrns data graphs --dataset {self.dataset.root}` (or compute())"
+            )
         arrays = read_npz(path, FeatureError)
         for name in ("features", "source_sha256"):
             if name not in arrays:
@@ -51,7 +53,9 @@ class FeatureStore:
         features = arrays["features"]
         frames = self.dataset.entry(video_id)["frames"]
         if features.shape != (frames, FEATURE_DIM) or features.dtype != np.float32:
-            raise FeatureError(f"{path}: field features is {features.dtype} {features.shape}, expected float32 {(frames, FEATURE_DIM)}")
+            raise FeatureError(
+                f"{path}: field features is {features.dtype} {features.shape}, expected float32 {(frames, FEATURE_DIM)}"
+            )
         if not np.isfinite(features).all():
             raise FeatureError(f"{path}: field features is not finite")
         change = self.dataset.source_change(video_id, scalar_text(path, arrays, "source_sha256", FeatureError), path)
@@ -87,5 +91,8 @@ class FeatureStore:
         with torch.inference_mode():
             for video_id in tqdm(todo, desc=f"features -> {self.folder}", unit="video", disable=not progress):
                 features = encode_frames(encoder, self.dataset.load(video_id).rgb).numpy().astype(np.float32)
-                write_npz(self.path(video_id), {"features": features, "source_sha256": np.array(self.dataset.entry(video_id)["sha256"])})
+                write_npz(
+                    self.path(video_id),
+                    {"features": features, "source_sha256": np.array(self.dataset.entry(video_id)["sha256"])},
+                )
         return self

@@ -142,9 +142,13 @@ def _check_graph_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
     sizes = {d: arrays[name].shape[axis] if arrays[name].ndim > axis else -1 for d, (name, axis) in first.items()}
     for name, (dtype, dims) in _GRAPH_FIELDS.items():
         array = arrays[name]
-        expected = tuple(array.shape[i] if d is None and i < array.ndim else sizes.get(d, d) for i, d in enumerate(dims))
+        expected = tuple(
+            array.shape[i] if d is None and i < array.ndim else sizes.get(d, d) for i, d in enumerate(dims)
+        )
         if array.dtype != dtype or array.shape != expected:
-            raise GraphError(f"{path}: field {name} is {array.dtype} {array.shape}, expected {np.dtype(dtype)} {expected}")
+            raise GraphError(
+                f"{path}: field {name} is {array.dtype} {array.shape}, expected {np.dtype(dtype)} {expected}"
+            )
         if array.dtype.kind == "f" and not np.isfinite(array).all():
             raise GraphError(f"{path}: field {name} is not finite")
     nodes, frames, clusters = sizes["N"], sizes["T"], int(arrays["explored"].sum())
@@ -160,10 +164,15 @@ def _check_graph_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
     }
     for name, (low, high) in ranges.items():
         if ((arrays[name] < low) | (arrays[name] >= high)).any():
-            raise GraphError(f"{path}: field {name} holds a value outside [{low}, {high}) ({nodes} nodes, {clusters} explored, {frames} frames)")
+            raise GraphError(
+                f"{path}: field {name} holds a value outside [{low}, {high}) ({nodes} nodes, {clusters} explored, "
+                f"{frames} frames)"
+            )
 
 
-def graph_arrays(poses: list[Pose2], features: np.ndarray, explored: np.ndarray, edges: set[tuple[int, int]]) -> dict[str, np.ndarray]:
+def graph_arrays(
+    poses: list[Pose2], features: np.ndarray, explored: np.ndarray, edges: set[tuple[int, int]]
+) -> dict[str, np.ndarray]:
     """What G_D reads of a graph, from the agent's map and from a video alike: ``x``
     (explored nodes' features, zeros on unexplored ones), ``edge_index`` (every undirected
     edge ``(a, b)``, ``a < b``, in both directions: all ``a -> b`` in sorted order, then
@@ -172,7 +181,9 @@ def graph_arrays(poses: list[Pose2], features: np.ndarray, explored: np.ndarray,
     x = np.where(np.asarray(explored)[:, None], features, 0.0).astype(np.float32)
     pairs = sorted(edges) + sorted((b, a) for a, b in edges)
     edge_index = np.array(pairs, dtype=np.int64).reshape(-1, 2).T.copy()
-    edge_attr = np.array([relative_transform(poses[a], poses[b]).ravel() for a, b in pairs], dtype=np.float32).reshape(-1, 16)
+    edge_attr = np.array([relative_transform(poses[a], poses[b]).ravel() for a, b in pairs], dtype=np.float32).reshape(
+        -1, 16
+    )
     return {"x": x, "edge_index": edge_index, "edge_attr": edge_attr}
 
 
@@ -202,7 +213,14 @@ def cluster_frames(features: np.ndarray, odometry: np.ndarray, config: GraphConf
     preference = np.quantile(similarity[~np.eye(frames, dtype=bool)], config.preference_quantile)
     dampings = [config.damping] + [d for d in RETRY_DAMPINGS if d > config.damping]
     for damping in dampings:
-        model = AffinityPropagation(affinity="precomputed", damping=damping, preference=preference, max_iter=2000, convergence_iter=50, random_state=0)
+        model = AffinityPropagation(
+            affinity="precomputed",
+            damping=damping,
+            preference=preference,
+            max_iter=2000,
+            convergence_iter=50,
+            random_state=0,
+        )
         with warnings.catch_warnings():
             warnings.simplefilter("error", ConvergenceWarning)
             try:
@@ -211,7 +229,9 @@ def cluster_frames(features: np.ndarray, odometry: np.ndarray, config: GraphConf
             except ConvergenceWarning:
                 continue
     else:
-        raise ClusteringError(f"affinity propagation did not converge on {frames} frames with damping {', '.join(map(str, dampings))}")
+        raise ClusteringError(
+            f"affinity propagation did not converge on {frames} frames with damping {', '.join(map(str, dampings))}"
+        )
     exemplars = model.cluster_centers_indices_
     order = np.argsort([np.argmax(labels == k) for k in range(len(exemplars))], kind="stable")
     renumber = np.empty(len(order), dtype=np.int32)
@@ -244,7 +264,9 @@ def _frontier_spots_from_trajectory(pose: Pose2, odometry: np.ndarray, config: G
     return spots
 
 
-def _attachments(explored_members: list[np.ndarray], spots: list[tuple[Pose2, int]], odometry: np.ndarray, merge_radius: float):
+def _attachments(
+    explored_members: list[np.ndarray], spots: list[tuple[Pose2, int]], odometry: np.ndarray, merge_radius: float
+):
     """Per node, (frames, offsets) where it touches the trajectory."""
     attach = [(members, np.zeros(len(members))) for members in explored_members]
     for spot, parent in spots:
@@ -336,7 +358,9 @@ def check_graph_settings(dataset_root: Path, encoder, config: GraphConfig) -> No
     """``graphs.json`` records the graph settings of a graph folder; other ones are refused."""
     from nrns.models.encoder import encoder_key
 
-    check_or_write_settings(graphs_dir(dataset_root, encoder_key(encoder)) / "graphs.json", {"graph": dataclasses.asdict(config)}, "graphs")
+    check_or_write_settings(
+        graphs_dir(dataset_root, encoder_key(encoder)) / "graphs.json", {"graph": dataclasses.asdict(config)}, "graphs"
+    )
 
 
 def _graph_problem(path: Path, dataset: VideoDataset, video_id: str) -> str | None:
@@ -399,9 +423,16 @@ def load_graphs(folder: Path) -> list[VideoGraph]:
     dataset = VideoDataset(root)
     missing = sorted(set(dataset.video_ids) - {g.video_id for g in graphs})
     if missing:
-        raise GraphError(f"{folder}: {len(missing)} videos of {root} have no graph ({', '.join(missing[:3])}...); run `nrns data graphs --dataset {root}` to finish")
+        raise GraphError(
+            f"{folder}: {len(missing)} videos of {root} have no graph ({', '.join(missing[:3])}...); run `nrns "
+            f"data graphs --dataset {root}` to finish"
+        )
     for path, graph in zip(paths, graphs):
-        problem = dataset.source_change(graph.video_id, graph.source_sha256, path) if graph.video_id in dataset.video_ids else "its video is not in the dataset"
+        problem = (
+            dataset.source_change(graph.video_id, graph.source_sha256, path)
+            if graph.video_id in dataset.video_ids
+            else "its video is not in the dataset"
+        )
         if problem is not None:
             raise GraphError(f"{path}: {problem}; run `nrns data graphs --dataset {root}` to rebuild it")
     return graphs

@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import math
 import struct
+import tokenize
 import zipfile
 import zlib
 from pathlib import Path
@@ -25,8 +26,22 @@ from nrns.runinfo import atomic_write_bytes
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 # What zipfile and numpy's header parser raise on damaged bytes: zipfile raises
 # NotImplementedError for an unknown compression method and RuntimeError for an
-# "encrypted" flag, both one flipped bit away.
-_DAMAGE = (zipfile.BadZipFile, zlib.error, struct.error, EOFError, OSError, ValueError, KeyError, NotImplementedError, RuntimeError, OverflowError)
+# "encrypted" flag, both one flipped bit away; numpy's header parser lets the tokenizer's
+# and the parser's own errors through (found by tests/test_damaged_files.py).
+_DAMAGE = (
+    zipfile.BadZipFile,
+    zlib.error,
+    struct.error,
+    EOFError,
+    OSError,
+    ValueError,
+    KeyError,
+    NotImplementedError,
+    RuntimeError,
+    OverflowError,
+    SyntaxError,
+    tokenize.TokenError,
+)
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:

@@ -71,7 +71,9 @@ def read_camera_file(path: Path) -> CameraTrack:
     for number, line in enumerate(lines[1:], start=2):
         fields = line.split()
         if len(fields) != 19:
-            raise InputError(f"{path}: line {number}: expected 19 numbers (timestamp, 6 intrinsics, 12 pose), got {len(fields)}")
+            raise InputError(
+                f"{path}: line {number}: expected 19 numbers (timestamp, 6 intrinsics, 12 pose), got {len(fields)}"
+            )
         try:
             timestamp = int(fields[0])
             values = np.array([float(v) for v in fields[7:]], dtype=np.float64)
@@ -167,7 +169,10 @@ def _frames_from_video(path: Path, timestamps: np.ndarray) -> list[np.ndarray]:
     for t in wanted:
         nearest = int(np.argmin(np.abs(decoded_times - t)))
         if abs(decoded_times[nearest] - t) > 1.0 / fps:
-            raise InputError(f"{path}: no frame within one frame interval of {t:.3f} s (video has {len(images)} frames at {fps:g} fps)")
+            raise InputError(
+                f"{path}: no frame within one frame interval of {t:.3f} s (video has {len(images)} frames at "
+                f"{fps:g} fps)"
+            )
         picked.append(images[nearest])
     return picked
 
@@ -193,7 +198,9 @@ def import_clip(camera_file: Path, config: RealEstateImportConfig) -> Video:
         poses = planar_trajectory(matrices, config.scale)
     except InputError as error:
         raise InputError(f"{camera_file}: {error}") from error
-    images = [centre_crop_resize(i, config.height, config.width) for i in clip_frames(config.frames, track.clip, timestamps)]
+    images = [
+        centre_crop_resize(i, config.height, config.width) for i in clip_frames(config.frames, track.clip, timestamps)
+    ]
     actions = np.full(len(images), UNKNOWN_ACTION, dtype=np.int8)
     return Video(
         video_id=f"re10k_{track.clip}",
@@ -225,10 +232,19 @@ def _import_one(video_id: str) -> dict:
 
 def import_settings(config: RealEstateImportConfig) -> dict:
     """What an imported dataset's ``dataset.json`` remembers."""
-    return {"realestate10k": {"height": config.height, "width": config.width, "scale": config.scale, "stride": config.stride}}
+    return {
+        "realestate10k": {
+            "height": config.height,
+            "width": config.width,
+            "scale": config.scale,
+            "stride": config.stride,
+        }
+    }
 
 
-def import_realestate(config: RealEstateImportConfig, out: Path, workers: int | None = None, progress: bool = True) -> list[dict]:
+def import_realestate(
+    config: RealEstateImportConfig, out: Path, workers: int | None = None, progress: bool = True
+) -> list[dict]:
     """Import every camera file under ``config.cameras`` into the dataset ``out``."""
     if not config.cameras.is_dir():
         raise InputError(f"{config.cameras}: camera folder does not exist")
@@ -249,4 +265,3 @@ def import_realestate(config: RealEstateImportConfig, out: Path, workers: int | 
         progress=progress,
         desc="realestate10k",
     )
-

@@ -90,7 +90,9 @@ class TargetPair:
     bearing: float  # radians, left positive
 
 
-def target_pairs(graph: VideoGraph, positive_distance: float = 2.0, hfov_deg: float = 120.0, margin: float = 1.0) -> list[TargetPair]:
+def target_pairs(
+    graph: VideoGraph, positive_distance: float = 2.0, hfov_deg: float = 120.0, margin: float = 1.0
+) -> list[TargetPair]:
     """All labelled (current, goal) pairs of explored nodes of one graph."""
     explored = np.nonzero(graph.explored)[0]
     half_fov = math.radians(hfov_deg) / 2

@@ -133,7 +133,18 @@ def manifest_entry(path: Path, video: Video) -> dict:
 
 # ----------------------------------------------------------------------------- read
 
-_REQUIRED = ("format_version", "video_id", "scene", "frame_index", "true_pose", "odometry", "action", "image_size", "rgb_png", "rgb_offsets")
+_REQUIRED = (
+    "format_version",
+    "video_id",
+    "scene",
+    "frame_index",
+    "true_pose",
+    "odometry",
+    "action",
+    "image_size",
+    "rgb_png",
+    "rgb_offsets",
+)
 _DTYPES = {
     "format_version": np.int32,
     "frame_index": np.int32,
@@ -148,11 +159,19 @@ _DTYPES = {
 }
 
 
-def _decode_frames(path: Path, field: str, arrays: dict[str, np.ndarray], shape: tuple[int, ...], dtype, flags: int) -> np.ndarray:
+def _decode_frames(
+    path: Path, field: str, arrays: dict[str, np.ndarray], shape: tuple[int, ...], dtype, flags: int
+) -> np.ndarray:
     """The frames of ``{field}_png``, each checked to decode to ``shape`` and ``dtype``."""
     blob, offsets = arrays[f"{field}_png"], arrays[f"{field}_offsets"]
     frames = shape[0]
-    if blob.ndim != 1 or offsets.shape != (frames + 1,) or offsets[0] != 0 or offsets[-1] != len(blob) or np.any(np.diff(offsets) <= 0):
+    if (
+        blob.ndim != 1
+        or offsets.shape != (frames + 1,)
+        or offsets[0] != 0
+        or offsets[-1] != len(blob)
+        or np.any(np.diff(offsets) <= 0)
+    ):
         raise ShardError(f"{path}: field {field}_offsets does not describe {frames} frames in {field}_png")
     images = []
     for t in range(frames):
@@ -163,7 +182,10 @@ def _decode_frames(path: Path, field: str, arrays: dict[str, np.ndarray], shape:
         if image is None:
             raise ShardError(f"{path}: field {field}_png: frame {t} is not a valid PNG")
         if image.shape != shape[1:] or image.dtype != dtype:
-            raise ShardError(f"{path}: field {field}_png: frame {t} decodes to {image.dtype} {image.shape}, expected {np.dtype(dtype)} {shape[1:]}")
+            raise ShardError(
+                f"{path}: field {field}_png: frame {t} decodes to {image.dtype} {image.shape}, expected "
+                f"{np.dtype(dtype)} {shape[1:]}"
+            )
         images.append(image)
     return np.stack(images)
 
@@ -192,7 +214,9 @@ def _checked_arrays(path: Path, entry: dict | None, images: bool) -> dict[str, n
         if name in arrays and arrays[name].dtype != dtype:
             raise ShardError(f"{path}: field {name} has dtype {arrays[name].dtype}, expected {np.dtype(dtype)}")
     if arrays["format_version"].shape != () or int(arrays["format_version"]) != FORMAT_VERSION:
-        raise ShardError(f"{path}: field format_version is {arrays['format_version']}, this reader reads {FORMAT_VERSION}")
+        raise ShardError(
+            f"{path}: field format_version is {arrays['format_version']}, this reader reads {FORMAT_VERSION}"
+        )
     for name in ("video_id", "scene"):
         scalar_text(path, arrays, name, ShardError)
     if images and ("depth_png" in arrays) != ("depth_offsets" in arrays):
@@ -205,7 +229,9 @@ def _checked_arrays(path: Path, entry: dict | None, images: bool) -> dict[str, n
         raise ShardError(f"{path}: field frame_index must be a non-empty 1-D array, got shape {frame_index.shape}")
     steps = np.diff(frame_index)
     if np.any(steps <= 0):
-        raise ShardError(f"{path}: field frame_index is not strictly increasing (at position {int(np.argmax(steps <= 0)) + 1})")
+        raise ShardError(
+            f"{path}: field frame_index is not strictly increasing (at position {int(np.argmax(steps <= 0)) + 1})"
+        )
     for name in ("true_pose", "odometry"):
         poses = arrays[name]
         if poses.shape != (frames, 3):
@@ -224,7 +250,11 @@ def read_motion(path: Path, entry: dict | None = None) -> dict[str, np.ndarray]:
     `read_shard` checks them, without decoding a single image."""
     arrays = _checked_arrays(path, entry, images=False)
     if entry is not None:
-        found = {"video_id": str(arrays["video_id"]), "scene": str(arrays["scene"]), "frames": len(arrays["frame_index"])}
+        found = {
+            "video_id": str(arrays["video_id"]),
+            "scene": str(arrays["scene"]),
+            "frames": len(arrays["frame_index"]),
+        }
         _check_against_manifest(path, found, entry)
     return {name: arrays[name] for name in ("frame_index", "true_pose", "odometry", "action")}
 
@@ -253,7 +283,14 @@ def read_shard(path: Path, entry: dict | None = None) -> Video:
         frame_index=frame_index,
     )
     if entry is not None:
-        found = {"video_id": video.video_id, "scene": video.scene, "frames": video.frames, "height": height, "width": width, "has_depth": depth is not None}
+        found = {
+            "video_id": video.video_id,
+            "scene": video.scene,
+            "frames": video.frames,
+            "height": height,
+            "width": width,
+            "has_depth": depth is not None,
+        }
         _check_against_manifest(path, found, entry)
     return video
 
@@ -268,7 +305,17 @@ def _check_against_manifest(path: Path, found: dict, entry: dict) -> None:
 # ------------------------------------------------------------------------- manifest
 
 MANIFEST = "manifest.jsonl"
-_MANIFEST_TYPES = {"video_id": str, "file": str, "scene": str, "frames": int, "height": int, "width": int, "has_depth": bool, "bytes": int, "sha256": str}
+_MANIFEST_TYPES = {
+    "video_id": str,
+    "file": str,
+    "scene": str,
+    "frames": int,
+    "height": int,
+    "width": int,
+    "has_depth": bool,
+    "bytes": int,
+    "sha256": str,
+}
 
 
 def parse_manifest_line(path: Path, number: int, line: str) -> dict:

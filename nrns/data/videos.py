@@ -82,7 +82,13 @@ def record_video(sim: Simulator, scene: str, index: int, config: VideoGeneration
     points = _sample_points(sim, rng, count)
     start = Pose2(*points[0], rng.uniform(-math.pi, math.pi))
     obs = sim.reset(scene, pose=start, seed=int(rng.integers(2**31)))
-    rgb, depth, poses, odometry, actions = [obs.rgb], [obs.depth], [sim.true_pose.as_array()], [obs.odometry.as_array()], []
+    rgb, depth, poses, odometry, actions = (
+        [obs.rgb],
+        [obs.depth],
+        [sim.true_pose.as_array()],
+        [obs.odometry.as_array()],
+        [],
+    )
     for goal in points[1:]:
         for _ in range(config.max_segment_actions):
             action = sim.shortest_path_next_action(goal)
@@ -112,7 +118,9 @@ def record_video(sim: Simulator, scene: str, index: int, config: VideoGeneration
 _worker: dict = {}
 
 
-def _init_worker(make_simulator: Callable[[WorldConfig], Simulator], world: WorldConfig, config: VideoGenerationConfig, root: str) -> None:
+def _init_worker(
+    make_simulator: Callable[[WorldConfig], Simulator], world: WorldConfig, config: VideoGenerationConfig, root: str
+) -> None:
     if "sim" in _worker:
         _worker["sim"].close()
     _worker.update(sim=make_simulator(world), config=config, root=Path(root))

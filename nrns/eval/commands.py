@@ -48,11 +48,15 @@ def run(
 run.prepare = lambda kwargs: prepare_evaluation(kwargs["world"], kwargs["agent"], kwargs["evaluation"], kwargs["out"])
 
 
+# The default grid as a config holds it (jsonargparse writes dataclass defaults only as dicts).
+TABLE3 = [{k: v for k, v in dataclasses.asdict(row).items() if v is not None} for row in TABLE3_ROWS]
+
+
 def sweep(
     world: WorldConfig = WorldConfig(),
     agent: NRNSAgentSpec = lazy_instance(NRNSAgentSpec),
     oracles: Oracles = lazy_instance(Oracles),
-    rows: list[SweepRow] = [{k: v for k, v in dataclasses.asdict(row).items() if v is not None} for row in TABLE3_ROWS],
+    rows: list[SweepRow] = TABLE3,
     evaluation: EvalConfig = EvalConfig(),
     out: Path = Path("runs/sweep/ablation"),
     workers: Optional[PositiveInt] = None,
@@ -78,10 +82,16 @@ def sweep(
     print((Path(out) / "results.md").read_text())
 
 
-sweep.prepare = lambda kwargs: prepare_sweep(kwargs["world"], kwargs["agent"], kwargs["rows"], kwargs["evaluation"], kwargs["out"], kwargs["oracles"])
+sweep.prepare = lambda kwargs: prepare_sweep(
+    kwargs["world"], kwargs["agent"], kwargs["rows"], kwargs["evaluation"], kwargs["out"], kwargs["oracles"]
+)
 
 
-def episodes(world: WorldConfig = WorldConfig(), episodes: EpisodeGenerationConfig = EpisodeGenerationConfig(), out: Path = Path("runs/episodes/apartment_test")) -> None:
+def episodes(
+    world: WorldConfig = WorldConfig(),
+    episodes: EpisodeGenerationConfig = EpisodeGenerationConfig(),
+    out: Path = Path("runs/episodes/apartment_test"),
+) -> None:
     """Generate image-goal test episodes (straight/curved x easy/medium/hard) into
     OUT/episodes.json.gz, in the layout of Habitat episode datasets.
 
@@ -105,7 +115,11 @@ def episodes(world: WorldConfig = WorldConfig(), episodes: EpisodeGenerationConf
         print(f"  {path_type:>8} {difficulty:<6} {count}")
 
 
-def place_recognition(dataset: Path = Path("runs/data/apartment_videos_val"), encoder: EncoderConfig = EncoderConfig(), stride: PositiveInt = 3) -> None:
+def place_recognition(
+    dataset: Path = Path("runs/data/apartment_videos_val"),
+    encoder: EncoderConfig = EncoderConfig(),
+    stride: PositiveInt = 3,
+) -> None:
     """Print same-place retrieval recall@1 on a dataset of held-out scenes, for the given
     encoder and for a randomly initialised one at the same resolution.
 
@@ -118,7 +132,9 @@ def place_recognition(dataset: Path = Path("runs/data/apartment_videos_val"), en
     from nrns.eval.place_recognition import recall_at_1
 
     data = VideoDataset(dataset)
-    random_init = EncoderConfig(checkpoint=None, seed=encoder.seed, input_height=encoder.input_height, input_width=encoder.input_width)
+    random_init = EncoderConfig(
+        checkpoint=None, seed=encoder.seed, input_height=encoder.input_height, input_width=encoder.input_width
+    )
     for name, config in (("random init", random_init), ("this encoder", encoder)):
         recall, queries = recall_at_1(data, config, stride)
         print(f"{name:>12}: recall@1 {recall:.3f} over {queries} queries, encoder {config.description}")

@@ -46,7 +46,11 @@ STRAIGHT_HEADING_DEG = 45.0
 
 def classify(geodesic: float, euclidean: float, heading_difference: float) -> tuple[str, Optional[str]]:
     """(path type, difficulty); difficulty is None outside 1.5-10 m."""
-    straight = euclidean > 0 and geodesic / euclidean < STRAIGHT_RATIO and abs(wrap_angle(heading_difference)) < math.radians(STRAIGHT_HEADING_DEG)
+    straight = (
+        euclidean > 0
+        and geodesic / euclidean < STRAIGHT_RATIO
+        and abs(wrap_angle(heading_difference)) < math.radians(STRAIGHT_HEADING_DEG)
+    )
     difficulty = next((name for name, (lo, hi) in DIFFICULTIES.items() if lo <= geodesic < hi), None)
     return ("straight" if straight else "curved"), difficulty
 
@@ -72,7 +76,12 @@ class Episode:
             "scene_id": self.scene_id,
             "start_position": to_habitat_position(self.start.x, self.start.y),
             "start_rotation": heading_to_habitat_rotation(self.start.heading),
-            "goals": [{"position": to_habitat_position(self.goal.x, self.goal.y), "rotation": heading_to_habitat_rotation(self.goal.heading)}],
+            "goals": [
+                {
+                    "position": to_habitat_position(self.goal.x, self.goal.y),
+                    "rotation": heading_to_habitat_rotation(self.goal.heading),
+                }
+            ],
             "info": {"geodesic_distance": self.geodesic_distance, "euclidean_distance": self.euclidean_distance},
             "path_type": self.path_type,
             "difficulty": self.difficulty,
@@ -96,13 +105,23 @@ class Episode:
                 difficulty=str(record["difficulty"]),
             )
         except (KeyError, IndexError, TypeError, ValueError, OverflowError) as error:
-            raise EpisodeError(f"{where}: field {error} is missing or malformed (expected the Habitat episode layout)") from error
-        numbers = {"start": episode.start.as_array(), "goal": episode.goal.as_array(), "info.geodesic_distance": episode.geodesic_distance, "info.euclidean_distance": episode.euclidean_distance}
+            raise EpisodeError(
+                f"{where}: field {error} is missing or malformed (expected the Habitat episode layout)"
+            ) from error
+        numbers = {
+            "start": episode.start.as_array(),
+            "goal": episode.goal.as_array(),
+            "info.geodesic_distance": episode.geodesic_distance,
+            "info.euclidean_distance": episode.euclidean_distance,
+        }
         for name, value in numbers.items():
             if not np.isfinite(value).all():
                 raise EpisodeError(f"{where}: field {name} is not finite")
         if episode.path_type not in PATH_TYPES or episode.difficulty not in DIFFICULTIES:
-            raise EpisodeError(f"{where}: path_type {episode.path_type!r} / difficulty {episode.difficulty!r} not one of {PATH_TYPES} / {tuple(DIFFICULTIES)}")
+            raise EpisodeError(
+                f"{where}: path_type {episode.path_type!r} / difficulty {episode.difficulty!r} not one of "
+                f"{PATH_TYPES} / {tuple(DIFFICULTIES)}"
+            )
         return episode
 
 
@@ -184,14 +203,19 @@ def generate_episodes(sim: Simulator, config: EpisodeGenerationConfig) -> list[E
                 break
             sim.load(scene)
             rng = np.random.default_rng([config.seed, round_, zlib.crc32(scene.encode())])
-            taken = {setting: sum(e.scene_id == scene and e.setting == setting for e in episodes) for setting in SETTINGS}
+            taken = {
+                setting: sum(e.scene_id == scene and e.setting == setting for e in episodes) for setting in SETTINGS
+            }
             wanted = sum(max(0, min(cap - taken[s], config.per_setting - counts[s])) for s in SETTINGS)
             for _ in range(config.attempts_per_episode * wanted):
                 if all(taken[s] >= cap or counts[s] >= config.per_setting for s in SETTINGS):
                     break
                 start = Pose2(*sim.sample_navigable_point(rng), rng.uniform(-math.pi, math.pi))
                 goal = Pose2(*sim.sample_navigable_point(rng), rng.uniform(-math.pi, math.pi))
-                if not (has_clearance(sim, start.xy, config.min_clearance) and has_clearance(sim, goal.xy, config.min_clearance)):
+                if not (
+                    has_clearance(sim, start.xy, config.min_clearance)
+                    and has_clearance(sim, goal.xy, config.min_clearance)
+                ):
                     continue
                 geodesic = sim.geodesic_distance(start.xy, goal.xy)
                 if not math.isfinite(geodesic):
@@ -203,8 +227,15 @@ def generate_episodes(sim: Simulator, config: EpisodeGenerationConfig) -> list[E
                 taken[setting] += 1
                 counts[setting] += 1
                 number = sum(e.scene_id == scene for e in episodes)
-                episodes.append(Episode(f"{scene}_ep{number:04d}", scene, start, goal, round(geodesic, 6), round(euclidean, 6), *setting))
+                episodes.append(
+                    Episode(
+                        f"{scene}_ep{number:04d}", scene, start, goal, round(geodesic, 6), round(euclidean, 6), *setting
+                    )
+                )
     missing = {f"{p}/{d}": config.per_setting - n for (p, d), n in counts.items() if n < config.per_setting}
     if missing:
-        raise ConfigError(f"not enough episodes in {len(scenes)} {config.split} scenes: missing {missing}; use more scenes (episodes.scenes) or fewer per setting")
+        raise ConfigError(
+            f"not enough episodes in {len(scenes)} {config.split} scenes: missing {missing}; use more scenes "
+            "(episodes.scenes) or fewer per setting"
+        )
     return episodes

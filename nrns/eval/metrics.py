@@ -104,7 +104,9 @@ class HabitatSuccess(Metric):
     dependencies = ("distance_to_goal", "steps")
 
     def compute(self, trace, done):
-        return float(trace.called_stop and done["distance_to_goal"] <= SUCCESS_DISTANCE and done["steps"] <= trace.max_steps)
+        return float(
+            trace.called_stop and done["distance_to_goal"] <= SUCCESS_DISTANCE and done["steps"] <= trace.max_steps
+        )
 
 
 class SPL(Metric):
@@ -124,7 +126,15 @@ class HabitatSPL(SPL):
 
 
 ALL_METRICS: tuple[type[Metric], ...] = (
-    Steps, Collisions, PathLength, DistanceToGoal, EuclideanDistanceToGoal, Success, HabitatSuccess, SPL, HabitatSPL,
+    Steps,
+    Collisions,
+    PathLength,
+    DistanceToGoal,
+    EuclideanDistanceToGoal,
+    Success,
+    HabitatSuccess,
+    SPL,
+    HabitatSPL,
 )
 
 

@@ -19,7 +19,9 @@ from nrns.data.shards import VideoDataset
 from nrns.models.encoder import EncoderConfig
 
 
-def retrieval_hits(features: np.ndarray, poses: np.ndarray, video: np.ndarray, stride: int, max_distance: float, max_heading_deg: float) -> tuple[int, int]:
+def retrieval_hits(
+    features: np.ndarray, poses: np.ndarray, video: np.ndarray, stride: int, max_distance: float, max_heading_deg: float
+) -> tuple[int, int]:
     """(right retrievals, queries) within one scene: features (N, D), true poses (N, 3) and
     the video each frame belongs to (N,)."""
     features = features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-8)
@@ -36,7 +38,13 @@ def retrieval_hits(features: np.ndarray, poses: np.ndarray, video: np.ndarray, s
     return hits, queries
 
 
-def recall_at_1(dataset: VideoDataset, encoder: EncoderConfig, stride: int = 3, max_distance: float = 1.0, max_heading_deg: float = 30.0) -> tuple[float, int]:
+def recall_at_1(
+    dataset: VideoDataset,
+    encoder: EncoderConfig,
+    stride: int = 3,
+    max_distance: float = 1.0,
+    max_heading_deg: float = 30.0,
+) -> tuple[float, int]:
     """(recall@1, number of queries) of ``encoder`` on ``dataset``."""
     store = FeatureStore(dataset, encoder).compute(progress=False)
     by_scene = defaultdict(list)

@@ -70,7 +70,17 @@ RECORD_MODES = get_args(RecordMode)
 RECORDINGS = "recordings"
 
 
-def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed: int, max_steps: int, record: RecordMode = "none", recordings: Path | None = None, settings: Sequence[str] = ()) -> dict:
+def run_episode(
+    sim,
+    spec: AgentSpec,
+    world: WorldConfig,
+    episode: Episode,
+    seed: int,
+    max_steps: int,
+    record: RecordMode = "none",
+    recordings: Path | None = None,
+    settings: Sequence[str] = (),
+) -> dict:
     """One episode: reset at the start pose, render the goal image, act until stop or
     ``max_steps``; returns the episode's record. With ``record`` ``all`` (or ``failures``,
     for an episode that fails by the NRNS rule) it is also written to
@@ -87,8 +97,18 @@ def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed
     if record != "none":
         from nrns.viz.episode import EpisodeRecorder
 
-        info = [f"scene: {episode.scene_id}", f"setting: {episode.path_type}, {episode.difficulty}", f"geodesic distance: {episode.geodesic_distance:.2f} m", f"start: {pose_text(episode.start)}", f"goal: {pose_text(episode.goal)}", f"seed: {seed}", *settings]
-        recorder = EpisodeRecorder(Path(recordings) / f"{episode.episode_id}.rrd", episode, sim.navigation_map(), goal_rgb, info)
+        info = [
+            f"scene: {episode.scene_id}",
+            f"setting: {episode.path_type}, {episode.difficulty}",
+            f"geodesic distance: {episode.geodesic_distance:.2f} m",
+            f"start: {pose_text(episode.start)}",
+            f"goal: {pose_text(episode.goal)}",
+            f"seed: {seed}",
+            *settings,
+        ]
+        recorder = EpisodeRecorder(
+            Path(recordings) / f"{episode.episode_id}.rrd", episode, sim.navigation_map(), goal_rgb, info
+        )
     positions, collisions, called_stop = [sim.true_pose.xy], 0, False
     try:
         for step in range(max_steps):
@@ -105,7 +125,15 @@ def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed
         if recorder is not None:
             recorder.close(keep=False)
         raise
-    outcome = EpisodeTrace(np.array(positions), goal, episode.geodesic_distance, called_stop, collisions, lambda p: sim.geodesic_distance(p, goal), max_steps)
+    outcome = EpisodeTrace(
+        np.array(positions),
+        goal,
+        episode.geodesic_distance,
+        called_stop,
+        collisions,
+        lambda p: sim.geodesic_distance(p, goal),
+        max_steps,
+    )
     result = {
         "episode_id": episode.episode_id,
         "scene_id": episode.scene_id,
@@ -136,7 +164,9 @@ def pose_text(pose: Pose2) -> str:
 _worker: dict = {}
 
 
-def _init_worker(world: WorldConfig, spec: AgentSpec, config: EvalConfig, record: str = "none", out: Path | None = None) -> None:
+def _init_worker(
+    world: WorldConfig, spec: AgentSpec, config: EvalConfig, record: str = "none", out: Path | None = None
+) -> None:
     """One simulator per worker; torch on one thread, since the evaluator runs one worker
     per core (several threads per worker spin against each other's cores)."""
     from nrns.sim import make_simulator
@@ -147,13 +177,31 @@ def _init_worker(world: WorldConfig, spec: AgentSpec, config: EvalConfig, record
         torch.set_num_threads(1)
 
     settings = settings_lines(world, spec, config)
-    _worker.update(sim=make_simulator(world), world=world, spec=spec, config=config, record=record, recordings=None if out is None else Path(out) / RECORDINGS, settings=settings)
+    _worker.update(
+        sim=make_simulator(world),
+        world=world,
+        spec=spec,
+        config=config,
+        record=record,
+        recordings=None if out is None else Path(out) / RECORDINGS,
+        settings=settings,
+    )
 
 
 def _run(episode: Episode) -> dict:
     w = _worker
     seed = episode_seed(w["config"].seed, episode.episode_id)
-    return run_episode(w["sim"], w["spec"], w["world"], episode, seed, w["config"].max_steps, w["record"], w["recordings"], w["settings"])
+    return run_episode(
+        w["sim"],
+        w["spec"],
+        w["world"],
+        episode,
+        seed,
+        w["config"].max_steps,
+        w["record"],
+        w["recordings"],
+        w["settings"],
+    )
 
 
 def select_episodes(config: EvalConfig) -> list[Episode]:
@@ -175,7 +223,11 @@ def parse_record(path: Path, number: int, line: str) -> dict:
         record = json.loads(line)
     except json.JSONDecodeError as error:
         raise RunFolderError(f"{path}: line {number} is not valid JSON ({error})") from error
-    if not isinstance(record, dict) or not isinstance(record.get("episode_id"), str) or not isinstance(record.get("metrics"), dict):
+    if (
+        not isinstance(record, dict)
+        or not isinstance(record.get("episode_id"), str)
+        or not isinstance(record.get("metrics"), dict)
+    ):
         raise RunFolderError(f"{path}: line {number} is not an episode record (episode_id and metrics)")
     return record
 
@@ -203,7 +255,9 @@ def evaluation_settings(world: WorldConfig, spec: AgentSpec, config: EvalConfig)
     }
 
 
-def prepare_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, module_keys: dict[str, str] | None = None) -> list[Episode]:
+def prepare_evaluation(
+    world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, module_keys: dict[str, str] | None = None
+) -> list[Episode]:
     """Check everything an evaluation reads before anything runs (the episode file, every
     checkpoint, the settings of a folder resumed); returns the episodes to evaluate.
     ``module_keys`` names the config key of each module, where not ``agent.<module>``."""
@@ -213,7 +267,15 @@ def prepare_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, 
     return episodes
 
 
-def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: RecordMode = "none") -> list[dict]:
+def run_evaluation(
+    world: WorldConfig,
+    spec: AgentSpec,
+    config: EvalConfig,
+    out: Path,
+    workers: int | None = None,
+    progress: bool = True,
+    record: RecordMode = "none",
+) -> list[dict]:
     """Evaluate ``spec`` on the episodes of ``config`` into ``out`` (see the module), with
     `run_episode`'s ``record`` mode for recordings in ``out/recordings/``; recordings left
     unfinished by a kill are removed (their episodes run again)."""
@@ -227,7 +289,9 @@ def run_evaluation(world: WorldConfig, spec: AgentSpec, config: EvalConfig, out:
     journal = out / RESULTS
     wanted = {e.episode_id for e in episodes}
     finished_before = finished_records(journal)
-    atomic_write_text(journal, "".join(json.dumps(finished_before[k], sort_keys=True) + "\n" for k in sorted(finished_before)))
+    atomic_write_text(
+        journal, "".join(json.dumps(finished_before[k], sort_keys=True) + "\n" for k in sorted(finished_before))
+    )
     done = {k: v for k, v in finished_before.items() if k in wanted}
     pending = [e for e in episodes if e.episode_id not in done]
     if done and pending and record != "none" and progress:
@@ -254,7 +318,9 @@ def world_lines(world: WorldConfig, config: EvalConfig) -> list[str]:
     """The settings every agent of a run shares: world, noise, sliding, episodes."""
     noise = world.noise
     return [
-        f"world: {world.building.family}, {world.camera.height}x{world.camera.width}, actuation noise {'on' if noise.actuation else 'off'}, sensor noise {'on' if noise.sensor else 'off'}, sliding {'on' if world.agent.allow_sliding else 'off'}",
+        f"world: {world.building.family}, {world.camera.height}x{world.camera.width}, actuation noise "
+        f"{'on' if noise.actuation else 'off'}, sensor noise {'on' if noise.sensor else 'off'}, sliding "
+        f"{'on' if world.agent.allow_sliding else 'off'}",
         f"episodes: {config.episodes}, max {config.max_steps} steps, seed {config.seed}",
     ]
 
@@ -265,7 +331,10 @@ def summarise(records: list[dict]) -> dict[tuple[str, str], dict[str, float]]:
         for difficulty in DIFFICULTIES:
             rows = [r["metrics"] for r in records if r["path_type"] == path_type and r["difficulty"] == difficulty]
             if rows:
-                table[(path_type, difficulty)] = {"episodes": len(rows), **{k: float(np.mean([m[k] for m in rows])) for k in rows[0]}}
+                table[(path_type, difficulty)] = {
+                    "episodes": len(rows),
+                    **{k: float(np.mean([m[k] for m in rows])) for k in rows[0]},
+                }
     return table
 
 
@@ -277,7 +346,14 @@ SUCCESS_RULES = (
 
 def table_head(first_column: str) -> list[str]:
     """Header and rule of a paper-layout table: Success and SPL per difficulty."""
-    return ["| " + first_column + " | " + " | ".join(f"{d.capitalize()} Succ | {d.capitalize()} SPL" for d in DIFFICULTIES) + " |", "|---|" + "---|---|" * len(DIFFICULTIES)]
+    return [
+        "| "
+        + first_column
+        + " | "
+        + " | ".join(f"{d.capitalize()} Succ | {d.capitalize()} SPL" for d in DIFFICULTIES)
+        + " |",
+        "|---|" + "---|---|" * len(DIFFICULTIES),
+    ]
 
 
 def table_row(label: str, table: dict, path_type: str, success: str, spl: str) -> str:
@@ -302,8 +378,28 @@ def write_tables(out: Path, records: list[dict], settings: list[str]) -> None:
     counts = ", ".join(f"{p}/{d} {e['episodes']}" for (p, d), e in table.items())
     markdown = ["# Results", "", *[f"- {line}" for line in settings], f"- episodes per setting: {counts}", ""]
     for success, spl, rule in SUCCESS_RULES:
-        markdown += [f"## Success and SPL (%), {rule}", "", *table_head("Path"), *[table_row(p.capitalize(), table, p, success, spl) for p in PATH_TYPES], ""]
+        markdown += [
+            f"## Success and SPL (%), {rule}",
+            "",
+            *table_head("Path"),
+            *[table_row(p.capitalize(), table, p, success, spl) for p in PATH_TYPES],
+            "",
+        ]
     atomic_write_text(out / "results.md", "\n".join(markdown))
-    fields = ["path_type", "difficulty", "episodes", "success", "spl", "habitat_success", "habitat_spl", "distance_to_goal", "steps", "collisions"]
-    rows = [{"path_type": p, "difficulty": d, **{k: round(entry[k], 6) for k in fields[2:]}} for (p, d), entry in table.items()]
+    fields = [
+        "path_type",
+        "difficulty",
+        "episodes",
+        "success",
+        "spl",
+        "habitat_success",
+        "habitat_spl",
+        "distance_to_goal",
+        "steps",
+        "collisions",
+    ]
+    rows = [
+        {"path_type": p, "difficulty": d, **{k: round(entry[k], 6) for k in fields[2:]}}
+        for (p, d), entry in table.items()
+    ]
     atomic_write_text(out / "results.csv", csv_text(fields, rows))

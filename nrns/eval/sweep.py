@@ -52,7 +52,12 @@ class Oracles:
         distance: G_D's oracle.
     """
 
-    def __init__(self, explorable: Optional[ExplorableModule] = None, target: Optional[TargetModule] = None, distance: Optional[DistanceModule] = None):
+    def __init__(
+        self,
+        explorable: Optional[ExplorableModule] = None,
+        target: Optional[TargetModule] = None,
+        distance: Optional[DistanceModule] = None,
+    ):
         self.explorable = explorable if explorable is not None else OracleExplorableArea()
         self.target = target if target is not None else OracleTarget()
         self.distance = distance if distance is not None else OracleDistance()
@@ -85,8 +90,13 @@ class SweepRow:
         own = {slot: getattr(self, slot) for slot in MODULE_SLOTS if getattr(self, slot) is not None}
         both = sorted(set(swapped) & set(own))
         if both:
-            raise ConfigError(f"rows[{number}] ({self.name}): {', '.join(both)} is both in oracle and given a module of its own")
-        keys = {slot: "oracles." + slot if slot in swapped else f"rows[{number}].{slot}" if slot in own else "agent." + slot for slot in MODULE_SLOTS}
+            raise ConfigError(
+                f"rows[{number}] ({self.name}): {', '.join(both)} is both in oracle and given a module of its own"
+            )
+        keys = {
+            slot: "oracles." + slot if slot in swapped else f"rows[{number}].{slot}" if slot in own else "agent." + slot
+            for slot in MODULE_SLOTS
+        }
         return base.with_modules(**swapped, **own), keys
 
     @property
@@ -102,7 +112,14 @@ TABLE3_ROWS = [
 ]
 
 
-def prepare_sweep(world: WorldConfig, base: NRNSAgentSpec, rows: list[SweepRow], config: EvalConfig, out: Path, oracles: Oracles | None = None) -> dict[str, NRNSAgentSpec]:
+def prepare_sweep(
+    world: WorldConfig,
+    base: NRNSAgentSpec,
+    rows: list[SweepRow],
+    config: EvalConfig,
+    out: Path,
+    oracles: Oracles | None = None,
+) -> dict[str, NRNSAgentSpec]:
     """Every row's agent, after checking what every row reads and the settings of every
     row folder resumed (`prepare_evaluation`), before the first row runs."""
     slugs = [row.slug for row in rows]
@@ -115,13 +132,32 @@ def prepare_sweep(world: WorldConfig, base: NRNSAgentSpec, rows: list[SweepRow],
     return agents
 
 
-def run_sweep(world: WorldConfig, base: NRNSAgentSpec, rows: list[SweepRow], config: EvalConfig, out: Path, workers: int | None = None, progress: bool = True, record: RecordMode = "none", oracles: Oracles | None = None) -> dict[str, list[dict]]:
+def run_sweep(
+    world: WorldConfig,
+    base: NRNSAgentSpec,
+    rows: list[SweepRow],
+    config: EvalConfig,
+    out: Path,
+    workers: int | None = None,
+    progress: bool = True,
+    record: RecordMode = "none",
+    oracles: Oracles | None = None,
+) -> dict[str, list[dict]]:
     """Evaluate every row (resumable; recordings, per ``record``, in each row's folder),
     then write the sweep's tables; returns each row's per-episode records."""
     out = Path(out)
     agents = prepare_sweep(world, base, rows, config, out, oracles)
-    records = {row.name: run_evaluation(world, agents[row.name], config, out / row.slug, workers=workers, progress=progress, record=record) for row in rows}
-    described = [f"{row.name}: {agents[row.name].label}; checkpoints {agents[row.name].checkpoint_text} (episodes in {out / row.slug})" for row in rows]
+    records = {
+        row.name: run_evaluation(
+            world, agents[row.name], config, out / row.slug, workers=workers, progress=progress, record=record
+        )
+        for row in rows
+    }
+    described = [
+        f"{row.name}: {agents[row.name].label}; checkpoints {agents[row.name].checkpoint_text} (episodes in "
+        f"{out / row.slug})"
+        for row in rows
+    ]
     write_sweep_tables(out, rows, records, world_lines(world, config) + described)
     return records
 
@@ -131,9 +167,18 @@ def write_sweep_tables(out: Path, rows: list[SweepRow], records: dict[str, list[
     markdown = ["# Sweep results", "", *[f"- {line}" for line in settings]]
     for success, spl, rule in SUCCESS_RULES:
         for path_type in PATH_TYPES:
-            markdown += ["", f"## {path_type.capitalize()} paths, Success and SPL (%), {rule}", "", *table_head("Agent")]
+            markdown += [
+                "",
+                f"## {path_type.capitalize()} paths, Success and SPL (%), {rule}",
+                "",
+                *table_head("Agent"),
+            ]
             markdown += [table_row(row.name, tables[row.name], path_type, success, spl) for row in rows]
     atomic_write_text(out / "results.md", "\n".join(markdown) + "\n")
     fields = ["agent", "path_type", "difficulty", "episodes", "success", "spl", "habitat_success", "habitat_spl"]
-    table_rows = [{"agent": row.name, "path_type": p, "difficulty": d, **{k: round(entry[k], 6) for k in fields[3:]}} for row in rows for (p, d), entry in tables[row.name].items()]
+    table_rows = [
+        {"agent": row.name, "path_type": p, "difficulty": d, **{k: round(entry[k], 6) for k in fields[3:]}}
+        for row in rows
+        for (p, d), entry in tables[row.name].items()
+    ]
     atomic_write_text(out / "results.csv", csv_text(fields, table_rows))

@@ -27,7 +27,9 @@ class BehaviorCloningNetwork(nn.Module):
         self.gru = nn.GRU(hidden_dim, hidden_dim, batch_first=True)
         self.head = nn.Linear(hidden_dim, ACTIONS)
 
-    def forward(self, current: torch.Tensor, goal: torch.Tensor, hidden: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, current: torch.Tensor, goal: torch.Tensor, hidden: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         goal = goal[:, None, :].expand(-1, current.shape[1], -1)
         out, hidden = self.gru(self.joint(torch.cat([current, goal], dim=-1)), hidden)
         return self.head(out), hidden
@@ -57,10 +59,21 @@ class BehaviorCloningModule(StagedModule):
         self.log(f"{stage}/loss", loss, batch_size=size, prog_bar=stage == "train", sync_dist=stage != "train")
         if stage != "train":
             chosen = logits.argmax(-1)
-            self.log(f"{stage}/accuracy", (chosen == batch["action"])[valid].float().mean(), batch_size=size, prog_bar=True, sync_dist=True)
+            self.log(
+                f"{stage}/accuracy",
+                (chosen == batch["action"])[valid].float().mean(),
+                batch_size=size,
+                prog_bar=True,
+                sync_dist=True,
+            )
             stops = valid & (batch["action"] == 0)
             if stops.any():
-                self.log(f"{stage}/stop_recall", (chosen == 0)[stops].float().mean(), batch_size=int(stops.sum()), sync_dist=True)
+                self.log(
+                    f"{stage}/stop_recall",
+                    (chosen == 0)[stops].float().mean(),
+                    batch_size=int(stops.sum()),
+                    sync_dist=True,
+                )
         return loss
 
     def predict_step(self, batch, batch_idx):

@@ -55,10 +55,14 @@ def read_state_dict(path: Path | None, key: str) -> dict[str, torch.Tensor]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # torch.load raises a dozen types for bytes that are not a checkpoint
-        raise CheckpointError(f"{path}: not a checkpoint ({key}): torch cannot read it as a file of tensors ({type(error).__name__})") from error
+        raise CheckpointError(
+            f"{path}: not a checkpoint ({key}): torch cannot read it as a file of tensors ({type(error).__name__})"
+        ) from error
     if isinstance(state, dict) and isinstance(state.get("state_dict"), dict):
         state = state["state_dict"]  # a training checkpoint that wraps its weights
-    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+    if not isinstance(state, dict) or not all(
+        isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()
+    ):
         raise CheckpointError(f"{path}: not a state dict of tensors ({key})")
     return state
 
@@ -69,7 +73,10 @@ def load_state_dict(network: nn.Module, state: dict[str, torch.Tensor], path: Pa
     missing, unexpected = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
     wrong = [k for k in expected if k in state and state[k].shape != expected[k].shape]
     if missing or unexpected or wrong:
-        raise CheckpointError(f"{path}: not a checkpoint of {type(network).__name__} ({key}): missing {missing[:3]}, unexpected {unexpected[:3]}, other shapes {wrong[:3]}")
+        raise CheckpointError(
+            f"{path}: not a checkpoint of {type(network).__name__} ({key}): missing {missing[:3]}, unexpected "
+            f"{unexpected[:3]}, other shapes {wrong[:3]}"
+        )
     network.load_state_dict(state)
 
 

@@ -55,7 +55,9 @@ class DistanceNetwork(nn.Module):
         runs on those alone. The first MLP layer acts on [node output, goal feature]; its
         goal half is applied once per graph, not once per node."""
         x, goal = self._standardize(x, goal)
-        edge_index, edge_attr = add_self_loops(edge_index, edge_attr, fill_value=IDENTITY_EDGE.to(edge_attr), num_nodes=x.shape[0])
+        edge_index, edge_attr = add_self_loops(
+            edge_index, edge_attr, fill_value=IDENTITY_EDGE.to(edge_attr), num_nodes=x.shape[0]
+        )
         h = F.relu(self.gat1(x, edge_index, edge_attr))
         h = F.relu(self.gat2(h, edge_index, edge_attr))
         if nodes is not None:
@@ -74,7 +76,9 @@ class DistanceNetwork(nn.Module):
         return out, goal
 
 
-def frontier_ranking(predicted: torch.Tensor, true: torch.Tensor, frontier: torch.Tensor, batch: torch.Tensor, graphs: int):
+def frontier_ranking(
+    predicted: torch.Tensor, true: torch.Tensor, frontier: torch.Tensor, batch: torch.Tensor, graphs: int
+):
     """Per graph: is the frontier node with the lowest predicted distance a truly closest
     one? Nodes tied for the lowest prediction share the pick (the expected score of breaking
     the tie at random), so a constant prediction scores chance. Returns (hits, chance):
@@ -122,7 +126,9 @@ class DistanceModule(StagedModule):
             loss = F.mse_loss(label, distance_to_label(batch.distance[batch.frontier], self.distance_cap))
         else:
             label = self(batch)
-            loss = F.mse_loss(label[batch.frontier], distance_to_label(batch.distance[batch.frontier], self.distance_cap))
+            loss = F.mse_loss(
+                label[batch.frontier], distance_to_label(batch.distance[batch.frontier], self.distance_cap)
+            )
         size = batch.num_graphs
         self.log(f"{stage}/loss", loss, batch_size=size, prog_bar=stage == "train", sync_dist=stage != "train")
         if stage != "train":
@@ -133,7 +139,6 @@ class DistanceModule(StagedModule):
             self.log(f"{stage}/rank_chance", chance.mean(), batch_size=size, sync_dist=True)
             self.log(f"{stage}/distance_error_m", error, batch_size=size, sync_dist=True)
         return loss
-
 
     def predict_step(self, batch, batch_idx):
         """Predicted distance (metres) of every node, split per graph."""

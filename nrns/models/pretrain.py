@@ -3,9 +3,9 @@
 Pose-contrastive learning: two frames of the same video whose odometry poses are close
 (within ``max_distance`` metres and ``max_heading_deg`` degrees) are a positive pair; the
 other frames of the batch are negatives (InfoNCE, symmetric). Odometry is all it needs, so
-it runs on any passive video, RealEstate10K included (pairs: `nrns.data.datamodules.FramePairData`). The encoder is exported as a
-torchvision-format ResNet18 (``checkpoints/network.pt``) that `EncoderConfig.checkpoint`
-loads.
+it runs on any passive video, RealEstate10K included (pairs:
+`nrns.data.datamodules.FramePairData`). The encoder is exported as a torchvision-format
+ResNet18 (``checkpoints/network.pt``) that `EncoderConfig.checkpoint` loads.
 """
 
 from __future__ import annotations
@@ -43,7 +43,13 @@ class ContrastivePretraining(StagedModule):
 
     monitor = ("val/pair_acc", "max")
 
-    def __init__(self, network: ResNetEncoder | None = None, projection_dim: int = 128, temperature: float = 0.1, lr: float = 3e-4):
+    def __init__(
+        self,
+        network: ResNetEncoder | None = None,
+        projection_dim: int = 128,
+        temperature: float = 0.1,
+        lr: float = 3e-4,
+    ):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
         self.network = network if network is not None else ResNetEncoder()
@@ -62,5 +68,7 @@ class ContrastivePretraining(StagedModule):
         loss = (F.cross_entropy(logits, labels) + F.cross_entropy(logits.T, labels)) / 2
         accuracy = (logits.argmax(dim=1) == labels).float().mean()
         self.log(f"{stage}/loss", loss, prog_bar=True, sync_dist=stage != "train", batch_size=len(za))
-        self.log(f"{stage}/pair_acc", accuracy, prog_bar=stage != "train", sync_dist=stage != "train", batch_size=len(za))
+        self.log(
+            f"{stage}/pair_acc", accuracy, prog_bar=stage != "train", sync_dist=stage != "train", batch_size=len(za)
+        )
         return loss

@@ -55,11 +55,13 @@ class TargetModule(StagedModule):
         self.save_hyperparameters(ignore=["network"])
         self.network = network if network is not None else TargetNetwork()
         self.lr = lr
-        self.switch_metrics = nn.ModuleDict({
-            f"{stage}_{name}": metric()
-            for stage in ("val", "test")
-            for name, metric in (("acc", BinaryAccuracy), ("auc", BinaryAUROC))
-        })
+        self.switch_metrics = nn.ModuleDict(
+            {
+                f"{stage}_{name}": metric()
+                for stage in ("val", "test")
+                for name, metric in (("acc", BinaryAccuracy), ("auc", BinaryAUROC))
+            }
+        )
 
     def _step(self, batch, stage: str):
         out = self.network(batch["current"], batch["goal"])
@@ -78,10 +80,19 @@ class TargetModule(StagedModule):
                 metric(probability, switch.long())
                 self.log(f"{stage}/switch_{name}", metric, batch_size=size, prog_bar=name == "acc")
             if positive.any():
-                self.log(f"{stage}/distance_error_m", (out["distance"] - batch["distance"]).abs()[positive].mean(), batch_size=size, sync_dist=True)
-                self.log(f"{stage}/bearing_error_deg", torch.rad2deg((out["bearing"] - batch["bearing"]).abs()[positive]).mean(), batch_size=size, sync_dist=True)
+                self.log(
+                    f"{stage}/distance_error_m",
+                    (out["distance"] - batch["distance"]).abs()[positive].mean(),
+                    batch_size=size,
+                    sync_dist=True,
+                )
+                self.log(
+                    f"{stage}/bearing_error_deg",
+                    torch.rad2deg((out["bearing"] - batch["bearing"]).abs()[positive]).mean(),
+                    batch_size=size,
+                    sync_dist=True,
+                )
         return loss
-
 
     def predict_step(self, batch, batch_idx):
         out = self.network(batch["current"], batch["goal"])

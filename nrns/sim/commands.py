@@ -9,7 +9,12 @@ from jsonargparse.typing import NonNegativeInt, PositiveInt
 from nrns.sim.config import WorldConfig
 
 
-def preview(world: WorldConfig = WorldConfig(), seed: NonNegativeInt = 0, out: Path = Path("runs/preview"), views: PositiveInt = 6) -> None:
+def preview(
+    world: WorldConfig = WorldConfig(),
+    seed: NonNegativeInt = 0,
+    out: Path = Path("runs/preview"),
+    views: PositiveInt = 6,
+) -> None:
     """Write a top-down map (topdown.png) and a strip of RGB and depth views (views.png)
     of one procedural building.
 

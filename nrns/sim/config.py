@@ -189,6 +189,4 @@ class WorldConfig:
 
     def __post_init__(self) -> None:
         if self.cell_size > self.agent.radius:
-            raise ValueError(
-                f"cell_size ({self.cell_size}) must not exceed agent.radius ({self.agent.radius})"
-            )
+            raise ValueError(f"cell_size ({self.cell_size}) must not exceed agent.radius ({self.agent.radius})")

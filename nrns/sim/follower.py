@@ -14,15 +14,10 @@ import numpy as np
 
 from nrns.geometry import Pose2, wrap_angle
 from nrns.sim.config import AgentConfig
-from nrns.sim.motion import move, nominal_motion
 from nrns.sim.navmap import NavMap
 from nrns.sim.protocol import Action
 
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
-
-
-class NoPathError(RuntimeError):
-    """Raised when the goal cannot be reached from the start."""
 
 
 def descent_path(navmap: NavMap, field: np.ndarray, position: np.ndarray, distance: float) -> np.ndarray:
@@ -56,7 +51,14 @@ def _lookahead_point(navmap: NavMap, field: np.ndarray, position: np.ndarray, di
     return path[free[-1]] if len(free) else navmap.cell_center(navmap.to_cell(position))[0]
 
 
-def next_action(navmap: NavMap, pose: Pose2, goal: np.ndarray, agent: AgentConfig, success_distance: float = 0.25, lookahead: float = 1.0) -> Action:
+def next_action(
+    navmap: NavMap,
+    pose: Pose2,
+    goal: np.ndarray,
+    agent: AgentConfig,
+    success_distance: float = 0.25,
+    lookahead: float = 1.0,
+) -> Action:
     """The follower's action at ``pose``: STOP within ``success_distance`` of ``goal``."""
     goal = np.asarray(goal, dtype=float).reshape(2)
     gap = float(np.linalg.norm(goal - pose.xy))
@@ -70,26 +72,3 @@ def next_action(navmap: NavMap, pose: Pose2, goal: np.ndarray, agent: AgentConfi
     if abs(error) <= math.radians(agent.turn_deg) / 2.0:
         return Action.FORWARD
     return Action.TURN_LEFT if error > 0 else Action.TURN_RIGHT
-
-
-def action_budget(geodesic: float, agent: AgentConfig) -> int:
-    """Generous number of actions to cover ``geodesic`` metres with turns on the way."""
-    return int(6 * geodesic / agent.forward_step + 4 * math.pi / math.radians(agent.turn_deg)) + 50
-
-
-def shortest_path_actions(navmap: NavMap, start: Pose2, goal: np.ndarray, agent: AgentConfig, success_distance: float = 0.25) -> list[Action]:
-    """Noise-free actions from ``start`` to within ``success_distance`` of ``goal``, ending
-    with STOP, found by simulating `next_action` with the simulator's dynamics."""
-    goal = np.asarray(goal, dtype=float).reshape(2)
-    geodesic = navmap.geodesic_distance(start.xy, goal)
-    if not math.isfinite(geodesic):
-        raise NoPathError(f"no path from {start} to {goal.tolist()}")
-    budget = action_budget(geodesic, agent)
-    pose, actions = start, []
-    while (action := next_action(navmap, pose, goal, agent, success_distance)) != Action.STOP:
-        if len(actions) >= budget:
-            raise NoPathError(f"follower did not reach {goal.tolist()} from {start} in {budget} actions")
-        pose, _ = move(navmap, pose, nominal_motion(action, agent), agent.allow_sliding)
-        actions.append(action)
-    actions.append(Action.STOP)
-    return actions

@@ -93,9 +93,6 @@ class NavMap:
     def is_navigable(self, point: np.ndarray) -> bool:
         return bool(self.navigable_at(point)[0])
 
-    def is_reachable(self, point: np.ndarray) -> bool:
-        return bool(self._lookup(self.reachable, point)[0])
-
     def segment_is_free(self, start: np.ndarray, end: np.ndarray) -> bool:
         """Whether every point of the straight segment is navigable (sampled at half a cell)."""
         return bool(self.segments_are_free(start, np.asarray(end, dtype=float).reshape(1, 2))[0])

@@ -88,9 +88,6 @@ class Simulator(Protocol):
     def sample_navigable_point(self, rng: np.random.Generator) -> np.ndarray:
         """A point drawn uniformly from the largest connected navigable region."""
 
-    def shortest_path_actions(self, start: Pose2, goal: np.ndarray) -> list[Action]:
-        """Noise-free actions from ``start`` that end near ``goal``, then ``stop``."""
-
     def shortest_path_next_action(self, goal: np.ndarray) -> Action:
         """The shortest-path follower's next action from the current true pose (closed
         loop, so it also steers a noisy agent); ``stop`` once near ``goal``."""

@@ -11,7 +11,9 @@ def top_down_view(name: str, low: np.ndarray, high: np.ndarray) -> rrb.Spatial3D
     with north (+y) up."""
     centre = (np.asarray(low, float) + np.asarray(high, float)) / 2
     height = 1.2 * float(np.max(np.asarray(high, float) - np.asarray(low, float))) + 1.0
-    eye = rrb.EyeControls3D(position=[centre[0], centre[1] - 0.01, height], look_target=[centre[0], centre[1], 0.0], eye_up=[0.0, 0.0, 1.0])
+    eye = rrb.EyeControls3D(
+        position=[centre[0], centre[1] - 0.01, height], look_target=[centre[0], centre[1], 0.0], eye_up=[0.0, 0.0, 1.0]
+    )
     return rrb.Spatial3DView(origin="world", name=name, eye_controls=eye)
 
 
@@ -42,9 +44,15 @@ def video_blueprint(low: np.ndarray, high: np.ndarray) -> rrb.Blueprint:
     metadata and cluster index on the right."""
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial2DView(origin="camera/rgb", name="RGB"), rrb.Spatial2DView(origin="camera/depth", name="Depth (m)")),
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="camera/rgb", name="RGB"),
+                rrb.Spatial2DView(origin="camera/depth", name="Depth (m)"),
+            ),
             top_down_view("Trajectory, clusters, topological graph", low, high),
-            rrb.Vertical(rrb.TextDocumentView(origin="video", name="Video"), rrb.TimeSeriesView(origin="metrics", name="Cluster of frame")),
+            rrb.Vertical(
+                rrb.TextDocumentView(origin="video", name="Video"),
+                rrb.TimeSeriesView(origin="metrics", name="Cluster of frame"),
+            ),
             column_shares=[1.0, 2.0, 1.0],
         ),
         collapse_panels=True,

@@ -137,7 +137,9 @@ def grid_map(cells: np.ndarray, origin: Pose2, cell_size: float) -> rr.GridMap:
     cells = np.ascontiguousarray(np.asarray(cells)[::-1], dtype=np.uint8)
     return rr.GridMap(
         data=cells.tobytes(),
-        format=rr.components.ImageFormat(width=cells.shape[1], height=cells.shape[0], color_model="L", channel_datatype="U8"),
+        format=rr.components.ImageFormat(
+            width=cells.shape[1], height=cells.shape[0], color_model="L", channel_datatype="U8"
+        ),
         cell_size=cell_size,
         translation=[origin.x, origin.y, 0.0],
         rotation_axis_angle=rr.RotationAxisAngle(axis=[0.0, 0.0, 1.0], radians=origin.heading),
@@ -177,7 +179,15 @@ def node_labels(count: int, distances: np.ndarray | None) -> list[str]:
     return [f"{i}" if distances is None else f"{i}: {distances[i]:.2f} m" for i in range(count)]
 
 
-def log_graph(stream: rr.RecordingStream, path: str, positions: np.ndarray, explored: np.ndarray, edges, distances: np.ndarray | None = None, static: bool = False) -> None:
+def log_graph(
+    stream: rr.RecordingStream,
+    path: str,
+    positions: np.ndarray,
+    explored: np.ndarray,
+    edges,
+    distances: np.ndarray | None = None,
+    static: bool = False,
+) -> None:
     """A topological graph as three batches: explored nodes, unexplored nodes and all edges
     as line strips. Nodes are labelled with their index and with ``distances`` (metres per
     node) when given, which also colours the unexplored ones; only those labels show by
@@ -186,10 +196,30 @@ def log_graph(stream: rr.RecordingStream, path: str, positions: np.ndarray, expl
     explored = np.asarray(explored, dtype=bool)
     labels = node_labels(len(positions), distances)
     index = np.arange(len(positions))
-    stream.log(f"{path}/explored", rr.Points3D(positions[explored], colors=EXPLORED_COLOR, radii=0.1, labels=[labels[i] for i in index[explored]], show_labels=False), static=static)
+    stream.log(
+        f"{path}/explored",
+        rr.Points3D(
+            positions[explored],
+            colors=EXPLORED_COLOR,
+            radii=0.1,
+            labels=[labels[i] for i in index[explored]],
+            show_labels=False,
+        ),
+        static=static,
+    )
     unexplored = index[~explored]
     colors = distance_colors(distances[unexplored]) if distances is not None else (200, 200, 200)
-    stream.log(f"{path}/unexplored", rr.Points3D(positions[unexplored], colors=colors, radii=0.08, labels=[labels[i] for i in unexplored], show_labels=distances is not None), static=static)
+    stream.log(
+        f"{path}/unexplored",
+        rr.Points3D(
+            positions[unexplored],
+            colors=colors,
+            radii=0.08,
+            labels=[labels[i] for i in unexplored],
+            show_labels=distances is not None,
+        ),
+        static=static,
+    )
     pairs = np.array(sorted(edges), dtype=int).reshape(-1, 2)
     stream.log(f"{path}/edges", rr.LineStrips3D(positions[pairs], colors=(120, 120, 160), radii=0.015), static=static)
 
@@ -200,7 +230,10 @@ def highlight(stream: rr.RecordingStream, path: str, position: np.ndarray | None
     if position is None:
         stream.log(path, rr.Clear(recursive=False))
     else:
-        stream.log(path, rr.Points3D(floor_points(position), colors=SUBGOAL_COLOR, radii=0.16, labels=[label], show_labels=True))
+        stream.log(
+            path,
+            rr.Points3D(floor_points(position), colors=SUBGOAL_COLOR, radii=0.16, labels=[label], show_labels=True),
+        )
 
 
 def markdown(title: str, lines: list[str]) -> rr.TextDocument:

@@ -61,8 +61,22 @@ class EpisodeRecorder:
         s.log("world/map", draw.scene_map(navmap), static=True)
         around = np.linspace(0.0, 2.0 * np.pi, 49)
         circle = episode.goal.xy + SUCCESS_RADIUS * np.stack([np.cos(around), np.sin(around)], axis=1)
-        s.log("world/goal", rr.Points3D(draw.floor_points(episode.goal.xy), colors=draw.GOAL_COLOR, radii=0.15, labels=["goal"], show_labels=True), static=True)
-        s.log("world/goal/success_radius", rr.LineStrips3D([draw.floor_points(circle)], colors=draw.GOAL_COLOR, radii=0.01), static=True)
+        s.log(
+            "world/goal",
+            rr.Points3D(
+                draw.floor_points(episode.goal.xy),
+                colors=draw.GOAL_COLOR,
+                radii=0.15,
+                labels=["goal"],
+                show_labels=True,
+            ),
+            static=True,
+        )
+        s.log(
+            "world/goal/success_radius",
+            rr.LineStrips3D([draw.floor_points(circle)], colors=draw.GOAL_COLOR, radii=0.01),
+            static=True,
+        )
         s.log("goal/rgb", draw.jpeg(goal_rgb), static=True)
         s.log("episode/info", draw.markdown(f"Episode {episode.episode_id}", info), static=True)
 
@@ -108,10 +122,17 @@ class EpisodeRecorder:
         predicted = expansion.predicted
         draw.log_graph(s, "world/graph", positions, expansion.explored, expansion.edges, predicted)
         if expansion.subgoal is not None:
-            draw.highlight(s, "world/graph/subgoal", positions[expansion.subgoal], f"sub-goal {expansion.subgoal}: {predicted[expansion.subgoal]:.2f} m")
+            draw.highlight(
+                s,
+                "world/graph/subgoal",
+                positions[expansion.subgoal],
+                f"sub-goal {expansion.subgoal}: {predicted[expansion.subgoal]:.2f} m",
+            )
             self.columns.add("metrics/predicted_distance", step, float(predicted[expansion.subgoal]))
         elif expansion.revisit is not None:
-            draw.highlight(s, "world/graph/subgoal", positions[expansion.revisit], f"back to {expansion.revisit} to look around")
+            draw.highlight(
+                s, "world/graph/subgoal", positions[expansion.revisit], f"back to {expansion.revisit} to look around"
+            )
         else:
             draw.highlight(s, "world/graph/subgoal", None)
         self._log_explorable(compose(start, expansion.pose), expansion)
@@ -124,8 +145,12 @@ class EpisodeRecorder:
         """G_EA's tested directions from where it looked, as far as its unexplored nodes go,
         free ones green."""
         angles, free = expansion.directions, expansion.free
-        ends = body_to_world(seen_from, expansion.frontier_distance * np.stack([np.cos(angles), np.sin(angles)], axis=1))
-        rays = np.stack([np.broadcast_to(draw.floor_points(seen_from.xy), (len(ends), 3)), draw.floor_points(ends)], axis=1)
+        ends = body_to_world(
+            seen_from, expansion.frontier_distance * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        )
+        rays = np.stack(
+            [np.broadcast_to(draw.floor_points(seen_from.xy), (len(ends), 3)), draw.floor_points(ends)], axis=1
+        )
         colors = np.where(free[:, None], draw.FREE_COLOR, draw.BLOCKED_COLOR).astype(np.uint8)
         labels = [f"{math.degrees(a):+.0f} deg {'free' if f else 'blocked'}" for a, f in zip(angles, free)]
         self.stream.log("world/gea", rr.LineStrips3D(rays, colors=colors, radii=0.015, labels=labels))
@@ -135,9 +160,25 @@ class EpisodeRecorder:
         s = self.stream
         frame = compose(self.episode.start, plan.frame)
         if plan.cells is not None:
-            s.log("world/local/map", draw.grid_map(plan.cells, compose(frame, Pose2(plan.origin[0], plan.origin[1], 0.0)), plan.cell_size))
-            s.log("world/local/goal", rr.Points3D(draw.floor_points(body_to_world(frame, plan.goal)), colors=draw.SUBGOAL_COLOR, radii=0.08, labels=["G_LP goal"]))
-        s.log("world/local/path", rr.LineStrips3D([draw.floor_points(body_to_world(frame, plan.path))], colors=draw.SUBGOAL_COLOR, radii=0.025))
+            s.log(
+                "world/local/map",
+                draw.grid_map(plan.cells, compose(frame, Pose2(plan.origin[0], plan.origin[1], 0.0)), plan.cell_size),
+            )
+            s.log(
+                "world/local/goal",
+                rr.Points3D(
+                    draw.floor_points(body_to_world(frame, plan.goal)),
+                    colors=draw.SUBGOAL_COLOR,
+                    radii=0.08,
+                    labels=["G_LP goal"],
+                ),
+            )
+        s.log(
+            "world/local/path",
+            rr.LineStrips3D(
+                [draw.floor_points(body_to_world(frame, plan.path))], colors=draw.SUBGOAL_COLOR, radii=0.025
+            ),
+        )
         self.plan_shown = True
 
     def finish(self, step: int, true_pose: Pose2, collisions: int, record: dict, keep: bool) -> Path | None:
@@ -146,7 +187,10 @@ class EpisodeRecorder:
         if step >= self.positions:
             self._log_pose(step, true_pose, collisions)
         self.columns.send()
-        result = [f"{name}: {value:.4g}" for name, value in record["metrics"].items()] + [f"seconds: {record['seconds']}", f"seed: {record['seed']}"]
+        result = [f"{name}: {value:.4g}" for name, value in record["metrics"].items()] + [
+            f"seconds: {record['seconds']}",
+            f"seed: {record['seed']}",
+        ]
         self.stream.log("episode/result", draw.markdown("Result", result), static=True)
         return self.close(keep)
 

@@ -38,7 +38,9 @@ def latest_at(rows: dict[str, list[dict]], entity: str, step: int, timeline: str
             static.update({k: v for k, v in row.items() if v is not None})
         elif row[timeline] <= step:
             found = row
-    if found is not None and ("Clear:is_recursive" in found or _cleared_after(rows, entity, found[timeline], step, timeline)):
+    if found is not None and (
+        "Clear:is_recursive" in found or _cleared_after(rows, entity, found[timeline], step, timeline)
+    ):
         found = None
     if found is None and not static:
         return None
@@ -54,7 +56,8 @@ def _cleared_after(rows: dict[str, list[dict]], entity: str, logged: int, step: 
     parents = ["/" + "/".join(parts[:depth]) for depth in range(1, len(parts))]
     return any(
         (row.get("Clear:is_recursive") or [False])[0] and row[timeline] is not None and logged < row[timeline] <= step
-        for parent in parents for row in rows.get(parent, [])
+        for parent in parents
+        for row in rows.get(parent, [])
     )
 
 
@@ -66,6 +69,11 @@ def blueprint_views(path: Path) -> set[tuple[str, str, str]]:
         for chunk in reader.stream(store=store).to_chunks():
             batch = chunk.to_record_batch()
             if "ViewBlueprint:class_identifier" in batch.schema.names:
-                for kind, origin, name in zip(*(batch.column(f"ViewBlueprint:{c}").to_pylist() for c in ("class_identifier", "space_origin", "display_name"))):
+                for kind, origin, name in zip(
+                    *(
+                        batch.column(f"ViewBlueprint:{c}").to_pylist()
+                        for c in ("class_identifier", "space_origin", "display_name")
+                    )
+                ):
                     views.add((kind[0], origin[0], name[0]))
     return views

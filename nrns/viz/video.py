@@ -66,15 +66,30 @@ def record_video(video: Video, graph: VideoGraph | None, navmap: NavMap | None, 
     if navmap is not None:
         stream.log("world/map", draw.scene_map(navmap), static=True)
     clusters = graph.cluster_of_frame if graph is not None else None
-    stream.log("world/trajectory", rr.LineStrips3D([draw.floor_points(positions)], colors=draw.AGENT_COLOR, radii=0.015), static=True)
+    stream.log(
+        "world/trajectory",
+        rr.LineStrips3D([draw.floor_points(positions)], colors=draw.AGENT_COLOR, radii=0.015),
+        static=True,
+    )
     labels = [f"frame {t}" + ("" if clusters is None else f": cluster {clusters[t]}") for t in range(video.frames)]
-    stream.log("world/frames", rr.Points3D(draw.floor_points(positions), class_ids=clusters, radii=0.03, labels=labels), static=True)
+    stream.log(
+        "world/frames",
+        rr.Points3D(draw.floor_points(positions), class_ids=clusters, radii=0.03, labels=labels),
+        static=True,
+    )
     if graph is not None:
         node_positions = body_to_world(start, graph.pose[:, :2])
         goal = int(graph.cluster_of_frame[-1])
         edges = {(int(a), int(b)) for a, b in graph.edge_index.T if a < b}
-        draw.log_graph(stream, "world/graph", node_positions, graph.explored, edges, graph.distance[:, goal], static=True)
-        info = [*info, f"graph: {int(graph.explored.sum())} explored nodes (clusters), {int((~graph.explored).sum())} unexplored, {len(edges)} edges; labels: metres along the trajectory to node {goal} (the last frame's)"]
+        draw.log_graph(
+            stream, "world/graph", node_positions, graph.explored, edges, graph.distance[:, goal], static=True
+        )
+        info = [
+            *info,
+            f"graph: {int(graph.explored.sum())} explored nodes (clusters), {int((~graph.explored).sum())} "
+            f"unexplored, {len(edges)} edges; labels: metres along the trajectory to node {goal} (the last "
+            "frame's)",
+        ]
     else:
         info = [*info, "graph: none built yet (`nrns data graphs`)"]
     stream.log("video/info", draw.markdown(f"Video {video.video_id}", info), static=True)

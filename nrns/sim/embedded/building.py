@@ -278,7 +278,9 @@ def _parts(template: FurnitureTemplate, box: tuple, height: float, wall_side: st
     if template.shape == "table":
         leg = 0.05
         top = part(x0, y0, x1, y1, height - 0.04, height)
-        legs = [part(lx, ly, lx + leg, ly + leg, 0.0, height - 0.04, 0.8) for lx in (x0, x1 - leg) for ly in (y0, y1 - leg)]
+        legs = [
+            part(lx, ly, lx + leg, ly + leg, 0.0, height - 0.04, 0.8) for lx in (x0, x1 - leg) for ly in (y0, y1 - leg)
+        ]
         return (top, *legs)
     if template.shape == "bed":
         frame = part(x0, y0, x1, y1, 0.0, 0.3, 0.6)
@@ -418,7 +420,9 @@ def _try_place(rng, index: int, room: Room, template: FurnitureTemplate) -> Furn
 # --------------------------------------------------------------------------- pictures
 
 
-def _hang_pictures(rng, index: int, room: Room, doors: list[Door], furniture: list[Furniture], textures: list[str], count: int) -> list[Picture]:
+def _hang_pictures(
+    rng, index: int, room: Room, doors: list[Door], furniture: list[Furniture], textures: list[str], count: int
+) -> list[Picture]:
     pictures: list[Picture] = []
     for _ in range(count):
         for _attempt in range(10):
@@ -434,7 +438,9 @@ def _hang_pictures(rng, index: int, room: Room, doors: list[Door], furniture: li
             line = {"-x": room.x0, "+x": room.x1, "-y": room.y0, "+y": room.y1}[side]
             extent = (middle - width / 2 - 0.1, middle + width / 2 + 0.1)
             axis = "y" if along_x else "x"
-            if any(d.axis == axis and abs(d.line - line) < 1e-6 and d.lo < extent[1] and extent[0] < d.hi for d in doors):
+            if any(
+                d.axis == axis and abs(d.line - line) < 1e-6 and d.lo < extent[1] and extent[0] < d.hi for d in doors
+            ):
                 continue
             near_wall = 0.02
             facing = {"-x": 0.0, "+x": math.pi, "-y": math.pi / 2, "+y": -math.pi / 2}[side]
@@ -493,4 +499,6 @@ def generate_building(config: BuildingConfig, seed: int, clearance: float) -> Bu
         furniture += pieces
         count = int(rng.integers(0, config.max_pictures_per_room + 1))
         pictures += _hang_pictures(rng, index, room, doors, pieces, textures, count)
-    return Building(config.family, int(seed), config.wall_height, tuple(rooms), tuple(doors), tuple(furniture), tuple(pictures))
+    return Building(
+        config.family, int(seed), config.wall_height, tuple(rooms), tuple(doors), tuple(furniture), tuple(pictures)
+    )

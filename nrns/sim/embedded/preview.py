@@ -51,7 +51,10 @@ def viewpoints(building: Building, navmap: NavMap, count: int) -> list[tuple[Pos
         spot = centers[np.unravel_index(np.argmax(clearance), clearance.shape)]
         doors = [d for d in building.doors if index in (d.a, d.b)]
         if doors:
-            mids = [np.array([d.line, (d.lo + d.hi) / 2]) if d.axis == "x" else np.array([(d.lo + d.hi) / 2, d.line]) for d in doors]
+            mids = [
+                np.array([d.line, (d.lo + d.hi) / 2]) if d.axis == "x" else np.array([(d.lo + d.hi) / 2, d.line])
+                for d in doors
+            ]
             target = max(mids, key=lambda m: float(np.linalg.norm(m - spot)))
         else:
             long_x = room.x1 - room.x0 >= room.y1 - room.y0
@@ -101,7 +104,9 @@ def top_down_map(building: Building, navmap: NavMap, views: list[tuple[Pose2, st
         start = pixel(pose.x, pose.y)
         tip = pixel(pose.x + 0.8 * math.cos(pose.heading), pose.y + 0.8 * math.sin(pose.heading))
         cv2.arrowedLine(image, start, tip, VIEW, 2, tipLength=0.3)
-        cv2.putText(image, str(number), (start[0] + 4, start[1] - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.5, VIEW, 1, cv2.LINE_AA)
+        cv2.putText(
+            image, str(number), (start[0] + 4, start[1] - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.5, VIEW, 1, cv2.LINE_AA
+        )
     return image
 
 
@@ -117,7 +122,16 @@ def view_strip(sim: EmbeddedSimulator, views: list[tuple[Pose2, str]]) -> np.nda
         rgb, depth = sim.render(pose)
         column = np.concatenate([rgb, depth_to_color(depth)], axis=0)
         label = np.full((18, column.shape[1], 3), 255, dtype=np.uint8)
-        cv2.putText(label, f"{number}: {kind.replace('_', ' ')}", (3, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(
+            label,
+            f"{number}: {kind.replace('_', ' ')}",
+            (3, 13),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.4,
+            (0, 0, 0),
+            1,
+            cv2.LINE_AA,
+        )
         columns.append(np.concatenate([column, label], axis=0))
     return np.concatenate(columns, axis=1)
 

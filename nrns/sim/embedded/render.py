@@ -47,7 +47,17 @@ def load_texture(path: str, name: str) -> Texture:
     height, width = rgba.shape[:2]
     texture = pyglet.image.Texture.create(width, height)
     gl.glBindTexture(texture.target, texture.id)
-    gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, gl.GL_RGB, width, height, 0, gl.GL_RGBA, gl.GL_UNSIGNED_BYTE, rgba.ctypes.data_as(POINTER(gl.GLubyte)))
+    gl.glTexImage2D(
+        gl.GL_TEXTURE_2D,
+        0,
+        gl.GL_RGB,
+        width,
+        height,
+        0,
+        gl.GL_RGBA,
+        gl.GL_UNSIGNED_BYTE,
+        rgba.ctypes.data_as(POINTER(gl.GLubyte)),
+    )
     gl.glGenerateMipmap(gl.GL_TEXTURE_2D)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR)
     gl.glTexParameteri(gl.GL_TEXTURE_2D, gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR_MIPMAP_LINEAR)
@@ -58,7 +68,9 @@ def load_texture(path: str, name: str) -> Texture:
 def _preload_surface_textures() -> None:
     """Put every room surface texture into miniworld's cache, where `Texture.get` (which
     rooms use, without randomisation: variant 1) looks first."""
-    names = {n for room in ROOM_TYPES.values() for n in (room.surfaces.wall, room.surfaces.floor, room.surfaces.ceiling)}
+    names = {
+        n for room in ROOM_TYPES.values() for n in (room.surfaces.wall, room.surfaces.floor, room.surfaces.ceiling)
+    }
     for name in sorted(names):
         path = get_file_path("textures", f"{name}_1", "png")
         if path not in Texture.tex_cache:
@@ -168,7 +180,9 @@ class BuildingWorld(MiniWorldEnv):
                 )
             )
         for door in b.doors:
-            extent = {"min_z": -door.hi, "max_z": -door.lo} if door.axis == "x" else {"min_x": door.lo, "max_x": door.hi}
+            extent = (
+                {"min_z": -door.hi, "max_z": -door.lo} if door.axis == "x" else {"min_x": door.lo, "max_x": door.hi}
+            )
             self.connect_rooms(rooms[door.a], rooms[door.b], max_y=door.height, **extent)
         for piece in b.furniture:
             self.entities.extend(_StaticBox(part) for part in piece.parts)
@@ -194,7 +208,10 @@ class _ColorDepthTarget:
         self.fbo = gl.GLuint(0)
         gl.glGenFramebuffers(1, byref(self.fbo))
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, self.fbo)
-        for storage, attachment in ((gl.GL_RGBA8, gl.GL_COLOR_ATTACHMENT0), (gl.GL_DEPTH_COMPONENT24, gl.GL_DEPTH_ATTACHMENT)):
+        for storage, attachment in (
+            (gl.GL_RGBA8, gl.GL_COLOR_ATTACHMENT0),
+            (gl.GL_DEPTH_COMPONENT24, gl.GL_DEPTH_ATTACHMENT),
+        ):
             buffer = gl.GLuint(0)
             gl.glGenRenderbuffers(1, byref(buffer))
             gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, buffer)
@@ -214,8 +231,18 @@ class _ColorDepthTarget:
 
     def resolve(self):
         gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 1)
-        gl.glReadPixels(0, 0, self.width, self.height, gl.GL_RGB, gl.GL_UNSIGNED_BYTE, self.rgb.ctypes.data_as(POINTER(gl.GLubyte)))
-        gl.glReadPixels(0, 0, self.width, self.height, gl.GL_DEPTH_COMPONENT, gl.GL_FLOAT, self.zbuffer.ctypes.data_as(POINTER(gl.GLfloat)))
+        gl.glReadPixels(
+            0, 0, self.width, self.height, gl.GL_RGB, gl.GL_UNSIGNED_BYTE, self.rgb.ctypes.data_as(POINTER(gl.GLubyte))
+        )
+        gl.glReadPixels(
+            0,
+            0,
+            self.width,
+            self.height,
+            gl.GL_DEPTH_COMPONENT,
+            gl.GL_FLOAT,
+            self.zbuffer.ctypes.data_as(POINTER(gl.GLfloat)),
+        )
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
         return self.rgb
 

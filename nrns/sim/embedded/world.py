@@ -9,7 +9,7 @@ from nrns.geometry import Pose2, compose, relative_pose
 from nrns.sim.config import WorldConfig
 from nrns.sim.embedded.building import Building, generate_building, parse_scene_id, scene_id
 from nrns.sim.embedded.rasterize import occupancy_grid
-from nrns.sim.follower import next_action, shortest_path_actions
+from nrns.sim.follower import next_action
 from nrns.sim.motion import actuation_noise, add_motions, move, nominal_motion, sensor_noise
 from nrns.sim.navmap import NavMap
 from nrns.sim.protocol import Action, Observation
@@ -110,9 +110,6 @@ class EmbeddedSimulator:
 
     def sample_navigable_point(self, rng: np.random.Generator) -> np.ndarray:
         return self.navmap.sample_point(rng)
-
-    def shortest_path_actions(self, start: Pose2, goal: np.ndarray) -> list[Action]:
-        return shortest_path_actions(self.navmap, start, np.asarray(goal, float), self.config.agent)
 
     def shortest_path_next_action(self, goal: np.ndarray) -> Action:
         return next_action(self.navmap, self.true_pose, np.asarray(goal, float), self.config.agent)
