@@ -5,10 +5,10 @@ Every command is a function whose typed signature is its configuration (see
 names it) gets the resolved config, the package versions and the git commit written there
 before it runs; a command with a ``prepare`` attribute first checks there what it reads and
 the settings of a folder it resumes, so that a refused run leaves the folder as it was. A
-command may return an exit status. Bad input (`nrns.errors.InputError`: a config key, a
-broken file, a folder that cannot be written) is reported in one line that names the file,
-with exit status 1 (2 for a bad command line); any other exception is a bug and keeps its
-traceback.
+command may return an exit status. Bad input (`nrns.errors.InputError`: a broken file, a
+folder that cannot be written) is reported in one line that names the file, with exit
+status 1; a bad configuration (`ConfigError`) the same way with status 2; any other
+exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from functools import partial
 from importlib import metadata
 from pathlib import Path
 
-from nrns.config import parse_command
+from nrns.config import check_override_order, parse_command
 from nrns.errors import ConfigError, InputError
 from nrns.runinfo import write_run_info
 
@@ -68,6 +68,11 @@ def _usage(group: str | None = None) -> str:
 
 
 def _train(argv: list[str]) -> int:
+    try:
+        check_override_order("nrns train", argv)
+    except ConfigError as error:
+        print(error, file=sys.stderr)
+        return 2
     from nrns.train import main as train
 
     return train(argv)
@@ -116,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         return run()
     except InputError as error:
         print(f"{prog}: error: {error}", file=sys.stderr)
-        return 1
+        return 2 if isinstance(error, ConfigError) else 1
 
 
 if __name__ == "__main__":

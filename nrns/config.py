@@ -62,6 +62,9 @@ def command_parser(prog: str, function: Callable) -> ArgumentParser:
     return parser
 
 
+NOT_OVERRIDES = ("--help", "--print_config")  # options that set no config value
+
+
 def check_override_order(prog: str, argv: list[str]) -> None:
     """Refuse a ``--key=value`` placed before a ``--config FILE``: the file would silently
     replace it (arguments apply in order)."""
@@ -73,7 +76,7 @@ def check_override_order(prog: str, argv: list[str]) -> None:
                     f"{prog}: {override} comes before --config, whose file would replace it; put overrides after "
                     "the config files"
                 )
-        elif arg.startswith("--") and arg not in ("--help", "-h") and override is None:
+        elif arg.startswith("--") and arg.split("=")[0] not in NOT_OVERRIDES and override is None:
             override = arg
 
 

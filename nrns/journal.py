@@ -25,9 +25,9 @@ def read_journal(path: Path, parse: Callable[[Path, int, str], dict]) -> list[di
         return []
     try:
         text = path.read_text()
-    except UnicodeDecodeError as error:
+    except (OSError, UnicodeDecodeError) as error:
         raise RunFolderError(
-            f"{path}: not UTF-8 text ({error}); the journal is damaged: remove it to start over"
+            f"{path}: not readable UTF-8 text ({error}); the journal is damaged: remove it to start over"
         ) from error
     lines = text.splitlines()
     records = []

@@ -117,29 +117,36 @@ def first_difference(a, b, prefix: str = "") -> tuple[str, object, object]:
     return prefix or "the whole file", a, b
 
 
+def check_settings(path: Path, settings: dict, what: str) -> None:
+    """Refuse (`RunFolderError`) a folder whose ``path`` (JSON) records ``what`` made with
+    settings other than ``settings``; writes nothing."""
+    path = Path(path)
+    if not path.exists():
+        return
+    try:
+        existing = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise RunFolderError(
+            f"{path}: not readable JSON ({error}); it records the settings of the {what} in this folder"
+        ) from error
+    wanted = json.loads(json.dumps(settings, default=str))
+    if existing != wanted:
+        key, before, now = first_difference(existing, wanted)
+        values = (
+            f": {json.dumps(before)} there, {json.dumps(now)} now"
+            if not isinstance(before, dict) and not isinstance(now, dict)
+            else ""
+        )
+        raise RunFolderError(
+            f"{path}: this folder holds {what} made with other settings ({key} differs{values}); use another "
+            "output folder or the same config"
+        )
+
+
 def check_or_write_settings(path: Path, settings: dict, what: str) -> None:
     """Remember in ``path`` (JSON) the settings that change a folder's results, or refuse
-    (`RunFolderError`) when the folder already holds ``what`` made with other ones: a resume
+    (`check_settings`) when the folder already holds ``what`` made with other ones: a resume
     never mixes two runs."""
-    path = Path(path)
-    wanted = json.loads(json.dumps(settings, default=str))
-    if path.exists():
-        try:
-            existing = json.loads(path.read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise RunFolderError(
-                f"{path}: not valid JSON ({error}); it records the settings of the {what} in this folder"
-            ) from error
-        if existing != wanted:
-            key, before, now = first_difference(existing, wanted)
-            values = (
-                f": {json.dumps(before)} there, {json.dumps(now)} now"
-                if not isinstance(before, dict) and not isinstance(now, dict)
-                else ""
-            )
-            raise RunFolderError(
-                f"{path}: this folder holds {what} made with other settings ({key} differs{values}); use another "
-                "output folder or the same config"
-            )
-        return
-    atomic_write_text(path, json.dumps(wanted, indent=2, sort_keys=True) + "\n")
+    check_settings(path, settings, what)
+    if not Path(path).exists():
+        atomic_write_text(path, json.dumps(settings, default=str, indent=2, sort_keys=True) + "\n")

@@ -23,6 +23,7 @@ from lightning.pytorch.utilities import rank_zero_only
 from nrns.models.checkpoints import save_state_dict
 
 DEFAULT_ROOT = Path("runs/train")
+TRAINER_RESULT_KEYS = ("precision", "accumulate_grad_batches", "gradient_clip_val", "gradient_clip_algorithm")
 
 
 class RunInfo(L.Callback):
@@ -76,21 +77,21 @@ class NRNSCLI(LightningCLI):
         return super().instantiate_trainer(**kwargs)
 
     def before_fit(self) -> None:
-        """Refuse to train into a run folder trained with another model, data or seed."""
-        import json
-
+        """Refuse to train into a run folder trained with other settings that change the
+        weights: the model, the data (not its loader workers), the seed and the trainer's
+        numerics; the epochs, devices and logging may change (a resume trains on)."""
+        from nrns.config import plain
         from nrns.runinfo import check_or_write_settings
 
-        config = self.config[self.subcommand]
-        settings = json.loads(
-            json.dumps(
-                {
-                    k: config[k].as_dict() if hasattr(config[k], "as_dict") else config[k]
-                    for k in ("model", "data", "seed_everything")
-                },
-                default=str,
-            )
-        )
+        config = self.config[self.subcommand].as_dict()
+        data = plain(config["data"])
+        data.get("init_args", {}).pop("num_workers", None)
+        settings = {
+            "model": plain(config["model"]),
+            "data": data,
+            "seed_everything": config["seed_everything"],
+            "trainer": {key: plain(config["trainer"].get(key)) for key in TRAINER_RESULT_KEYS},
+        }
         check_or_write_settings(Path(self.trainer.default_root_dir) / "training.json", settings, "a training run")
 
 
@@ -100,9 +101,6 @@ def main(argv: list[str]) -> int:
     # The `nrns train` arguments arrive as `args`; sys.argv keeps the full command line so
     # that DDP can relaunch it. Lightning warns about having both; that is intended here.
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended to run from within Python")
-    from nrns.config import check_override_order
-
-    check_override_order("nrns train", argv)
     NRNSCLI(
         subclass_mode_model=True,
         subclass_mode_data=True,

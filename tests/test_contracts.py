@@ -297,10 +297,29 @@ def test_a_damaged_line_in_the_middle_of_a_journal_is_refused(episodes, tmp_path
     lines = journal.read_text().splitlines()
     damaged = "\n".join([lines[0], "garbage", *lines[1:]]) + "\n"
     journal.write_text(damaged)
+    written = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
     capsys.readouterr()
     assert cli(args) == 1
     one_line_error(capsys, f"{journal}: line 2 is not valid JSON", "journal is damaged")
-    assert journal.read_text() == damaged, "nothing rewritten"
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == written, "nothing rewritten"
+
+
+def test_an_import_from_missing_folders_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "re10k"
+    assert (
+        cli(
+            [
+                "data",
+                "import-realestate",
+                f"--source.cameras={tmp_path / 'nope'}",
+                f"--source.frames={tmp_path}",
+                f"--out={out}",
+            ]
+        )
+        == 1
+    )
+    one_line_error(capsys, "nope: camera folder does not exist (source.cameras)")
+    assert not out.exists()
 
 
 def test_the_data_format_doc_names_the_shard_paths_the_writers_use():

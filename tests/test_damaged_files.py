@@ -65,9 +65,11 @@ def retyped(draw, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """``arrays`` with one field cast to another dtype, or reshaped, or dropped."""
     name = draw(st.sampled_from(sorted(arrays)))
     array, out = arrays[name], dict(arrays)
-    how = draw(st.sampled_from(["dtype", "shape", "drop"]))
+    how = draw(st.sampled_from(["dtype", "shape", "scalar", "drop"]))
     if how == "drop":
         del out[name]
+    elif how == "scalar":
+        out[name] = array.reshape(-1)[:1].reshape(()) if array.size else np.array(0)
     elif how == "shape":
         out[name] = array.reshape(-1)[: max(0, array.size - 1)] if array.size else np.zeros(3)
     else:

@@ -23,9 +23,12 @@ from nrns.models.encoder import (
 
 
 def test_places365_style_checkpoint_loads(tmp_path):
+    """As the published resnet18_places365.pth.tar: DataParallel keys, a 365-way classifier,
+    and no batch-norm step counters (saved by PyTorch before 0.4)."""
     torch.manual_seed(1)
     places = torchvision.models.resnet18(weights=None, num_classes=365)
-    state = {"state_dict": {f"module.{k}": v for k, v in places.state_dict().items()}}
+    weights = {f"module.{k}": v for k, v in places.state_dict().items() if not k.endswith("num_batches_tracked")}
+    state = {"state_dict": weights}
     torch.save(state, tmp_path / "resnet18_places365.pth.tar")
     encoder = build_encoder(EncoderConfig(checkpoint=tmp_path / "resnet18_places365.pth.tar"))
     torch.testing.assert_close(encoder.trunk.conv1.weight, places.conv1.weight)
@@ -89,9 +92,9 @@ def test_features_are_cached_beside_the_dataset(tmp_path):
     store = FeatureStore(VideoDataset(tmp_path), EncoderConfig(input_height=32, input_width=32)).compute(progress=False)
     assert store.folder == tmp_path / "features" / "random-0-32x32"
     assert store.get("toy_v0001").shape == (3, 512)
-    stamps = {p: p.stat().st_mtime_ns for p in store.folder.glob("*.npy")}
+    stamps = {p: p.stat().st_mtime_ns for p in store.folder.glob("*.npz")}
     store.compute(progress=False)
-    assert {p: p.stat().st_mtime_ns for p in store.folder.glob("*.npy")} == stamps
+    assert {p: p.stat().st_mtime_ns for p in store.folder.glob("*.npz")} == stamps
 
 
 def test_pose_positive_pairs():

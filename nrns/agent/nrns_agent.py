@@ -205,13 +205,9 @@ class NRNSAgent:
         local, plan = self.local, self.local.plan
         if not self.navigating or plan is None or local.revision == self.plan_reported:
             return None
-        cells = (
-            np.where(plan.occupied, 100, np.where(plan.navmap.navigable, 0, 60))
-            if local.plan_revision > self.plan_reported
-            else None
-        )
+        grid = (plan.occupied, plan.navmap.navigable) if local.plan_revision > self.plan_reported else (None, None)
         self.plan_reported = local.revision
-        return PlanTrace(local.frame, plan.path, plan.goal, local.origin, local.config.cell_size, cells)
+        return PlanTrace(local.frame, plan.path, plan.goal, local.origin, local.config.cell_size, *grid)
 
     def _expand_and_decide(self, observation: Observation) -> Action:
         pose = observation.odometry

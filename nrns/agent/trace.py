@@ -44,17 +44,18 @@ class ExpansionTrace:
 @dataclass(frozen=True)
 class PlanTrace:
     """A plan of G_LP, made or walked again at this step, in its local frame ``frame`` (a
-    pose estimate): ``cells`` (100 obstacle, 60 inflated margin, 0 free) of a grid with
-    its lower-left corner at ``origin`` and ``cell_size`` metres per cell (only when the
-    plan is new, else None), the ``goal`` it leads to and the ``path`` there (local
-    metres)."""
+    pose estimate): the ``goal`` it leads to and the ``path`` there (local metres), and,
+    when the plan is new (else None), its grid, with the lower-left corner at ``origin``
+    and ``cell_size`` metres per cell: ``occupied`` (obstacle cells) and ``navigable``
+    (cells the agent's centre may take; the rest is the obstacles' inflated margin)."""
 
     frame: Pose2
     path: np.ndarray  # (P, 2)
     goal: np.ndarray  # (2,)
     origin: np.ndarray  # (2,)
     cell_size: float
-    cells: np.ndarray | None = None
+    occupied: np.ndarray | None = None  # (rows, cols) bool
+    navigable: np.ndarray | None = None  # (rows, cols) bool
 
 
 @dataclass(frozen=True)

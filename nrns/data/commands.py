@@ -11,7 +11,7 @@ from jsonargparse.typing import PositiveInt
 from nrns.data.graphs import GraphConfig
 from nrns.data.realestate import RealEstateImportConfig
 from nrns.data.videos import VideoGenerationConfig
-from nrns.errors import ConfigError, GraphError
+from nrns.errors import GraphError, InputError
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
 
@@ -68,8 +68,9 @@ def import_realestate(
 
 def _check_import(kwargs: dict) -> None:
     from nrns.data.builder import check_dataset_settings
-    from nrns.data.realestate import import_settings
+    from nrns.data.realestate import import_settings, source_clips
 
+    source_clips(kwargs["source"])
     check_dataset_settings(kwargs["out"], import_settings(kwargs["source"]))
 
 
@@ -130,13 +131,13 @@ def inspect(dataset: Path, video: str, out: Path, graphs: Optional[Path] = None)
     from nrns.viz.video import dataset_world, record_video
 
     if Path(out).suffix != ".rrd":
-        raise ConfigError(f"{out}: a recording file must end in .rrd (out)")
+        raise InputError(f"{out}: a recording file must end in .rrd (out)")
     data = VideoDataset(dataset)
     clip = data.load(video)
     if graphs is None:
         found = sorted(Path(dataset).glob(f"graphs/*/{video}.npz"))
         if len(found) > 1:
-            raise ConfigError(
+            raise InputError(
                 f"{Path(dataset) / 'graphs'}: {len(found)} graph folders have video {video!r} "
                 f"({', '.join(str(p.parent.name) for p in found)}); choose one with --graphs"
             )

@@ -63,8 +63,8 @@ def read_camera_file(path: Path) -> CameraTrack:
     path = Path(path)
     try:
         lines = [line for line in path.read_text().splitlines() if line.strip()]
-    except UnicodeDecodeError as error:
-        raise InputError(f"{path}: not a text camera file ({error})") from error
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputError(f"{path}: not a readable text camera file ({error})") from error
     if len(lines) < 3:
         raise InputError(f"{path}: expected a URL line and at least two camera lines, found {len(lines)} lines")
     timestamps, matrices = [], []
@@ -242,17 +242,24 @@ def import_settings(config: RealEstateImportConfig) -> dict:
     }
 
 
+def source_clips(config: RealEstateImportConfig) -> list[str]:
+    """The clips of the source folders (one per camera file); `InputError` when a folder is
+    missing or holds no camera file."""
+    if not config.cameras.is_dir():
+        raise InputError(f"{config.cameras}: camera folder does not exist (source.cameras)")
+    if not config.frames.is_dir():
+        raise InputError(f"{config.frames}: frames folder does not exist (source.frames)")
+    clips = sorted(p.stem for p in config.cameras.glob("*.txt"))
+    if not clips:
+        raise InputError(f"{config.cameras}: no camera files (*.txt) (source.cameras)")
+    return clips
+
+
 def import_realestate(
     config: RealEstateImportConfig, out: Path, workers: int | None = None, progress: bool = True
 ) -> list[dict]:
     """Import every camera file under ``config.cameras`` into the dataset ``out``."""
-    if not config.cameras.is_dir():
-        raise InputError(f"{config.cameras}: camera folder does not exist")
-    if not config.frames.is_dir():
-        raise InputError(f"{config.frames}: frames folder does not exist")
-    clips = sorted(p.stem for p in config.cameras.glob("*.txt"))
-    if not clips:
-        raise InputError(f"{config.cameras}: no camera files (*.txt)")
+    clips = source_clips(config)
     planned = {f"re10k_{clip}": f"videos/re10k/{clip}.npz" for clip in clips}
     return build_dataset(
         Path(out),

@@ -224,9 +224,9 @@ def _checked_arrays(path: Path, entry: dict | None, images: bool) -> dict[str, n
     if arrays["image_size"].shape != (2,) or (arrays["image_size"] <= 0).any():
         raise ShardError(f"{path}: field image_size must be (height, width), positive, got {arrays['image_size']}")
     frame_index = arrays["frame_index"]
-    frames = len(frame_index)
-    if frame_index.ndim != 1 or frames == 0:
+    if frame_index.ndim != 1 or len(frame_index) == 0:
         raise ShardError(f"{path}: field frame_index must be a non-empty 1-D array, got shape {frame_index.shape}")
+    frames = len(frame_index)
     steps = np.diff(frame_index)
     if np.any(steps <= 0):
         raise ShardError(

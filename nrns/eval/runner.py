@@ -36,7 +36,7 @@ from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
 from nrns.geometry import Pose2
 from nrns.journal import read_journal, run_journaled
-from nrns.runinfo import atomic_write_text, check_or_write_settings
+from nrns.runinfo import atomic_write_text, check_or_write_settings, check_settings
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
 
@@ -240,30 +240,54 @@ def finished_records(path: Path) -> dict[str, dict]:
 
 def evaluation_settings(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> dict:
     """What changes an evaluation's results, for ``OUT/evaluation.json``: the world, the
-    agent, the checksums of its checkpoints and of the episode file, the step limit and the
-    seed (not ``per_setting``: a resume may evaluate more of the same episodes)."""
-    files = {key: path for key, path in spec.checkpoints().items() if path is not None}
+    agent's config (each checkpoint by its checksum, not its path, so moved files resume;
+    the encoder only for agents that run it), the episode file's checksum, the step limit
+    and the seed (not ``per_setting``: a resume may evaluate more of the same episodes)."""
+    agent = spec.settings()
+    if not spec.needs_features:
+        agent["init_args"].pop("encoder", None)
+    files = [path for path in spec.checkpoints().values() if path is not None]
     if spec.needs_features and spec.encoder.checkpoint is not None:
-        files["encoder.checkpoint"] = spec.encoder.checkpoint
+        files.append(spec.encoder.checkpoint)
     return {
         "world": plain(world),
-        "agent": spec.settings(),
-        "checksums": {key: sha256_file(path) for key, path in sorted(files.items())},
+        "agent": by_checksum(agent, {str(path): f"sha256:{sha256_file(path)}" for path in files}),
         "episodes_sha256": sha256_file(config.episodes),
         "max_steps": config.max_steps,
         "seed": config.seed,
     }
 
 
+def by_checksum(settings, checksums: dict[str, str]):
+    """``settings`` with every file path found in ``checksums`` replaced by its checksum."""
+    if isinstance(settings, dict):
+        return {k: by_checksum(v, checksums) for k, v in settings.items()}
+    if isinstance(settings, list):
+        return [by_checksum(v, checksums) for v in settings]
+    return checksums.get(settings, settings) if isinstance(settings, str) else settings
+
+
+def check_evaluation(
+    world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, module_keys: dict[str, str] | None = None
+) -> tuple[list[Episode], dict]:
+    """Read everything an evaluation reads (the episode file, every checkpoint, the results
+    journal of a folder resumed) and refuse a folder that holds another evaluation, writing
+    nothing; returns the episodes to evaluate and the settings to remember. ``module_keys``
+    names the config key of each module, where not ``agent.<module>``."""
+    episodes = select_episodes(config)
+    spec.check("agent", module_keys or {})
+    finished_records(Path(out) / RESULTS)
+    settings = evaluation_settings(world, spec, config)
+    check_settings(Path(out) / SETTINGS, settings, "an evaluation")
+    return episodes, settings
+
+
 def prepare_evaluation(
     world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, module_keys: dict[str, str] | None = None
 ) -> list[Episode]:
-    """Check everything an evaluation reads before anything runs (the episode file, every
-    checkpoint, the settings of a folder resumed); returns the episodes to evaluate.
-    ``module_keys`` names the config key of each module, where not ``agent.<module>``."""
-    episodes = select_episodes(config)
-    spec.check("agent", module_keys or {})
-    check_or_write_settings(Path(out) / SETTINGS, evaluation_settings(world, spec, config), "an evaluation")
+    """`check_evaluation`, then remember the evaluation's settings in its folder."""
+    episodes, settings = check_evaluation(world, spec, config, out, module_keys)
+    check_or_write_settings(Path(out) / SETTINGS, settings, "an evaluation")
     return episodes
 
 

@@ -26,18 +26,19 @@ from nrns.agent.nrns_agent import MODULE_SLOTS, NRNSAgentSpec
 from nrns.errors import ConfigError
 from nrns.eval.episodes import PATH_TYPES
 from nrns.eval.runner import (
+    SETTINGS,
     SUCCESS_RULES,
     EvalConfig,
     RecordMode,
+    check_evaluation,
     csv_text,
-    prepare_evaluation,
     run_evaluation,
     summarise,
     table_head,
     table_row,
     world_lines,
 )
-from nrns.runinfo import atomic_write_text
+from nrns.runinfo import atomic_write_text, check_or_write_settings
 from nrns.sim.config import WorldConfig
 
 Slot = Literal["explorable", "target", "distance"]
@@ -121,14 +122,17 @@ def prepare_sweep(
     oracles: Oracles | None = None,
 ) -> dict[str, NRNSAgentSpec]:
     """Every row's agent, after checking what every row reads and the settings of every
-    row folder resumed (`prepare_evaluation`), before the first row runs."""
+    row folder resumed (`check_evaluation`), before anything is written; then each row's
+    folder remembers its settings."""
     slugs = [row.slug for row in rows]
     if len(set(slugs)) != len(slugs):
         raise ConfigError(f"sweep rows need distinct names, got {[row.name for row in rows]}")
-    agents = {}
+    agents, settings = {}, {}
     for number, row in enumerate(rows):
         agents[row.name], keys = row.apply(base, oracles or Oracles(), number)
-        prepare_evaluation(world, agents[row.name], config, Path(out) / row.slug, keys)
+        settings[row.slug] = check_evaluation(world, agents[row.name], config, Path(out) / row.slug, keys)[1]
+    for slug, recorded in settings.items():
+        check_or_write_settings(Path(out) / slug / SETTINGS, recorded, "an evaluation")
     return agents
 
 

@@ -54,6 +54,8 @@ def read_state_dict(path: Path | None, key: str) -> dict[str, torch.Tensor]:
         raise CheckpointError(f"{path}: checkpoint file does not exist ({key})")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
+    except MemoryError:
+        raise
     except Exception as error:  # torch.load raises a dozen types for bytes that are not a checkpoint
         raise CheckpointError(
             f"{path}: not a checkpoint ({key}): torch cannot read it as a file of tensors ({type(error).__name__})"
@@ -68,16 +70,19 @@ def read_state_dict(path: Path | None, key: str) -> dict[str, torch.Tensor]:
 
 
 def load_state_dict(network: nn.Module, state: dict[str, torch.Tensor], path: Path, key: str) -> None:
-    """``state`` into ``network``, every key and shape matching."""
+    """``state`` into ``network``, every key and shape matching; batch-norm step counters
+    (``num_batches_tracked``) may be missing, as in checkpoints of PyTorch before 0.4 (the
+    published Places365 ResNet18): the network keeps its own."""
     expected = network.state_dict()
-    missing, unexpected = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
+    missing = sorted(k for k in set(expected) - set(state) if not k.endswith("num_batches_tracked"))
+    unexpected = sorted(set(state) - set(expected))
     wrong = [k for k in expected if k in state and state[k].shape != expected[k].shape]
     if missing or unexpected or wrong:
         raise CheckpointError(
             f"{path}: not a checkpoint of {type(network).__name__} ({key}): missing {missing[:3]}, unexpected "
             f"{unexpected[:3]}, other shapes {wrong[:3]}"
         )
-    network.load_state_dict(state)
+    network.load_state_dict(state, strict=False)
 
 
 def load_network(make: Callable[[], nn.Module], checkpoint: Path | None, key: str) -> nn.Module:

@@ -159,10 +159,11 @@ class EpisodeRecorder:
         """G_LP's map and goal when the plan is new, and its path."""
         s = self.stream
         frame = compose(self.episode.start, plan.frame)
-        if plan.cells is not None:
+        if plan.occupied is not None:
+            cells = np.where(plan.occupied, 100, np.where(plan.navigable, 0, 60))
             s.log(
                 "world/local/map",
-                draw.grid_map(plan.cells, compose(frame, Pose2(plan.origin[0], plan.origin[1], 0.0)), plan.cell_size),
+                draw.grid_map(cells, compose(frame, Pose2(plan.origin[0], plan.origin[1], 0.0)), plan.cell_size),
             )
             s.log(
                 "world/local/goal",
