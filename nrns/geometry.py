@@ -57,15 +57,6 @@ def pose_to_matrix(pose: Pose2) -> np.ndarray:
     return matrix
 
 
-def matrix_to_pose(matrix: np.ndarray) -> Pose2:
-    """Planar pose of a 4x4 transform: its translation in ``x, y`` and its yaw."""
-    matrix = np.asarray(matrix, dtype=float)
-    if matrix.shape != (4, 4):
-        raise ValueError(f"expected a 4x4 transform, got shape {matrix.shape}")
-    heading = math.atan2(matrix[1, 0], matrix[0, 0])
-    return Pose2(matrix[0, 3], matrix[1, 3], heading)
-
-
 def compose(pose: Pose2, delta: Pose2) -> Pose2:
     """The pose reached by applying ``delta`` (expressed in ``pose``'s body frame)."""
     c, s = math.cos(pose.heading), math.sin(pose.heading)

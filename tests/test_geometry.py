@@ -8,7 +8,6 @@ from nrns.geometry import (
     body_to_world,
     compose,
     horizontal_to_vertical_fov,
-    matrix_to_pose,
     pose_to_matrix,
     relative_pose,
     relative_transform,
@@ -31,7 +30,7 @@ def test_pose_matrix_pins_the_world_frame():
     np.testing.assert_allclose(forward_in_world[:3], [1.0, 3.0, 0.0], atol=1e-12)
     left_in_world = matrix @ np.array([0.0, 1.0, 0.0, 1.0])
     np.testing.assert_allclose(left_in_world[:3], [0.0, 2.0, 0.0], atol=1e-12)
-    assert matrix_to_pose(matrix) == pytest.approx(pose)
+    assert math.atan2(matrix[1, 0], matrix[0, 0]) == pytest.approx(pose.heading)
 
 
 def test_compose_and_relative_are_inverse():
