@@ -34,15 +34,17 @@ class Configurable:
     """A typed config chosen with jsonargparse's ``class_path``: its ``__init__`` arguments,
     kept as attributes of the same names, are its settings."""
 
+    def init_args(self) -> dict:
+        """The ``__init__`` arguments, by name, as this config holds them."""
+        kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+        parameters = inspect.signature(type(self).__init__).parameters.items()
+        return {n: getattr(self, n) for n, p in parameters if n != "self" and p.kind in kinds}
+
     def settings(self) -> dict:
         """The config as a config file writes it (``class_path`` and ``init_args``)."""
-        kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-        names = [
-            n for n, p in inspect.signature(type(self).__init__).parameters.items() if n != "self" and p.kind in kinds
-        ]
         return {
             "class_path": f"{type(self).__module__}.{type(self).__name__}",
-            "init_args": {n: plain(getattr(self, n)) for n in names},
+            "init_args": {n: plain(v) for n, v in self.init_args().items()},
         }
 
     def __repr__(self) -> str:

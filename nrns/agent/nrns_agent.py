@@ -95,8 +95,7 @@ class NRNSAgentSpec(AgentSpec):
 
     def with_modules(self, **modules) -> "NRNSAgentSpec":
         """This agent with some modules swapped (``explorable=``, ``target=``, ``distance=``)."""
-        settings = {name: getattr(self, name) for name in self.settings()["init_args"]}
-        return NRNSAgentSpec(**{**settings, **modules})
+        return NRNSAgentSpec(**{**self.init_args(), **modules})
 
     @property
     def label(self) -> str:

@@ -421,7 +421,8 @@ def load_graphs(folder: Path) -> list[VideoGraph]:
     if not (root / MANIFEST).is_file():
         return graphs
     dataset = VideoDataset(root)
-    missing = sorted(set(dataset.video_ids) - {g.video_id for g in graphs})
+    listed = set(dataset.video_ids)
+    missing = sorted(listed - {g.video_id for g in graphs})
     if missing:
         raise GraphError(
             f"{folder}: {len(missing)} videos of {root} have no graph ({', '.join(missing[:3])}...); run `nrns "
@@ -430,7 +431,7 @@ def load_graphs(folder: Path) -> list[VideoGraph]:
     for path, graph in zip(paths, graphs):
         problem = (
             dataset.source_change(graph.video_id, graph.source_sha256, path)
-            if graph.video_id in dataset.video_ids
+            if graph.video_id in listed
             else "its video is not in the dataset"
         )
         if problem is not None:

@@ -21,6 +21,7 @@ import sys
 import time
 import zlib
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Literal, Optional, Sequence, get_args
 
@@ -36,6 +37,7 @@ from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
 from nrns.geometry import Pose2
 from nrns.journal import read_journal, run_journaled
+from nrns.models.checkpoints import file_version
 from nrns.runinfo import atomic_write_text, check_or_write_settings, check_settings
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
@@ -251,11 +253,22 @@ def evaluation_settings(world: WorldConfig, spec: AgentSpec, config: EvalConfig)
         files.append(spec.encoder.checkpoint)
     return {
         "world": plain(world),
-        "agent": by_checksum(agent, {str(path): f"sha256:{sha256_file(path)}" for path in files}),
-        "episodes_sha256": sha256_file(config.episodes),
+        "agent": by_checksum(agent, {str(path): f"sha256:{checksum(path)}" for path in files}),
+        "episodes_sha256": checksum(config.episodes),
         "max_steps": config.max_steps,
         "seed": config.seed,
     }
+
+
+def checksum(path: Path) -> str:
+    """The file's SHA-256, computed once per version of the file in this process: the CLI's
+    check, the run's own and each sweep row's ask for the same checkpoints."""
+    return _checksum(*file_version(path))
+
+
+@lru_cache(maxsize=256)
+def _checksum(path: str, mtime_ns: int, size: int) -> str:
+    return sha256_file(Path(path))
 
 
 def by_checksum(settings, checksums: dict[str, str]):
