@@ -79,6 +79,18 @@ def relative_transform(origin: Pose2, target: Pose2) -> np.ndarray:
     return pose_to_matrix(relative_pose(origin, target))
 
 
+def pairwise_polar(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For planar poses (n, 3), each (n, n) with [a, b] about pose b seen from pose a: the
+    distance to b's position, its bearing in a's body frame, and the absolute difference of
+    the two headings (radians, in [0, pi])."""
+    poses = np.asarray(poses, dtype=np.float64)
+    delta = poses[None, :, :2] - poses[:, None, :2]
+    cos, sin = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    ahead, left = cos * delta[..., 0] + sin * delta[..., 1], -sin * delta[..., 0] + cos * delta[..., 1]
+    turn = np.abs(np.angle(np.exp(1j * (poses[None, :, 2] - poses[:, None, 2]))))
+    return np.hypot(ahead, left), np.arctan2(left, ahead), turn
+
+
 def body_to_world(pose: Pose2, points: np.ndarray) -> np.ndarray:
     """Points (N, 2) in the body frame of ``pose``, expressed in the world frame."""
     points = np.asarray(points, dtype=float).reshape(-1, 2)

@@ -4,14 +4,16 @@ Configs live in ``conf/train/``. A run's folder is ``trainer.default_root_dir`` 
 ``runs/``): CSV logs, the resolved ``config.yaml`` and ``run.json`` go to a new
 ``logs/version_N`` for each run, so two runs never collide; checkpoints go to
 ``checkpoints/`` of the run folder (``last.ckpt`` for ``--ckpt_path last``, the best by the
-module's monitored metric), and ``checkpoints/network.pt`` holds the plain network's state
-dict after every epoch, loadable with ``torch.load(..., weights_only=True)``.
+module's monitored metric), and ``checkpoints/network.pt`` holds the plain network (its
+class, init arguments and state dict, loadable with ``torch.load(..., weights_only=True)``)
+of the best epoch so far by that metric, with ``checkpoints/network.json`` saying which.
 ``training.json`` remembers the model, data and seed a run folder was trained
 with: a fit (or a resume with ``--ckpt_path last``) with other ones is refused.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import lightning as L
@@ -20,7 +22,8 @@ from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities import rank_zero_only
 
-from nrns.models.checkpoints import save_state_dict
+from nrns.models.checkpoints import save_network
+from nrns.runinfo import atomic_write_text
 
 DEFAULT_ROOT = Path("runs/train")
 TRAINER_RESULT_KEYS = ("precision", "accumulate_grad_batches", "gradient_clip_val", "gradient_clip_algorithm")
@@ -30,9 +33,7 @@ class RunInfo(L.Callback):
     """Writes package versions and the git commit beside the run's config.yaml."""
 
     def setup(self, trainer, pl_module, stage):
-        import json
-
-        from nrns.runinfo import atomic_write_text, run_info
+        from nrns.runinfo import run_info
 
         folder = Path(trainer.log_dir or trainer.default_root_dir)  # a collective: every rank asks
         if not trainer.is_global_zero:
@@ -42,14 +43,38 @@ class RunInfo(L.Callback):
 
 
 class ExportNetwork(L.Callback):
-    """Saves ``pl_module.network.state_dict()`` to ``folder/network.pt`` after every epoch."""
+    """Saves ``pl_module.network`` to ``folder/network.pt`` (`save_network`) after each
+    epoch whose ``monitor`` (validated this epoch) is the best so far by ``mode``, or after
+    every epoch where there is no such metric; ``network.json`` names the epoch and its
+    value. The best value so far is kept in the training checkpoint, so a resumed run
+    exports only a better one."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, monitor: str | None, mode: str = "max"):
         self.folder = Path(folder)
+        self.monitor, self.mode = monitor, mode
+        self.best: float | None = None
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        value = trainer.callback_metrics.get(self.monitor) if self.monitor else None
+        value = None if value is None else float(value)
+        if value is not None and self.best is not None:
+            if (value <= self.best) if self.mode == "max" else (value >= self.best):
+                return
+        if value is not None:
+            self.best = value
+        self._export(trainer.current_epoch, value, pl_module.network)
 
     @rank_zero_only
-    def on_train_epoch_end(self, trainer, pl_module):
-        save_state_dict(pl_module.network, self.folder / "network.pt")
+    def _export(self, epoch: int, value: float | None, network) -> None:
+        save_network(network, self.folder / "network.pt")
+        exported = {"epoch": epoch, "monitor": self.monitor, "value": value}
+        atomic_write_text(self.folder / "network.json", json.dumps(exported, indent=2) + "\n")
+
+    def state_dict(self):
+        return {"best": self.best}
+
+    def load_state_dict(self, state_dict):
+        self.best = state_dict.get("best")
 
 
 class NRNSCLI(LightningCLI):
@@ -71,7 +96,7 @@ class NRNSCLI(LightningCLI):
                 save_last=True,
                 save_top_k=1,
             ),
-            ExportNetwork(root / "checkpoints"),
+            ExportNetwork(root / "checkpoints", monitor, mode),
             RunInfo(),
         ]
         return super().instantiate_trainer(**kwargs)

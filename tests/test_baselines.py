@@ -72,7 +72,7 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
     )
     assert status == 0
     checkpoint = tmp_path / "checkpoints" / "network.pt"
-    BehaviorCloningNetwork().load_state_dict(torch.load(checkpoint, weights_only=True))
+    BehaviorCloningNetwork().load_state_dict(torch.load(checkpoint, weights_only=True)["state_dict"])
     episodes = tmp_path / "episodes.json.gz"
     save_episodes(
         episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:2]
@@ -141,7 +141,7 @@ def test_sweep_rows_need_distinct_names(tmp_path):
 
 def test_random_frontier_agent_differs_from_the_oracle_distance(sweep_episodes, tmp_path):
     oracle = all_oracle_agent()
-    random = oracle.with_modules(distance=RandomDistance())
+    random = oracle.with_settings(distance=RandomDistance())
     config = EvalConfig(episodes=sweep_episodes, max_steps=80)
     a = run_evaluation(WorldConfig(), oracle, config, tmp_path / "oracle", workers=1, progress=False)
     b = run_evaluation(WorldConfig(), random, config, tmp_path / "random", workers=1, progress=False)

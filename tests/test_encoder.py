@@ -110,3 +110,32 @@ def test_retrieval_on_hand_made_features():
     assert retrieval_hits(right, poses, video, 1, 1.0, 30.0) == (4, 4)
     swapped = np.array([[1, 0], [0, 1], [0.1, 1], [1, 0.1]], dtype=float)
     assert retrieval_hits(swapped, poses, video, 1, 1.0, 30.0) == (0, 4)
+
+
+def test_scene_batches_hold_one_scene_each_and_change_every_epoch():
+    from nrns.data.datamodules import SceneBatches
+
+    scenes = ["a"] * 10 + ["b"] * 7 + ["c"] * 3
+    sampler = SceneBatches(scenes, batch_size=3, seed=0)
+    first, second = list(sampler), list(sampler)
+    assert len(first) == len(sampler) == 3 + 2 + 1
+    for batch in first:
+        assert len(batch) == 3 and len({scenes[i] for i in batch}) == 1
+    assert first != second, "another order each epoch"
+
+
+def test_the_same_place_seen_again_is_no_negative():
+    from nrns.models.pretrain import ContrastivePretraining
+
+    module = ContrastivePretraining(negative_distance=2.0, negative_heading_deg=45.0)
+    places = torch.tensor(
+        [
+            [0, 0.0, 0.0, 0.0],
+            [0, 1.0, 0.0, 0.3],  # same video, 1 m and 17 degrees away: the same place
+            [0, 3.0, 0.0, 0.0],  # 3 m away: a negative
+            [0, 0.5, 0.0, 1.5],  # 86 degrees turned: a negative
+            [1, 0.0, 0.0, 0.0],  # another video: a negative
+        ]
+    )
+    same = module.same_place(places)
+    assert same.nonzero().tolist() == [[0, 1], [1, 0]]

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nrns.agent.modules import LearnedDistance
-from nrns.agent.nrns_agent import NRNSAgent
+from nrns.agent.modules import LearnedDistance, OracleTarget, TargetEstimate
+from nrns.agent.nrns_agent import GoalApproach, NRNSAgent
 from nrns.errors import CheckpointError
 from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation
@@ -132,3 +132,34 @@ def test_target_oracle_sees_the_goal_only_when_nothing_hides_it(apartment_sim, g
     estimate = oracle(None, None, Observation(np.zeros((120, 160, 3), np.uint8), depth, Pose2(0.0, 0.0, 0.0), False))
     assert estimate.switch == (1.0 if in_sight else 0.0)
     assert estimate.distance == pytest.approx(math.hypot(goal.x - start.x, goal.y - start.y))
+
+
+class _ShortSightedTarget(OracleTarget):
+    """A G_T that sees the goal up to 3.5 m but reports it at most 1.8 m away, as a G_T
+    whose distance head only learnt positives within 2 m does."""
+
+    def __init__(self):
+        super().__init__(sight_distance=3.5)
+
+    def build(self, context):
+        target = super().build(context)
+
+        def short(current_feature, goal_feature, observation):
+            estimate = target(current_feature, goal_feature, observation)
+            return TargetEstimate(estimate.switch, min(estimate.distance, 1.8), estimate.bearing)
+
+        return short
+
+
+@pytest.mark.parametrize("closed_loop", [True, False])
+def test_a_switch_that_fires_far_away_ends_the_episode_only_in_open_loop(apartment_sim, closed_loop):
+    room = room_with_a_block()
+    episode = Episode("room_ep0001", "room", Pose2(1.0, 1.0, 0.0), Pose2(4.0, 1.0, 0.0), 3.0, 3.0, "straight", "medium")
+    apartment_sim.load(room)
+    spec = ORACLES.with_settings(target=_ShortSightedTarget(), approach=GoalApproach(closed_loop=closed_loop))
+    record = run_episode(_RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=200)
+    metrics = record["metrics"]
+    if closed_loop:
+        assert metrics["success"] == 1.0 and metrics["habitat_success"] == 1.0
+    else:  # it stopped after the first 1.8 m, about 1.2 m short
+        assert metrics["success"] == 0.0 and 1.0 < metrics["euclidean_distance_to_goal"] < 1.5

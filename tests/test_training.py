@@ -1,5 +1,6 @@
 """Training samples, G_D and G_T, and the Lightning CLI (fast_dev_run, resume, DDP)."""
 
+import json
 import math
 import subprocess
 import sys
@@ -10,7 +11,7 @@ import pytest
 import torch
 
 from nrns.data.graphs import VideoGraph
-from nrns.data.samples import distance_candidates, distance_sample, sample_per_scene, target_pairs
+from nrns.data.samples import SightRule, distance_candidates, distance_sample, sample_per_scene, sight_pairs
 from nrns.models.distance import DistanceNetwork, distance_to_label, frontier_ranking, label_to_distance
 from nrns.models.target import TargetNetwork
 
@@ -53,19 +54,25 @@ def test_label_transform_and_its_inverse():
 
 def test_sub_graph_at_the_start_of_the_walk():
     graph = hand_made_graph()
-    sample = distance_sample(graph, t=0, goal=2)
+    sample = distance_sample(graph, t=0, goal=2, frontier="all")
     # Visited: node 0. Frontier: node 1 (explored later, next to 0) and node 3 (G_EA's).
     assert sample.x.shape == (3, 512)
     assert sample.frontier.tolist() == [False, True, True]
+    assert sample.spot.tolist() == [False, False, True]
     assert np.all(sample.x[1:] == 0) and sample.x[0, 0] == 1
     assert sample.distance.tolist() == [2.0, 1.0, 3.0]
     np.testing.assert_array_equal(sample.goal[:3], [0, 0, 1])
     assert set(map(tuple, sample.edge_index.T.tolist())) == {(0, 1), (1, 0), (0, 2), (2, 0)}
+    spots = distance_sample(graph, t=0, goal=2)  # the agent's frontier: G_EA's spots alone
+    assert spots.frontier.tolist() == [False, True] and spots.distance.tolist() == [2.0, 3.0]
+    assert set(map(tuple, spots.edge_index.T.tolist())) == {(0, 1), (1, 0)}
+    exemplars = np.arange(5 * 512, dtype=np.float32).reshape(5, 512)
+    assert distance_sample(graph, t=0, goal=2, features=exemplars).goal[0] == exemplars[2, 0]
 
 
 def test_sub_graph_later_and_candidates():
     graph = hand_made_graph()
-    sample = distance_sample(graph, t=6, goal=0)
+    sample = distance_sample(graph, t=6, goal=0, frontier="all")
     assert sample.frontier.tolist() == [False, False, False, True, True]
     assert sample.distance[3:].tolist() == [1.0, 3.0]
     assert sorted(distance_candidates(graph)) == [(0, 1), (0, 2), (3, 0), (3, 2), (6, 0), (6, 1)]
@@ -73,14 +80,45 @@ def test_sub_graph_later_and_candidates():
     assert len(picked) == 7 and len(set(picked[:4])) == 4
 
 
-def test_target_pairs_label_goals_in_sight():
-    pairs = {
-        (round(p.distance, 3), round(p.bearing, 3)): p.switch
-        for p in target_pairs(hand_made_graph(), positive_distance=1.5)
-    }
-    assert pairs[(1.0, 0.0)] == 1.0  # node 1 seen from node 0: 1 m straight ahead
-    assert pairs[(1.0, round(math.pi, 3))] == 0.0  # node 0 seen from node 1: behind
-    assert (2.0, 0.0) not in pairs  # 2 m ahead: between in sight and clearly out of it
+def _labels(poses, along, rule=SightRule()) -> dict:
+    pairs = sight_pairs(np.array(poses, dtype=float), np.array(along, dtype=float), rule)
+    return {(int(a), int(b)): float(s) for a, b, s in zip(pairs.current, pairs.goal, pairs.switch)}
+
+
+def test_sight_rule_tiers():
+    # 0 at the origin facing +x; 1 2.5 m ahead facing the same way, walked straight; 2 2.5 m
+    # ahead facing away (+y); 3 2.5 m ahead, same heading, reached by a 4 m walk; 4 11 m
+    # along the video.
+    poses = [[0, 0, 0], [2.5, 0, 0], [2.5, 0, math.pi / 2], [2.5, 0, 0], [0, 0.5, 0]]
+    along = np.array(
+        [[0, 2.5, 2.5, 4, 11], [2.5, 0, 0, 1.5, 11], [2.5, 0, 0, 1.5, 11], [4, 1.5, 1.5, 0, 11], [11, 11, 11, 11, 0]]
+    )
+    labels = _labels(poses, along)
+    assert labels[(0, 1)] == 1.0  # the third tier: 2.5 m, 0 deg, straight
+    assert labels[(0, 2)] == 0.0  # 2.5 m in view but facing away: a negative
+    assert labels[(0, 3)] == 0.0  # not walked to in a straight line
+    assert (1, 0) not in labels  # within a tier but behind: left out
+    assert (0, 4) not in labels and (4, 0) not in labels  # 11 m along the video
+    assert labels[(1, 2)] == 0.0  # the same spot turned by 90 degrees: another view
+    older = _labels(poses, along, SightRule(tiers=((2.0, 180.0, 1000.0),)))
+    assert older[(0, 1)] == 0.0 and older[(1, 2)] == 1.0  # within 2 m in view, whatever the heading
+
+
+def test_target_pairs_of_frames_and_of_nodes(tiny_graphs):
+    from nrns.data.datamodules import TargetData
+
+    for views in ("frames", "nodes"):
+        data = TargetData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=200, views=views)
+        data.setup("fit")
+        train = data.datasets["train"]
+        assert len(train) > 0 and train.tensors["switch"].mean() == 0.5
+        assert train.tensors["current"].shape[1] == 512 and train.tensors["in_view"].dtype == torch.bool
+    frames, nodes = (
+        TargetData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=10**6, views=views)
+        for views in ("frames", "nodes")
+    )
+    frames.setup("fit"), nodes.setup("fit")
+    assert len(frames.datasets["train"]) > 5 * len(nodes.datasets["train"]), "single frames give many more pairs"
 
 
 def test_frontier_ranking_on_known_predictions():
@@ -152,9 +190,63 @@ def test_fast_dev_run_through_the_cli(tiny_graphs, tmp_path, model):
         )
         == 0
     )
-    state = torch.load(tmp_path / "checkpoints" / "network.pt", weights_only=True)
+    exported = torch.load(tmp_path / "checkpoints" / "network.pt", weights_only=True)
     network = DistanceNetwork() if model == "distance" else TargetNetwork()
-    network.load_state_dict(state)
+    assert exported["class_path"] == f"nrns.models.{model}.{type(network).__name__}"
+    assert exported["init_args"] == network.init_args
+    network.load_state_dict(exported["state_dict"])
+
+
+class _Trainer:
+    """What ExportNetwork reads of a trainer."""
+
+    def __init__(self):
+        self.current_epoch, self.callback_metrics = 0, {}
+
+
+def test_the_best_epoch_is_exported_not_the_last(tmp_path):
+    from types import SimpleNamespace
+
+    from nrns.train import ExportNetwork
+
+    export, trainer = ExportNetwork(tmp_path, "val/switch_auc", "max"), _Trainer()
+    module = SimpleNamespace(network=TargetNetwork())
+    weights = []
+    for epoch, auc in enumerate([0.7, 0.9, 0.8]):
+        torch.nn.init.normal_(module.network.switch.weight)
+        weights.append(module.network.switch.weight.detach().clone())
+        trainer.current_epoch, trainer.callback_metrics = epoch, {"val/switch_auc": torch.tensor(auc)}
+        export.on_train_epoch_end(trainer, module)
+    exported = torch.load(tmp_path / "network.pt", weights_only=True)
+    assert torch.equal(exported["state_dict"]["switch.weight"], weights[1])
+    assert json.loads((tmp_path / "network.json").read_text()) == {
+        "epoch": 1,
+        "monitor": "val/switch_auc",
+        "value": pytest.approx(0.9),
+    }
+    resumed = ExportNetwork(tmp_path, "val/switch_auc", "max")
+    resumed.load_state_dict(export.state_dict())
+    trainer.current_epoch, trainer.callback_metrics = 3, {"val/switch_auc": torch.tensor(0.85)}
+    resumed.on_train_epoch_end(trainer, module)
+    assert json.loads((tmp_path / "network.json").read_text())["epoch"] == 1, "a resumed run keeps the best"
+
+
+def test_a_distance_network_of_another_size_and_cap_gives_its_distances_in_the_agent(tmp_path):
+    from nrns.agent.modules import LearnedDistance, ModuleContext
+    from nrns.agent.topomap import MapConfig, TopologicalMap
+    from nrns.geometry import Pose2
+    from nrns.models.checkpoints import save_network
+    from nrns.sim.config import CameraConfig
+
+    network = DistanceNetwork(hidden_dim=64, distance_cap=5.0)
+    torch.nn.init.zeros_(network.out.weight)
+    torch.nn.init.constant_(network.out.bias, math.log(0.6 / 0.4))  # every label 0.6: 40% of the cap
+    save_network(network, tmp_path / "network.pt")
+    topomap = TopologicalMap(MapConfig())
+    node = topomap.add_explored(Pose2(0, 0, 0), np.ones(512, np.float32))
+    topomap.add_frontier(node, 0.0)
+    distance = LearnedDistance(tmp_path / "network.pt").build(ModuleContext(CameraConfig()))
+    np.testing.assert_allclose(distance(topomap, np.ones(512, np.float32)), [2.0, 2.0], rtol=1e-5)
 
 
 def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):

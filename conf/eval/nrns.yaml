@@ -15,7 +15,6 @@ agent:
       class_path: nrns.agent.modules.LearnedDistance
       init_args:
         checkpoint: runs/train/distance/checkpoints/network.pt
-        distance_cap: 7.5
     switch_threshold: 0.5
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz

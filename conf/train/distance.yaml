@@ -12,13 +12,14 @@ model:
   class_path: nrns.models.distance.DistanceModule
   init_args:
     lr: 1.0e-4
-    distance_cap: 7.5   # 30 forward steps of 0.25 m
+    weight_decay: 0.0
     network:
       class_path: nrns.models.distance.DistanceNetwork
       init_args:
         feature_dim: 512
         hidden_dim: 512
         dropout: 0.6
+        distance_cap: 7.5   # 30 forward steps of 0.25 m; saved in network.pt for the agent
 data:
   class_path: nrns.data.datamodules.DistanceData
   init_args:

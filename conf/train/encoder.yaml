@@ -1,5 +1,5 @@
 # Self-supervised encoder pretraining on passive frames: pose-contrastive InfoNCE (frames of a
-# video within 0.5 m and 20 degrees are positives). Exports checkpoints/network.pt, a
+# video within 0.5 m and 20 degrees are positives; batches from one scene). Exports checkpoints/network.pt, a
 # torchvision-format ResNet18 for `--encoder.checkpoint`. Input resolution is small so that
 # CPU runs stay fast; raise it on a GPU.
 seed_everything: 0
@@ -16,6 +16,8 @@ model:
     projection_dim: 128
     temperature: 0.1
     lr: 3.0e-4
+    negative_distance: 2.0     # other pairs of the same video nearer than this and
+    negative_heading_deg: 45.0 # less turned are the same place, not negatives
     network:
       class_path: nrns.models.encoder.ResNetEncoder
       init_args:
@@ -29,6 +31,7 @@ data:
     pairs_per_video: 20
     max_distance: 0.5
     max_heading_deg: 20.0
+    batches: scene      # negatives from the same scene; mixed draws batches across scenes
     batch_size: 64
     num_workers: 0
     seed: 0

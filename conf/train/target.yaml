@@ -12,6 +12,8 @@ model:
   class_path: nrns.models.target.TargetModule
   init_args:
     lr: 1.0e-4
+    weight_decay: 0.0
+    threshold: 0.5
     network:
       class_path: nrns.models.target.TargetNetwork
       init_args:
@@ -23,7 +25,12 @@ data:
     train_graphs: runs/data/apartment_videos/graphs/random-0-96x128
     val_graphs: runs/data/apartment_videos_val/graphs/random-0-96x128
     samples_per_scene: 1000
-    positive_distance: 2.0
+    views: frames        # single frames with their own features, as the agent sees; or nodes
+    frame_stride: 3
+    sight:               # the authors' tiers: (metres, heading degrees, walk / straight line)
+      tiers: [[1.0, 60.0, 1.1], [2.25, 45.0, 1.01], [3.5, 25.0, 1.001]]
+      negative_within: 10.0
+      hfov_deg: 120.0
     batch_size: 256
     num_workers: 0
     seed: 0

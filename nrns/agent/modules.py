@@ -260,13 +260,9 @@ class LearnedDistance(LearnedModule, DistanceModule):
     """G_D on the topological map and the goal feature: metres per node.
 
     Args:
-        checkpoint: network.pt of a trained G_D (conf/train/distance.yaml).
-        distance_cap: the cap D of the label ``1 - min(d, D)/D`` it was trained with.
+        checkpoint: network.pt of a trained G_D (conf/train/distance.yaml); it carries its
+            size and the distance cap of its labels.
     """
-
-    def __init__(self, checkpoint: Optional[Path] = None, distance_cap: float = 7.5):
-        super().__init__(checkpoint)
-        self.distance_cap = distance_cap
 
     def network_class(self):
         from nrns.models.distance import DistanceNetwork
@@ -290,7 +286,7 @@ class LearnedDistance(LearnedModule, DistanceModule):
                     torch.as_tensor(goal_feature)[None],
                     torch.zeros(len(topomap), dtype=torch.long),
                 )
-            return label_to_distance(label, self.distance_cap).numpy()
+            return label_to_distance(label, network.distance_cap).numpy()
 
         return distance
 

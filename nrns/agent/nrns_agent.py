@@ -3,8 +3,12 @@
 At the start and at every sub-goal reached, the agent expands its topological map: the
 current place becomes an explored node (with its image feature), G_EA adds unexplored nodes
 in the free directions. Then G_T looks for the goal: past the switch threshold the agent
-drives to the predicted goal position with G_LP and stops (when it cannot get there, G_T is
-not heeded again before the agent has moved to another node). Otherwise G_D scores the
+drives to the predicted goal position with G_LP. There, in closed loop (the default), it
+asks G_T again and stops only when G_T places the goal within ``approach.stop_distance``;
+a goal still farther is driven to again (``approach.max_legs`` times at most before the
+agent explores on), a goal no longer in sight sends it exploring, looking around first. The
+paper's agent (``approach.closed_loop: false``) stops on arrival. When G_LP cannot get
+there, G_T is not heeded again before the agent has moved to another node. Otherwise G_D scores the
 unexplored nodes and the one with the least predicted distance plus travel cost from the
 current node becomes the next sub-goal, reached with G_LP. A sub-goal that did not become an
 explored node (G_LP gave up, or stopped at a spot that merged elsewhere) is not chosen again;
@@ -21,11 +25,13 @@ full look around, it goes back to the nearest explored node not yet looked all a
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
+from nrns.agent.last_mile import KEYPOINTS, LastMile, LastMileConfig
 from nrns.agent.local_policy import LocalPolicy, LocalPolicyConfig
 from nrns.agent.modules import (
     DepthExplorableArea,
@@ -35,11 +41,13 @@ from nrns.agent.modules import (
     LearnedDistance,
     LearnedTarget,
     ModuleContext,
+    TargetEstimate,
     TargetModule,
 )
 from nrns.agent.spec import AgentSpec
 from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
+from nrns.errors import ConfigError
 from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE
 from nrns.geometry import relative_pose
 from nrns.models.encoder import EncoderConfig
@@ -48,6 +56,28 @@ from nrns.sim.protocol import Action, Observation
 
 LOOKS_PER_PLACE = 3  # quarter turns: with the first view, all around
 MODULE_SLOTS = ("explorable", "target", "distance")
+
+
+@dataclass(frozen=True)
+class GoalApproach:
+    """How the agent closes in on the goal once G_T's switch fires.
+
+    Args:
+        closed_loop: ask G_T again at each spot reached and stop only when it places the
+            goal within ``stop_distance``; false drives G_T's first estimate and stops
+            there (the paper's agent), or when stuck within ``stop_radius`` of it.
+        stop_distance: metres of G_T's distance estimate within which the agent stops
+            (closed loop; success counts within 1 m).
+        max_legs: drives toward G_T's estimates in a row before the agent explores on
+            (closed loop).
+        stop_radius: when G_LP gives up on the predicted goal position this close to it,
+            the agent stops there anyway (open loop).
+    """
+
+    closed_loop: bool = True
+    stop_distance: float = 0.75
+    max_legs: int = 4
+    stop_radius: float = 0.75
 
 
 class NRNSAgentSpec(AgentSpec):
@@ -60,8 +90,12 @@ class NRNSAgentSpec(AgentSpec):
             ``RandomDistance``, the random-frontier baseline).
         encoder: the image encoder the learned modules were trained with.
         switch_threshold: G_T switch probability at which the agent heads for the goal.
-        stop_radius: when G_LP gives up on the predicted goal position this close to it,
-            the agent stops there anyway (success counts within 1 m).
+        approach: how it closes in on the goal once the switch fires.
+        last_mile: the keypoint-and-PnP goal fix (`nrns.agent.last_mile`, beyond the
+            paper): at every expansion where it finds the goal image's view, its fix
+            replaces G_T's estimate, and a stop needs one within ``approach.stop_distance``.
+        travel_weight: metres of predicted distance one metre of travel along the map
+            costs when choosing the next sub-goal (the paper adds it at full weight).
         look_around: turn to look again where the frontier in view leads nowhere closer.
         map: topological map merging thresholds.
         local_policy: G_LP settings.
@@ -74,7 +108,9 @@ class NRNSAgentSpec(AgentSpec):
         distance: Optional[DistanceModule] = None,
         encoder: EncoderConfig = EncoderConfig(),
         switch_threshold: float = 0.5,
-        stop_radius: float = 0.75,
+        approach: GoalApproach = GoalApproach(),
+        last_mile: Optional[LastMileConfig] = None,
+        travel_weight: float = 1.0,
         look_around: bool = True,
         map: MapConfig = MapConfig(),
         local_policy: LocalPolicyConfig = LocalPolicyConfig(),
@@ -84,7 +120,9 @@ class NRNSAgentSpec(AgentSpec):
         self.distance = distance if distance is not None else LearnedDistance()
         self.encoder = encoder
         self.switch_threshold = switch_threshold
-        self.stop_radius = stop_radius
+        self.approach = approach
+        self.last_mile = last_mile
+        self.travel_weight = travel_weight
         self.look_around = look_around
         self.map = map
         self.local_policy = local_policy
@@ -93,14 +131,16 @@ class NRNSAgentSpec(AgentSpec):
     def modules(self) -> dict[str, ExplorableModule | TargetModule | DistanceModule]:
         return {slot: getattr(self, slot) for slot in MODULE_SLOTS}
 
-    def with_modules(self, **modules) -> "NRNSAgentSpec":
-        """This agent with some modules swapped (``explorable=``, ``target=``, ``distance=``)."""
-        return NRNSAgentSpec(**{**self.init_args(), **modules})
+    def with_settings(self, **settings) -> "NRNSAgentSpec":
+        """This agent with some init arguments replaced (modules: ``explorable=``,
+        ``target=``, ``distance=``)."""
+        return NRNSAgentSpec(**{**self.init_args(), **settings})
 
     @property
     def label(self) -> str:
         kinds = f"G_EA {self.explorable.kind}, G_T {self.target.kind}, G_D {self.distance.kind}"
-        return f"{kinds}; switch threshold {self.switch_threshold}"
+        last_mile = f", last mile {self.last_mile.keypoints}" if self.last_mile else ""
+        return f"{kinds}{last_mile}; switch threshold {self.switch_threshold}"
 
     @property
     def needs_truth(self) -> bool:
@@ -120,6 +160,10 @@ class NRNSAgentSpec(AgentSpec):
     def check(self, key: str = "agent", module_keys: dict[str, str] | None = None) -> None:
         for slot, module in self.modules.items():
             module.check((module_keys or {}).get(slot, f"{key}.{slot}"))
+        if self.last_mile is not None and self.last_mile.keypoints not in KEYPOINTS:
+            raise ConfigError(
+                f"{key}.last_mile.keypoints is {self.last_mile.keypoints!r}, expected one of {', '.join(KEYPOINTS)}"
+            )
         super().check(key)
 
     def make(
@@ -146,16 +190,19 @@ class NRNSAgent:
         self.target = spec.target.build(context)
         self.distance = spec.distance.build(context)
         self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
-        self._start_episode(None)
+        self.hfov_deg = camera.hfov_deg
+        self._start_episode(None, None)
 
-    def _start_episode(self, goal_feature: np.ndarray | None) -> None:
+    def _start_episode(self, goal_feature: np.ndarray | None, last_mile: LastMile | None) -> None:
         """Everything an episode builds up, emptied: map, sub-goals, turns, plans reported."""
         self.goal_feature = goal_feature
+        self.last_mile = last_mile
         self.map = TopologicalMap(self.spec.map)
         self.current: int | None = None
         self.subgoal: int | None = None
         self.failed: set[int] = set()
         self.heading_for_goal = False
+        self.goal_legs = 0  # drives toward G_T's estimates since the last sub-goal
         self.goal_unreachable_from: int | None = None
         self.navigating = False
         self.turns_left = 0
@@ -174,7 +221,8 @@ class NRNSAgent:
         return encode_frame(self.spec.encoder, rgb).numpy()[0]
 
     def reset(self, goal_image: np.ndarray) -> None:
-        self._start_episode(self._encode(goal_image))
+        config = self.spec.last_mile
+        self._start_episode(self._encode(goal_image), LastMile(config, goal_image, self.hfov_deg) if config else None)
 
     def act(self, observation: Observation) -> StepTrace:
         self.lines, self.expansion = [], None
@@ -221,6 +269,13 @@ class NRNSAgent:
         for bearing in free:
             self.map.add_frontier(node, float(bearing), seen_from=pose)
         estimate = self.target(feature, self.goal_feature, observation)
+        fix = self.last_mile.fix(observation.rgb, observation.depth) if self.last_mile else None
+        if fix is not None:
+            self.lines.append(
+                f"keypoints fix the goal {fix.distance:.2f} m away at {math.degrees(fix.bearing):.0f} deg "
+                f"({fix.inliers} inliers; G_T switch {estimate.switch:.2f})"
+            )
+            estimate = TargetEstimate(1.0, fix.distance, fix.bearing)
         directions = np.radians(DIRECTIONS_DEG)
         free_flags = np.isclose(directions[:, None], np.reshape(free, (1, -1))).any(axis=1)
         self.expansion = {
@@ -230,13 +285,20 @@ class NRNSAgent:
             "frontier_distance": FRONTIER_DISTANCE,
             "switch": estimate.switch,
         }
+        approach = self.spec.approach
         if estimate.switch >= self.spec.switch_threshold and node != self.goal_unreachable_from:
-            self.heading_for_goal = True
-            self.lines.append(
-                f"goal in sight (switch {estimate.switch:.2f}): drive {estimate.distance:.2f} m at "
-                f"{math.degrees(estimate.bearing):.0f} deg"
-            )
-            return self._navigate(observation, estimate.distance, estimate.bearing)
+            sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
+            near = approach.closed_loop and estimate.distance <= approach.stop_distance
+            if near and (fix is not None or self.last_mile is None):
+                self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
+                return Action.STOP
+            if not approach.closed_loop or self.goal_legs < approach.max_legs:
+                self.heading_for_goal = True
+                self.goal_legs += 1
+                self.expected = math.inf  # where the goal is not confirmed, look around first
+                self.lines.append(f"{sighting}: drive there, at {math.degrees(estimate.bearing):.0f} deg")
+                return self._navigate(observation, estimate.distance, estimate.bearing)
+            self.lines.append(f"{sighting}, but {approach.max_legs} drives toward it did not get there: explore on")
         predicted = self.distance(self.map, self.goal_feature)
         self.expansion["predicted"] = predicted
         candidates = [
@@ -249,7 +311,7 @@ class NRNSAgent:
             if self.looks < LOOKS_PER_PLACE:
                 return self._look_around(pose, "no unexplored node left")
             return self._revisit(observation, travel)
-        score = np.array([predicted[i] + travel[i] for i in candidates])
+        score = np.array([predicted[i] + self.spec.travel_weight * travel[i] for i in candidates])
         best = candidates[int(np.argmin(score))]
         if (
             self.spec.look_around
@@ -262,7 +324,7 @@ class NRNSAgent:
                 f"({self.expected:.2f} m)",
             )
         self.subgoal = self.expansion["subgoal"] = best
-        self.looks, self.expected = 0, float(predicted[best])
+        self.looks, self.expected, self.goal_legs = 0, float(predicted[best]), 0
         self.lines.append(
             f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m"
         )
@@ -311,18 +373,24 @@ class NRNSAgent:
         return Action.TURN_LEFT if action is None else action
 
     def _local_step(self, observation: Observation) -> Action | None:
-        """G_LP's next action; when it stops: STOP if that was the goal and it got there,
-        otherwise None (time to expand and decide again), remembering sub-goals given up."""
+        """G_LP's next action; when it stops: STOP if that was the goal and it got there
+        (open loop), otherwise None (time to expand and decide again: in closed loop G_T is
+        asked there), remembering sub-goals given up."""
         action = self.local.act(observation.odometry, observation.depth, observation.collided)
         if action != Action.STOP:
             return action
         self.navigating = False
         if self.heading_for_goal:
+            closed_loop = self.spec.approach.closed_loop
             if self.local.reached:
+                if closed_loop:
+                    self.heading_for_goal = False
+                    self.lines.append("reached the predicted goal position: look for the goal again")
+                    return None
                 self.lines.append("reached the predicted goal position: stop")
                 return Action.STOP
             remaining = self.local.remaining(observation.odometry)
-            if remaining <= self.spec.stop_radius:
+            if not closed_loop and remaining <= self.spec.approach.stop_radius:
                 self.lines.append(
                     f"stuck {remaining:.2f} m from the predicted goal position, within the stop radius: stop"
                 )

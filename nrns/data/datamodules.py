@@ -20,21 +20,46 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from nrns.data.graphs import VideoGraph, load_graphs
-from nrns.data.samples import distance_candidates, distance_sample, sample_per_scene, target_pairs
+from nrns.data.samples import (
+    FRONTIERS,
+    SightRule,
+    along_video,
+    distance_candidates,
+    distance_sample,
+    sample_per_scene,
+    sight_pairs,
+)
+from nrns.errors import ConfigError
+from nrns.geometry import pairwise_polar
 from nrns.models.encoder import FEATURE_DIM, EncoderConfig
 
 
+def _exemplar_features(folder: Path, graph: VideoGraph) -> np.ndarray:
+    """The graph's node features with each explored node's row its exemplar frame's own
+    feature (one frame, as the agent encodes), not the cluster's mean."""
+    from nrns.data.features import FeatureStore
+
+    frames = FeatureStore.of_graphs(folder).get(graph.video_id)
+    features = graph.feature.copy()
+    features[graph.explored] = frames[graph.frame[graph.explored]]
+    return features
+
+
 class _DistanceSamples(Dataset):
-    def __init__(self, graphs: list[VideoGraph], per_scene: int, seed: int):
+    def __init__(self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str):
         from torch_geometric.data import Data
 
+        graphs = load_graphs(folder)
         by_scene: dict[str, list] = defaultdict(list)
         for index, graph in enumerate(graphs):
             by_scene[graph.scene] += [(index, t, goal) for t, goal in distance_candidates(graph)]
         chosen = sample_per_scene(by_scene, per_scene, np.random.default_rng(seed))
+        features = {}
         self.items = []
         for index, t, goal in chosen:
-            sample = distance_sample(graphs[index], t, goal)
+            if node_features == "exemplar" and index not in features:
+                features[index] = _exemplar_features(folder, graphs[index])
+            sample = distance_sample(graphs[index], t, goal, frontier, features.get(index))
             if sample is None:
                 continue
             self.items.append(
@@ -44,6 +69,7 @@ class _DistanceSamples(Dataset):
                     edge_attr=torch.from_numpy(sample.edge_attr),
                     goal=torch.from_numpy(sample.goal)[None],
                     frontier=torch.from_numpy(sample.frontier),
+                    spot=torch.from_numpy(sample.spot),
                     distance=torch.from_numpy(sample.distance),
                 )
             )
@@ -127,6 +153,9 @@ class _DatasetFolderData(_SplitData):
         return {"train": (h.train_dataset, h.seed), "val": val, "test": val, "predict": val}
 
 
+NODE_FEATURES = ("mean", "exemplar")
+
+
 class DistanceData(_GraphFolderData):
     """G_D samples: observed sub-graphs with their frontier and a goal.
 
@@ -135,6 +164,10 @@ class DistanceData(_GraphFolderData):
         val_graphs: graph folder of a dataset of held-out scenes.
         test_graphs: graph folder for ``test``; None reuses ``val_graphs``.
         samples_per_scene: samples drawn per scene (paper: about 1k).
+        frontier: ``spots``, G_EA's unexplored nodes only (the agent's frontier), or
+            ``all``, with the explored nodes next to the visited ones not yet visited.
+        node_features: ``mean``, each explored node's cluster mean, or ``exemplar``, its
+            exemplar frame's feature (one frame, as the agent has).
         batch_size: graphs per batch.
         num_workers: DataLoader workers.
         seed: seed of the sampling.
@@ -146,15 +179,20 @@ class DistanceData(_GraphFolderData):
         val_graphs: Path = Path("runs/data/apartment_videos_val/graphs/random-0-96x128"),
         test_graphs: Optional[Path] = None,
         samples_per_scene: int = 1000,
+        frontier: str = "spots",
+        node_features: str = "exemplar",
         batch_size: int = 32,
         num_workers: int = 0,
         seed: int = 0,
     ):
         super().__init__()
+        _check_choice("frontier", frontier, FRONTIERS)
+        _check_choice("node_features", node_features, NODE_FEATURES)
         self.save_hyperparameters()
 
     def _make(self, folder: Path, seed: int) -> Dataset:
-        return _DistanceSamples(load_graphs(folder), self.hparams.samples_per_scene, seed)
+        h = self.hparams
+        return _DistanceSamples(folder, h.samples_per_scene, seed, h.frontier, h.node_features)
 
     def _loader(self, dataset: Dataset, shuffle: bool):
         from torch_geometric.loader import DataLoader as GraphLoader
@@ -164,57 +202,87 @@ class DistanceData(_GraphFolderData):
         )
 
 
-def _balanced(pairs: list, count: int, rng: np.random.Generator) -> list:
-    """As many goals in sight as out of sight, ``count`` in all at most, without replacement."""
-    positives = [p for p in pairs if p.switch > 0.5]
-    negatives = [p for p in pairs if p.switch <= 0.5]
+def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(f"data.init_args.{name} is {value!r}, expected one of {', '.join(choices)}")
+
+
+def _balanced(switch: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of as many goals in sight as out of sight, ``count`` in all at most, drawn
+    without replacement."""
+    positives, negatives = np.nonzero(switch > 0.5)[0], np.nonzero(switch <= 0.5)[0]
     keep = min(len(positives), len(negatives), count // 2)
+    return np.sort(np.concatenate([rng.choice(items, size=keep, replace=False) for items in (positives, negatives)]))
 
-    def pick(items):
-        return [items[i] for i in sorted(rng.choice(len(items), size=keep, replace=False))]
 
-    return pick(positives) + pick(negatives)
+TARGET_VIEWS = ("frames", "nodes")
+
+
+def _target_views(folder: Path, graphs: list[VideoGraph], views: str, stride: int):
+    """Per graph: the features, planar poses and metres along the video of the views G_T
+    pairs are made of: every ``stride``-th frame (its own feature and odometry), or the
+    explored nodes (cluster means and poses)."""
+    if views == "nodes":
+        for graph in graphs:
+            explored = graph.explored
+            yield graph.feature[explored], graph.pose[explored], graph.distance[np.ix_(explored, explored)]
+        return
+    from nrns.data.features import FeatureStore
+
+    store = FeatureStore.of_graphs(folder)
+    for graph in graphs:
+        odometry = store.dataset.motion(graph.video_id)["odometry"]
+        frames = np.arange(0, len(odometry), stride)
+        yield store.get(graph.video_id)[frames], odometry[frames], along_video(odometry)[np.ix_(frames, frames)]
 
 
 class _TargetPairs(Dataset):
-    def __init__(self, graphs: list[VideoGraph], per_scene: int, seed: int, positive_distance: float):
+    def __init__(self, folder: Path, per_scene: int, seed: int, views: str, stride: int, rule: SightRule):
+        graphs = load_graphs(folder)
         by_scene: dict[str, list] = defaultdict(list)
-        for graph in graphs:
-            by_scene[graph.scene] += target_pairs(graph, positive_distance)
+        for graph, (features, poses, along) in zip(graphs, _target_views(folder, graphs, views, stride)):
+            by_scene[graph.scene].append((features, sight_pairs(poses, along, rule)))
         rng = np.random.default_rng(seed)
-        pairs = [pair for scene in sorted(by_scene) for pair in _balanced(by_scene[scene], per_scene, rng)]
-        self.current = torch.tensor(
-            np.stack([p.current for p in pairs]) if pairs else np.zeros((0, FEATURE_DIM)), dtype=torch.float32
-        )
-        self.goal = torch.tensor(
-            np.stack([p.goal for p in pairs]) if pairs else np.zeros((0, FEATURE_DIM)), dtype=torch.float32
-        )
-        self.switch = torch.tensor([p.switch for p in pairs], dtype=torch.float32)
-        self.distance = torch.tensor([p.distance for p in pairs], dtype=torch.float32)
-        self.bearing = torch.tensor([p.bearing for p in pairs], dtype=torch.float32)
+        columns: dict[str, list] = defaultdict(list)
+        for scene in sorted(by_scene):
+            videos = by_scene[scene]
+            video = np.concatenate([np.full(len(pairs.switch), i) for i, (_, pairs) in enumerate(videos)])
+            merged = {name: np.concatenate([getattr(p, name) for _, p in videos]) for name in vars(videos[0][1])}
+            for i in _balanced(merged["switch"], per_scene, rng):
+                features = videos[video[i]][0]
+                columns["current"].append(features[merged["current"][i]])
+                columns["goal"].append(features[merged["goal"][i]])
+                for name in ("switch", "distance", "bearing", "in_view"):
+                    columns[name].append(merged[name][i])
+        empty = {"current": np.zeros((0, FEATURE_DIM)), "goal": np.zeros((0, FEATURE_DIM))}
+        self.tensors = {
+            name: torch.as_tensor(np.stack(columns[name]) if columns[name] else empty.get(name, np.zeros(0)))
+            for name in ("current", "goal", "switch", "distance", "bearing", "in_view")
+        }
+        for name in ("current", "goal", "switch", "distance", "bearing"):
+            self.tensors[name] = self.tensors[name].float()
 
     def __len__(self):
-        return len(self.switch)
+        return len(self.tensors["switch"])
 
     def __getitem__(self, index):
-        return {
-            "current": self.current[index],
-            "goal": self.goal[index],
-            "switch": self.switch[index],
-            "distance": self.distance[index],
-            "bearing": self.bearing[index],
-        }
+        return {name: tensor[index] for name, tensor in self.tensors.items()}
 
 
 class TargetData(_GraphFolderData):
-    """G_T pairs of node features, balanced between goals in sight and out of sight.
+    """G_T pairs, balanced between goals in sight and out of sight, of views of one video:
+    single frames (``views: frames``, every ``frame_stride``-th, with the features the
+    graphs were built from: what the agent gives G_T) or explored graph nodes (``views:
+    nodes``, cluster means). Labels follow ``sight`` (`nrns.data.samples.SightRule`).
 
     Args:
         train_graphs: graph folder of the training dataset.
         val_graphs: graph folder of a dataset of held-out scenes.
         test_graphs: graph folder for ``test``; None reuses ``val_graphs``.
         samples_per_scene: pairs drawn per scene.
-        positive_distance: metres within which a goal in the field of view is in sight.
+        views: ``frames`` or ``nodes``.
+        frame_stride: with ``views: frames``, frames apart of the views used.
+        sight: when the goal counts as in sight.
         batch_size: pairs per batch.
         num_workers: DataLoader workers.
         seed: seed of the sampling.
@@ -226,16 +294,23 @@ class TargetData(_GraphFolderData):
         val_graphs: Path = Path("runs/data/apartment_videos_val/graphs/random-0-96x128"),
         test_graphs: Optional[Path] = None,
         samples_per_scene: int = 1000,
-        positive_distance: float = 2.0,
+        views: str = "frames",
+        frame_stride: int = 3,
+        sight: SightRule = SightRule(),
         batch_size: int = 256,
         num_workers: int = 0,
         seed: int = 0,
     ):
         super().__init__()
+        _check_choice("views", views, TARGET_VIEWS)
+        if frame_stride < 1:
+            raise ConfigError(f"data.init_args.frame_stride is {frame_stride}, expected at least 1")
         self.save_hyperparameters()
+        self.sight = sight  # hparams hold it as a plain dict
 
     def _make(self, folder: Path, seed: int) -> Dataset:
-        return _TargetPairs(load_graphs(folder), self.hparams.samples_per_scene, seed, self.hparams.positive_distance)
+        h = self.hparams
+        return _TargetPairs(folder, h.samples_per_scene, seed, h.views, h.frame_stride, self.sight)
 
 
 def pose_positive_pairs(
@@ -243,9 +318,7 @@ def pose_positive_pairs(
 ) -> np.ndarray:
     """(P, 2) frame index pairs of one video that are close in pose but at least
     ``min_gap`` frames apart (so that a pair is more than two copies of one view)."""
-    xy, heading = odometry[:, :2], odometry[:, 2]
-    distance = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
-    turn = np.abs(np.angle(np.exp(1j * (heading[:, None] - heading[None]))))
+    distance, _, turn = pairwise_polar(odometry)
     frames = np.arange(len(odometry))
     gap = np.abs(frames[:, None] - frames[None])
     close = (distance <= max_distance) & (turn <= math.radians(max_heading_deg)) & (gap >= min_gap)
@@ -253,29 +326,70 @@ def pose_positive_pairs(
 
 
 class _FramePairs(Dataset):
+    """Positive frame pairs; each item also gives where its first frame was: (video number,
+    odometry x, y, heading), so that the loss can tell which other pairs of a batch are
+    truly elsewhere."""
+
     def __init__(self, root: Path, pairs_per_video: int, max_distance: float, max_heading_deg: float, seed: int):
         from nrns.data.shards import VideoDataset
 
         dataset = VideoDataset(root)
         rng = np.random.default_rng(seed)
-        self.frames, self.pairs = [], []
+        self.frames, self.pairs, places, scenes = [], [], [], []
         offset = 0
-        for video in dataset:
+        for number, video in enumerate(dataset):
             pairs = pose_positive_pairs(video.odometry, max_distance, max_heading_deg)
             if len(pairs):
                 picks = pairs[rng.choice(len(pairs), size=min(pairs_per_video, len(pairs)), replace=False)]
                 self.pairs.append(picks + offset)
+                places.append(np.column_stack([np.full(len(picks), number), video.odometry[picks[:, 0]]]))
+                scenes += [video.scene] * len(picks)
             self.frames.append(torch.from_numpy(video.rgb))
             offset += video.frames
         self.frames = torch.cat(self.frames)
         self.pairs = torch.from_numpy(np.concatenate(self.pairs)) if self.pairs else torch.zeros(0, 2, dtype=torch.long)
+        self.places = torch.from_numpy(np.concatenate(places)).float() if places else torch.zeros(0, 4)
+        self.scenes = scenes
 
     def __len__(self):
         return len(self.pairs)
 
     def __getitem__(self, index):
         a, b = self.pairs[index]
-        return self.frames[a], self.frames[b]
+        return self.frames[a], self.frames[b], self.places[index]
+
+
+class SceneBatches(torch.utils.data.Sampler):
+    """Batches of pairs from one scene each (every scene's pairs shuffled and cut into full
+    batches, the batches shuffled, anew each epoch): the other pairs of a batch are other
+    places of the same scene, hard negatives, not frames of another scene."""
+
+    def __init__(self, scenes: list[str], batch_size: int, seed: int):
+        self.by_scene = defaultdict(list)
+        for index, scene in enumerate(scenes):
+            self.by_scene[scene].append(index)
+        self.batch_size, self.seed, self.epoch = batch_size, seed, 0
+
+    def _batches(self, rng: np.random.Generator) -> list[list[int]]:
+        batches = []
+        for scene in sorted(self.by_scene):
+            order = rng.permutation(self.by_scene[scene])
+            batches += [
+                order[i : i + self.batch_size].tolist()
+                for i in range(0, len(order) - self.batch_size + 1, self.batch_size)
+            ]
+        return [batches[i] for i in rng.permutation(len(batches))]
+
+    def __iter__(self):
+        rng = np.random.default_rng((self.seed, self.epoch))
+        self.epoch += 1
+        return iter(self._batches(rng))
+
+    def __len__(self):
+        return sum(len(items) // self.batch_size for items in self.by_scene.values())
+
+
+BATCHES = ("scene", "mixed")
 
 
 class FramePairData(_DatasetFolderData):
@@ -287,6 +401,9 @@ class FramePairData(_DatasetFolderData):
         pairs_per_video: positive pairs drawn per video.
         max_distance: metres between the two frames of a positive pair.
         max_heading_deg: degrees between their headings.
+        batches: ``scene``, training batches drawn within one scene (`SceneBatches`), or
+            ``mixed``, across scenes (easy negatives: which scene a frame is from tells
+            them apart); validation batches are mixed.
         batch_size: pairs per batch (the other pairs are the negatives).
         num_workers: DataLoader workers.
         seed: seed of the pair sampling.
@@ -302,16 +419,25 @@ class FramePairData(_DatasetFolderData):
         pairs_per_video: int = 20,
         max_distance: float = 0.5,
         max_heading_deg: float = 20.0,
+        batches: str = "scene",
         batch_size: int = 64,
         num_workers: int = 0,
         seed: int = 0,
     ):
         super().__init__()
+        _check_choice("batches", batches, BATCHES)
         self.save_hyperparameters()
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         h = self.hparams
         return _FramePairs(folder, h.pairs_per_video, h.max_distance, h.max_heading_deg, seed)
+
+    def train_dataloader(self):
+        h = self.hparams
+        if h.batches == "mixed":
+            return super().train_dataloader()
+        sampler = SceneBatches(self.datasets["train"].scenes, h.batch_size, h.seed)
+        return DataLoader(self.datasets["train"], batch_sampler=sampler, num_workers=h.num_workers)
 
 
 class _ActionSequences(Dataset):

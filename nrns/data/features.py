@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from nrns.data.npz import read_npz, scalar_text, write_npz
-from nrns.data.shards import VideoDataset
+from nrns.data.shards import MANIFEST, VideoDataset
 from nrns.errors import FeatureError
 from nrns.models.encoder import FEATURE_DIM, EncoderConfig, build_encoder, encode_frames, encoder_key
 from nrns.runinfo import atomic_write_text
@@ -28,12 +28,26 @@ def features_dir(dataset_root: Path, encoder: EncoderConfig) -> Path:
 
 
 class FeatureStore:
-    """Cached per-frame features of one dataset under one encoder."""
+    """Cached per-frame features of one dataset under one encoder (`of_graphs`: the cache a
+    graph folder was built from, read only)."""
 
-    def __init__(self, dataset: VideoDataset, encoder: EncoderConfig):
+    def __init__(self, dataset: VideoDataset, encoder: EncoderConfig | None, folder: Path | None = None):
         self.dataset = dataset
-        self.folder = features_dir(dataset.root, encoder)
+        self.folder = Path(folder) if folder is not None else features_dir(dataset.root, encoder)
         self.encoder = encoder
+
+    @classmethod
+    def of_graphs(cls, graph_folder: Path) -> "FeatureStore":
+        """The features a dataset's graph folder (``DATASET/graphs/<key>/``) was built from,
+        ``DATASET/features/<key>/``."""
+        graph_folder = Path(graph_folder)
+        root = graph_folder.parent.parent
+        if not (root / MANIFEST).is_file():
+            raise FeatureError(
+                f"{graph_folder}: not the graph folder of a dataset (DATASET/graphs/<key>/), so its frames' "
+                "features cannot be found"
+            )
+        return cls(VideoDataset(root), None, root / "features" / graph_folder.name)
 
     def path(self, video_id: str) -> Path:
         return self.folder / f"{video_id}.npz"
@@ -79,6 +93,8 @@ class FeatureStore:
 
     def compute(self, progress: bool = True) -> "FeatureStore":
         """Encode every video whose cache is missing or unusable."""
+        if self.encoder is None:
+            raise FeatureError(f"{self.folder}: features can only be read here, not computed (no encoder given)")
         import torch
         from tqdm import tqdm
 

@@ -2,14 +2,15 @@
 
 G_D: the agent has walked the video up to frame ``t``. Its sub-graph holds the explored
 nodes visited so far (with their features) and their frontier: the unexplored nodes G_EA
-added to them and the not-yet-visited explored nodes next to them, both with zero features
-(the agent has not seen them). The goal is an explored node; the targets are the frontier
-nodes' distances to it along the trajectory.
+added to them (``spots``, the only frontier an agent has) and, with ``frontier="all"``,
+also the not-yet-visited explored nodes next to them, all with zero features (the agent
+has not seen them). The goal is an explored node; the targets are the frontier nodes'
+distances to it along the trajectory.
 
-G_T: pairs (current node, goal node) of explored nodes. The goal is "in sight" (positive)
-when it lies within ``positive_distance`` and inside the camera's field of view from the
-current node; pairs clearly out of sight are negatives; pairs in between are left out.
-Targets: the switch, and the goal's distance and bearing from the current node.
+G_T: pairs (current view, goal view) of one video, labelled by a `SightRule` (the authors'
+tiers of distance, heading difference and straightness); the views are frames (features of
+single frames, as the agent has) or explored graph nodes. Targets: the switch, and the
+goal's distance and bearing from the current view.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nrns.data.graphs import VideoGraph
-from nrns.geometry import Pose2, relative_pose
+from nrns.geometry import pairwise_polar
 
 
 @dataclass
@@ -30,6 +31,7 @@ class DistanceSample:
     edge_attr: np.ndarray  # (e, 16) float32
     goal: np.ndarray  # (512,) float32
     frontier: np.ndarray  # (n,) bool
+    spot: np.ndarray  # (n,) bool: a frontier node G_EA added (not an explored node not yet visited)
     distance: np.ndarray  # (n,) float32 metres to the goal (meaningful on the frontier)
 
 
@@ -44,29 +46,38 @@ def distance_candidates(graph: VideoGraph) -> list[tuple[int, int]]:
     return candidates
 
 
-def distance_sample(graph: VideoGraph, t: int, goal: int) -> DistanceSample | None:
-    """The sub-graph observed at frame ``t`` with goal node ``goal``; None without frontier."""
+FRONTIERS = ("spots", "all")
+
+
+def distance_sample(
+    graph: VideoGraph, t: int, goal: int, frontier: str = "spots", features: np.ndarray | None = None
+) -> DistanceSample | None:
+    """The sub-graph observed at frame ``t`` with goal node ``goal``; None without frontier.
+    ``features`` replaces the graph's node features (explored nodes' rows)."""
     visited = graph.explored & (graph.first_frame >= 0) & (graph.first_frame <= t)
     src, dst = graph.edge_index
-    touches = np.zeros(graph.nodes, dtype=bool)
-    touches[dst[visited[src]]] = True
-    unseen_explored = graph.explored & ~visited & touches
-    frontier_unexplored = ~graph.explored & np.isin(graph.parent, np.nonzero(visited)[0])
-    frontier = unseen_explored | frontier_unexplored
-    if not frontier.any():
+    spots = ~graph.explored & np.isin(graph.parent, np.nonzero(visited)[0])
+    on_frontier = spots.copy()
+    if frontier == "all":
+        touches = np.zeros(graph.nodes, dtype=bool)
+        touches[dst[visited[src]]] = True
+        on_frontier |= graph.explored & ~visited & touches
+    if not on_frontier.any():
         return None
-    keep = visited | frontier
+    keep = visited | on_frontier
     local = -np.ones(graph.nodes, dtype=np.int64)
     local[keep] = np.arange(keep.sum())
     inside = keep[src] & keep[dst]
-    x = graph.feature[keep].copy()
-    x[frontier[keep]] = 0.0
+    node_features = graph.feature if features is None else features
+    x = node_features[keep].copy()
+    x[on_frontier[keep]] = 0.0
     return DistanceSample(
         x=x.astype(np.float32),
         edge_index=np.stack([local[src[inside]], local[dst[inside]]]),
         edge_attr=graph.edge_attr[inside].astype(np.float32),
-        goal=graph.feature[goal].astype(np.float32),
-        frontier=frontier[keep],
+        goal=node_features[goal].astype(np.float32),
+        frontier=on_frontier[keep],
+        spot=spots[keep],
         distance=graph.distance[keep, goal].astype(np.float32),
     )
 
@@ -81,34 +92,65 @@ def sample_per_scene(candidates: dict[str, list], count: int, rng: np.random.Gen
     return chosen
 
 
+@dataclass(frozen=True)
+class SightRule:
+    """When a goal image counts as in sight from a current one: the goal's position within
+    one tier's metres, the two views' headings within its degrees, and the walk between
+    them along the video at most its straightness times the straight line (the authors'
+    rule: nothing hides a goal walked to in a straight line); and the goal inside the field
+    of view. Pairs within a tier but outside the view are left out (the views overlap but
+    the goal is behind); every other pair within ``negative_within`` metres along the
+    video is a negative. ``tiers: [[2.0, 180.0, 1000.0]]`` is the older rule (any heading,
+    any walk).
+
+    Args:
+        tiers: (metres, degrees, straightness) of each tier.
+        negative_within: metres along the video within which pairs are negatives.
+        hfov_deg: the camera's horizontal field of view.
+    """
+
+    tiers: tuple[tuple[float, float, float], ...] = ((1.0, 60.0, 1.1), (2.25, 45.0, 1.01), (3.5, 25.0, 1.001))
+    negative_within: float = 10.0
+    hfov_deg: float = 120.0
+
+
 @dataclass
-class TargetPair:
-    current: np.ndarray  # (512,)
-    goal: np.ndarray  # (512,)
-    switch: float
-    distance: float  # metres
-    bearing: float  # radians, left positive
+class SightPairs:
+    """Labelled (current, goal) pairs of one video, as indices into its views."""
+
+    current: np.ndarray  # (P,) int64
+    goal: np.ndarray  # (P,) int64
+    switch: np.ndarray  # (P,) float32, 1 in sight
+    distance: np.ndarray  # (P,) float32 metres from the current view
+    bearing: np.ndarray  # (P,) float32 radians, left positive
+    in_view: np.ndarray  # (P,) bool: the goal's position inside the field of view
 
 
-def target_pairs(
-    graph: VideoGraph, positive_distance: float = 2.0, hfov_deg: float = 120.0, margin: float = 1.0
-) -> list[TargetPair]:
-    """All labelled (current, goal) pairs of explored nodes of one graph."""
-    explored = np.nonzero(graph.explored)[0]
-    half_fov = math.radians(hfov_deg) / 2
-    pairs = []
-    for a in explored:
-        origin = Pose2.from_array(graph.pose[a])
-        for b in explored:
-            if a == b:
-                continue
-            rel = relative_pose(origin, Pose2.from_array(graph.pose[b]))
-            rho, phi = math.hypot(rel.x, rel.y), math.atan2(rel.y, rel.x)
-            if rho <= positive_distance and abs(phi) <= half_fov:
-                switch = 1.0
-            elif rho > positive_distance + margin or abs(phi) > half_fov + math.radians(15):
-                switch = 0.0
-            else:
-                continue
-            pairs.append(TargetPair(graph.feature[a], graph.feature[b], switch, rho, phi))
-    return pairs
+def sight_pairs(poses: np.ndarray, along: np.ndarray, rule: SightRule = SightRule()) -> SightPairs:
+    """Every labelled ordered pair of distinct views with planar ``poses`` (n, 3) and
+    metres ``along`` (n, n) the video between them (`SightRule`)."""
+    rho, phi, turn = pairwise_polar(poses)
+    straightness = along / np.maximum(rho, 1e-5)
+    tiered = np.zeros(rho.shape, dtype=bool)
+    for metres, degrees, bound in rule.tiers:
+        tiered |= (rho <= metres) & (turn <= math.radians(degrees)) & (straightness <= bound)
+    in_view = np.abs(phi) <= math.radians(rule.hfov_deg) / 2
+    positive = tiered & in_view
+    negative = ~tiered & (along <= rule.negative_within)
+    labelled = (positive | negative) & ~np.eye(len(poses), dtype=bool)
+    a, b = np.nonzero(labelled)
+    return SightPairs(
+        current=a,
+        goal=b,
+        switch=positive[a, b].astype(np.float32),
+        distance=rho[a, b].astype(np.float32),
+        bearing=phi[a, b].astype(np.float32),
+        in_view=in_view[a, b],
+    )
+
+
+def along_video(odometry: np.ndarray) -> np.ndarray:
+    """(T, T) metres walked between every two frames of a video, from its odometry."""
+    steps = np.linalg.norm(np.diff(np.asarray(odometry)[:, :2], axis=0), axis=1)
+    walked = np.concatenate([[0.0], np.cumsum(steps)])
+    return np.abs(walked[:, None] - walked[None])

@@ -98,7 +98,7 @@ class SweepRow:
             slot: "oracles." + slot if slot in swapped else f"rows[{number}].{slot}" if slot in own else "agent." + slot
             for slot in MODULE_SLOTS
         }
-        return base.with_modules(**swapped, **own), keys
+        return base.with_settings(**swapped, **own), keys
 
     @property
     def slug(self) -> str:

@@ -23,6 +23,7 @@ class BehaviorCloningNetwork(nn.Module):
 
     def __init__(self, feature_dim: int = 512, hidden_dim: int = 512):
         super().__init__()
+        self.init_args = {"feature_dim": feature_dim, "hidden_dim": hidden_dim}
         self.joint = nn.Sequential(nn.Linear(2 * feature_dim, hidden_dim), nn.ReLU())
         self.gru = nn.GRU(hidden_dim, hidden_dim, batch_first=True)
         self.head = nn.Linear(hidden_dim, ACTIONS)

@@ -11,9 +11,9 @@ cosine similarity near 0.99 between any two frames), which would otherwise drown
 differences G_D needs. Unexplored nodes' features stay zero.
 ReLU follows each layer. Each node's output is concatenated with the goal's feature and fed
 to an MLP 1024-256-1 with ReLU and a sigmoid. The output is the label
-``1 - min(d, D) / D`` (D = `distance_cap` metres); `label_to_distance` inverts it, and both
-training and inference use these two functions only. Unexplored nodes carry zero features in
-training and at inference alike.
+``1 - min(d, D) / D`` (D = the network's `distance_cap` metres, saved with it);
+`label_to_distance` inverts it, and both training and inference use these two functions only.
+Unexplored nodes carry zero features in training and at inference alike.
 """
 
 from __future__ import annotations
@@ -39,10 +39,19 @@ def label_to_distance(label: torch.Tensor, cap: float) -> torch.Tensor:
 
 
 class DistanceNetwork(nn.Module):
-    """GAT x2 (edge_dim 16, ReLU) -> concat goal feature -> MLP -> sigmoid, one value per node."""
+    """GAT x2 (edge_dim 16, ReLU) -> concat goal feature -> MLP -> sigmoid, one value per
+    node: the label of its distance to the goal, capped at ``distance_cap`` metres (paper:
+    30 steps of 0.25 m)."""
 
-    def __init__(self, feature_dim: int = 512, hidden_dim: int = 512, dropout: float = 0.6):
+    def __init__(self, feature_dim: int = 512, hidden_dim: int = 512, dropout: float = 0.6, distance_cap: float = 7.5):
         super().__init__()
+        self.init_args = {
+            "feature_dim": feature_dim,
+            "hidden_dim": hidden_dim,
+            "dropout": dropout,
+            "distance_cap": distance_cap,
+        }
+        self.distance_cap = distance_cap
         self.gat1 = GATConv(feature_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False)
         self.gat2 = GATConv(hidden_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False)
         self.hidden_dim = hidden_dim
@@ -105,17 +114,18 @@ class DistanceModule(StagedModule):
     Args:
         network: the plain network (default: the paper's).
         lr: Adam learning rate.
-        distance_cap: D in metres (paper: 30 steps of 0.25 m).
+        weight_decay: Adam weight decay.
     """
 
     monitor = ("val/rank_acc", "max")
 
-    def __init__(self, network: DistanceNetwork | None = None, lr: float = 1e-4, distance_cap: float = 7.5):
+    def __init__(self, network: DistanceNetwork | None = None, lr: float = 1e-4, weight_decay: float = 0.0):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
         self.network = network if network is not None else DistanceNetwork()
         self.lr = lr
-        self.distance_cap = distance_cap
+        self.weight_decay = weight_decay
+        self.distance_cap = self.network.distance_cap
 
     def forward(self, batch, nodes=None):
         return self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch, nodes)
@@ -134,9 +144,16 @@ class DistanceModule(StagedModule):
         if stage != "train":
             predicted = label_to_distance(label, self.distance_cap)
             hits, chance = frontier_ranking(predicted, batch.distance, batch.frontier, batch.batch, size)
-            error = (predicted - batch.distance.clamp(max=self.distance_cap)).abs()[batch.frontier].mean()
             self.log(f"{stage}/rank_acc", hits.mean(), batch_size=size, prog_bar=True, sync_dist=True)
             self.log(f"{stage}/rank_chance", chance.mean(), batch_size=size, sync_dist=True)
+            spots = batch.frontier & batch.spot
+            hits, chance = frontier_ranking(predicted, batch.distance, spots, batch.batch, size)
+            with_spots = scatter(spots.float(), batch.batch, dim=0, dim_size=size, reduce="sum") > 0
+            if with_spots.any():  # the frontier an agent has: G_EA's spots only
+                count = int(with_spots.sum())
+                self.log(f"{stage}/rank_acc_spots", hits[with_spots].mean(), batch_size=count, sync_dist=True)
+                self.log(f"{stage}/rank_chance_spots", chance[with_spots].mean(), batch_size=count, sync_dist=True)
+            error = (predicted - batch.distance.clamp(max=self.distance_cap)).abs()[batch.frontier].mean()
             self.log(f"{stage}/distance_error_m", error, batch_size=size, sync_dist=True)
         return loss
 

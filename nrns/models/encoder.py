@@ -57,6 +57,7 @@ class ResNetEncoder(nn.Module):
 
     def __init__(self, input_height: int = 96, input_width: int = 128):
         super().__init__()
+        self.init_args = {"input_height": input_height, "input_width": input_width}
         self.input_size = (input_height, input_width)
         self.trunk = torchvision.models.resnet18(weights=None)
         self.trunk.fc = nn.Identity()

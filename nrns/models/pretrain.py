@@ -2,13 +2,18 @@
 
 Pose-contrastive learning: two frames of the same video whose odometry poses are close
 (within ``max_distance`` metres and ``max_heading_deg`` degrees) are a positive pair; the
-other frames of the batch are negatives (InfoNCE, symmetric). Odometry is all it needs, so
+other pairs of the batch are negatives (InfoNCE, symmetric), except those of the same video
+that are not at least ``negative_distance`` metres or ``negative_heading_deg`` degrees away
+(the same place seen again is no negative). Batches drawn within one scene
+(`FramePairData.batches`) make the negatives other places of the same scene. Odometry is all it needs, so
 it runs on any passive video, RealEstate10K included (pairs:
 `nrns.data.datamodules.FramePairData`). The encoder is exported as a torchvision-format
 ResNet18 (``checkpoints/network.pt``) that `EncoderConfig.checkpoint` loads.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import nn
@@ -39,6 +44,10 @@ class ContrastivePretraining(StagedModule):
         projection_dim: output size of the projection head.
         temperature: InfoNCE temperature.
         lr: Adam learning rate.
+        negative_distance: metres apart (odometry, same video) from which another pair is
+            a negative.
+        negative_heading_deg: degrees apart in heading from which another pair is a
+            negative.
     """
 
     monitor = ("val/pair_acc", "max")
@@ -49,6 +58,8 @@ class ContrastivePretraining(StagedModule):
         projection_dim: int = 128,
         temperature: float = 0.1,
         lr: float = 3e-4,
+        negative_distance: float = 2.0,
+        negative_heading_deg: float = 45.0,
     ):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
@@ -56,14 +67,26 @@ class ContrastivePretraining(StagedModule):
         self.projection = nn.Sequential(nn.Linear(FEATURE_DIM, 512), nn.ReLU(), nn.Linear(512, projection_dim))
         self.temperature = temperature
         self.lr = lr
+        self.negative_distance = negative_distance
+        self.negative_heading = math.radians(negative_heading_deg)
+
+    def same_place(self, places: torch.Tensor) -> torch.Tensor:
+        """(B, B) whether pairs i and j (places: video, x, y, heading) are of one video
+        and neither ``negative_distance`` nor ``negative_heading_deg`` apart; not the
+        diagonal."""
+        video, xy, heading = places[:, 0], places[:, 1:3], places[:, 3]
+        turn = torch.remainder(heading[:, None] - heading[None] + math.pi, 2 * math.pi) - math.pi
+        near = (torch.cdist(xy, xy) < self.negative_distance) & (turn.abs() < self.negative_heading)
+        same = (video[:, None] == video[None]) & near
+        return same & ~torch.eye(len(places), dtype=torch.bool, device=places.device)
 
     def _step(self, batch, stage: str):
-        first, second = batch
+        first, second, places = batch
         if stage == "train":
             first, second = augment(first), augment(second)
         z = F.normalize(self.projection(self.network(torch.cat([first, second]))), dim=1)
         za, zb = z.chunk(2)
-        logits = za @ zb.T / self.temperature
+        logits = (za @ zb.T / self.temperature).masked_fill(self.same_place(places), float("-inf"))
         labels = torch.arange(len(za), device=z.device)
         loss = (F.cross_entropy(logits, labels) + F.cross_entropy(logits.T, labels)) / 2
         accuracy = (logits.argmax(dim=1) == labels).float().mean()

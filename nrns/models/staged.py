@@ -1,5 +1,6 @@
 """The part every thin LightningModule here shares: one ``_step(batch, stage)`` serves
-training, validation and test, and Adam at ``self.lr`` optimises all parameters."""
+training, validation and test, and Adam at ``self.lr`` (with ``self.weight_decay``) optimises all
+parameters."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import torch
 
 class StagedModule(L.LightningModule):
     lr: float
+    weight_decay: float = 0.0
 
     def _step(self, batch, stage: str):
         raise NotImplementedError(f"{type(self).__name__} must define _step(batch, stage)")
@@ -23,4 +25,4 @@ class StagedModule(L.LightningModule):
         self._step(batch, "test")
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.lr)
+        return torch.optim.Adam(self.parameters(), lr=self.lr, weight_decay=self.weight_decay)

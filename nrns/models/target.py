@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 from torch.nn import functional as F
-from torchmetrics.classification import BinaryAccuracy, BinaryAUROC
+from torchmetrics.classification import BinaryAccuracy, BinaryAUROC, BinaryPrecision, BinaryRecall
 
 from nrns.models.staged import StagedModule
 
@@ -20,6 +20,7 @@ class TargetNetwork(nn.Module):
 
     def __init__(self, feature_dim: int = 512, dropout: float = 0.25):
         super().__init__()
+        self.init_args = {"feature_dim": feature_dim, "dropout": dropout}
         self.current = nn.Sequential(nn.Linear(feature_dim, 512), nn.ReLU())
         self.goal = nn.Sequential(nn.Linear(feature_dim, 512), nn.ReLU())
         self.joint = nn.Sequential(nn.Linear(512, 256), nn.ReLU(), nn.Dropout(dropout))
@@ -40,27 +41,45 @@ class TargetNetwork(nn.Module):
         }
 
 
+DISTANCE_BANDS = ((0.0, 1.0), (1.0, 2.25), (2.25, 3.5))  # metres: the sight rule's tiers
+CLOSE_NEGATIVE_BAND = (2.0, 4.0)  # metres: in view and near, yet not in sight
+
+
 class TargetModule(StagedModule):
     """Trains a `TargetNetwork`.
+
+    Validation logs, beside the loss: the switch's accuracy and AUC; at ``threshold`` its
+    precision, recall and ``switch_fpr_2_4m``, the share of goals in view 2-4 m away but not
+    in sight (another heading, no straight walk) that fire, where an agent stops short;
+    the distance head's error on goals in sight by band of true distance, and the bearing's.
 
     Args:
         network: the plain network (default: the paper's).
         lr: Adam learning rate.
+        weight_decay: Adam weight decay.
+        threshold: switch probability the diagnostics count as firing (the agent's
+            ``switch_threshold``).
     """
 
     monitor = ("val/switch_auc", "max")
 
-    def __init__(self, network: TargetNetwork | None = None, lr: float = 1e-4):
+    def __init__(
+        self, network: TargetNetwork | None = None, lr: float = 1e-4, weight_decay: float = 0.0, threshold: float = 0.5
+    ):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
         self.network = network if network is not None else TargetNetwork()
         self.lr = lr
+        self.weight_decay = weight_decay
+        self.threshold = threshold
+        metrics = (
+            ("acc", lambda: BinaryAccuracy(threshold=threshold)),
+            ("auc", BinaryAUROC),
+            ("precision", lambda: BinaryPrecision(threshold=threshold)),
+            ("recall", lambda: BinaryRecall(threshold=threshold)),
+        )
         self.switch_metrics = nn.ModuleDict(
-            {
-                f"{stage}_{name}": metric()
-                for stage in ("val", "test")
-                for name, metric in (("acc", BinaryAccuracy), ("auc", BinaryAUROC))
-            }
+            {f"{stage}_{name}": metric() for stage in ("val", "test") for name, metric in metrics}
         )
 
     def _step(self, batch, stage: str):
@@ -74,25 +93,30 @@ class TargetModule(StagedModule):
         size = len(switch)
         self.log(f"{stage}/loss", loss, batch_size=size, prog_bar=stage == "train", sync_dist=stage != "train")
         if stage != "train":
-            probability = torch.sigmoid(out["switch_logit"])
-            for name in ("acc", "auc"):
-                metric = self.switch_metrics[f"{stage}_{name}"]
-                metric(probability, switch.long())
-                self.log(f"{stage}/switch_{name}", metric, batch_size=size, prog_bar=name == "acc")
-            if positive.any():
-                self.log(
-                    f"{stage}/distance_error_m",
-                    (out["distance"] - batch["distance"]).abs()[positive].mean(),
-                    batch_size=size,
-                    sync_dist=True,
-                )
-                self.log(
-                    f"{stage}/bearing_error_deg",
-                    torch.rad2deg((out["bearing"] - batch["bearing"]).abs()[positive]).mean(),
-                    batch_size=size,
-                    sync_dist=True,
-                )
+            self._diagnostics(out, batch, stage)
         return loss
+
+    def _diagnostics(self, out, batch, stage: str) -> None:
+        switch, distance = batch["switch"], batch["distance"]
+        positive = switch > 0.5
+        probability = torch.sigmoid(out["switch_logit"])
+        for name in ("acc", "auc", "precision", "recall"):
+            metric = self.switch_metrics[f"{stage}_{name}"]
+            metric(probability, switch.long())
+            self.log(f"{stage}/switch_{name}", metric, batch_size=len(switch), prog_bar=name == "acc")
+
+        def log_mean(name, values, mask):
+            if mask.any():  # weighted by the count: the epoch's value is over all such pairs
+                self.log(f"{stage}/{name}", values[mask].float().mean(), batch_size=int(mask.sum()), sync_dist=True)
+
+        low, high = CLOSE_NEGATIVE_BAND
+        close_negative = ~positive & batch["in_view"] & (distance >= low) & (distance <= high)
+        log_mean("switch_fpr_2_4m", probability >= self.threshold, close_negative)
+        error = (out["distance"] - distance).abs()
+        log_mean("distance_error_m", error, positive)
+        for low, high in DISTANCE_BANDS:
+            log_mean(f"distance_error_m_{low:g}-{high:g}", error, positive & (distance >= low) & (distance < high))
+        log_mean("bearing_error_deg", torch.rad2deg((out["bearing"] - batch["bearing"]).abs()), positive)
 
     def predict_step(self, batch, batch_idx):
         out = self.network(batch["current"], batch["goal"])

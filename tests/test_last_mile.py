@@ -1,0 +1,60 @@
+"""The keypoint-and-PnP last-mile module: its geometry on known poses, and fixes on real views."""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from nrns.agent.last_mile import LastMile, LastMileConfig, camera_matrix, goal_fix_from_pnp
+from nrns.explorable import back_project
+from nrns.geometry import relative_pose
+from nrns.sim.protocol import Action
+
+
+def test_camera_matrix_projects_back_projected_depth_onto_its_pixels():
+    depth = np.full((6, 8), 2.0, np.float32)
+    body = back_project(depth, 120.0, 0.0)  # forward, left, up: the pixels' centres at 2 m
+    camera = np.stack([-body[:, 1], -body[:, 2], body[:, 0]], axis=1)  # OpenCV: right, down, forward
+    pixels = (camera_matrix(6, 8, 120.0) @ camera.T).T
+    rows, cols = np.nonzero(np.ones((6, 8)))
+    np.testing.assert_allclose(pixels[:, :2] / pixels[:, 2:], np.stack([cols, rows], axis=1), atol=1e-9)
+
+
+@pytest.mark.parametrize("forward, left, turn_deg", [(1.5, 0.0, 0.0), (2.0, 0.5, 20.0), (1.0, -0.3, -35.0)])
+def test_goal_fix_from_a_known_relative_pose(forward, left, turn_deg):
+    # The goal camera sits ``forward`` ahead and ``left`` to the left, turned ``turn_deg``
+    # to the left. PnP's (R, t) maps current-camera points into the goal camera.
+    turn = math.radians(turn_deg)
+    centre = np.array([-left, 0.0, forward])  # OpenCV axes of the current camera
+    yaw = np.array([[math.cos(turn), 0, -math.sin(turn)], [0, 1, 0], [math.sin(turn), 0, math.cos(turn)]])
+    rotation = yaw.T  # current -> goal camera
+    rvec, _ = cv2.Rodrigues(rotation)
+    tvec = -rotation @ centre
+    distance, bearing, heading, up = goal_fix_from_pnp(rvec, tvec)
+    assert distance == pytest.approx(math.hypot(forward, left))
+    assert bearing == pytest.approx(math.atan2(left, forward))
+    assert heading == pytest.approx(turn) and up == pytest.approx(0.0, abs=1e-12)
+
+
+def test_fixes_the_goal_ahead_in_a_real_scene_and_not_in_another(apartment_sim):
+    start = apartment_sim.reset("apartment_00800", None, 8)
+    start_pose = apartment_sim.true_pose
+    for _ in range(6):
+        goal = apartment_sim.step(Action.FORWARD)
+    true = relative_pose(start_pose, apartment_sim.true_pose)
+    last_mile = LastMile(LastMileConfig(), goal.rgb, 120.0)
+    fix = last_mile.fix(start.rgb, start.depth)
+    assert fix is not None and fix.inliers >= 8
+    assert fix.distance == pytest.approx(math.hypot(true.x, true.y), abs=0.15)
+    assert abs(fix.bearing - math.atan2(true.y, true.x)) < math.radians(10)
+    elsewhere = apartment_sim.reset("apartment_00801", None, 3)
+    assert last_mile.fix(elsewhere.rgb, elsewhere.depth) is None
+
+
+def test_an_unknown_keypoint_kind_is_a_config_error():
+    from nrns.errors import ConfigError
+    from tests.helpers import all_oracle_agent
+
+    with pytest.raises(ConfigError, match="agent.last_mile.keypoints is 'surf', expected one of sift, orb"):
+        all_oracle_agent(last_mile=LastMileConfig(keypoints="surf")).check("agent")
