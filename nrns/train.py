@@ -14,6 +14,7 @@ with: a fit (or a resume with ``--ckpt_path last``) with other ones is refused.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import lightning as L
@@ -57,8 +58,10 @@ class ExportNetwork(L.Callback):
     def on_train_epoch_end(self, trainer, pl_module):
         value = trainer.callback_metrics.get(self.monitor) if self.monitor else None
         value = None if value is None else float(value)
-        if value is not None and self.best is not None:
-            if (value <= self.best) if self.mode == "max" else (value >= self.best):
+        if value is not None and math.isnan(value):
+            return
+        if self.best is not None:  # an epoch without its validation never replaces the best
+            if value is None or ((value <= self.best) if self.mode == "max" else (value >= self.best)):
                 return
         if value is not None:
             self.best = value

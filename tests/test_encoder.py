@@ -117,11 +117,13 @@ def test_scene_batches_hold_one_scene_each_and_change_every_epoch():
 
     scenes = ["a"] * 10 + ["b"] * 7 + ["c"] * 3
     sampler = SceneBatches(scenes, batch_size=3, seed=0)
-    first, second = list(sampler), list(sampler)
+    first, again = list(sampler), list(sampler)
+    sampler.set_epoch(1)
+    second = list(sampler)
     assert len(first) == len(sampler) == 3 + 2 + 1
     for batch in first:
         assert len(batch) == 3 and len({scenes[i] for i in batch}) == 1
-    assert first != second, "another order each epoch"
+    assert first == again and first != second, "the order is the epoch's (a resumed run gets it again)"
 
 
 def test_the_same_place_seen_again_is_no_negative():

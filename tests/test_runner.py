@@ -163,3 +163,11 @@ def test_a_switch_that_fires_far_away_ends_the_episode_only_in_open_loop(apartme
         assert metrics["success"] == 1.0 and metrics["habitat_success"] == 1.0
     else:  # it stopped after the first 1.8 m, about 1.2 m short
         assert metrics["success"] == 0.0 and 1.0 < metrics["euclidean_distance_to_goal"] < 1.5
+
+
+def test_wilson_interval_on_known_values():
+    from nrns.eval.stats import wilson_interval
+
+    assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)

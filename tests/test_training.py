@@ -224,6 +224,9 @@ def test_the_best_epoch_is_exported_not_the_last(tmp_path):
         "monitor": "val/switch_auc",
         "value": pytest.approx(0.9),
     }
+    trainer.current_epoch, trainer.callback_metrics = 3, {}  # an epoch without validation
+    export.on_train_epoch_end(trainer, module)
+    assert json.loads((tmp_path / "network.json").read_text())["epoch"] == 1
     resumed = ExportNetwork(tmp_path, "val/switch_auc", "max")
     resumed.load_state_dict(export.state_dict())
     trainer.current_epoch, trainer.callback_metrics = 3, {"val/switch_auc": torch.tensor(0.85)}

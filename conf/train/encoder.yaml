@@ -1,6 +1,6 @@
 # Self-supervised encoder pretraining on passive frames: pose-contrastive InfoNCE (frames of a
 # video within 0.5 m and 20 degrees are positives; batches from one scene). Exports checkpoints/network.pt, a
-# torchvision-format ResNet18 for `--encoder.checkpoint`. Input resolution is small so that
+# ResNetEncoder (a ResNet18 trunk) for `--encoder.checkpoint`. Input resolution is small so that
 # CPU runs stay fast; raise it on a GPU.
 seed_everything: 0
 trainer:

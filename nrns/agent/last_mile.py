@@ -33,6 +33,11 @@ class LastMileConfig:
         max_distance: fixes farther than this many metres are not trusted.
         max_height_error: metres the goal camera may sit above or below the current one
             (both are at the sensor height): a fix outside is wrong.
+        max_bearing_deg: a fix of a goal farther than ``near`` metres must place it within
+            this bearing (the goal image was taken where the camera could see; tiled
+            textures give fixes beside the agent).
+        near: metres within which the bearing is not checked (it means little there).
+        min_switch: G_T's switch probability a fix needs to count (0: keypoints alone).
     """
 
     keypoints: str = "sift"
@@ -43,6 +48,9 @@ class LastMileConfig:
     reprojection_px: float = 3.0
     max_distance: float = 4.0
     max_height_error: float = 0.25
+    max_bearing_deg: float = 70.0
+    near: float = 0.35
+    min_switch: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -147,5 +155,7 @@ class LastMile:
             return None
         distance, bearing, heading, up = goal_fix_from_pnp(rvec, tvec)
         if distance > config.max_distance or abs(up) > config.max_height_error:
+            return None
+        if distance > config.near and abs(bearing) > math.radians(config.max_bearing_deg):
             return None
         return GoalFix(distance, bearing, heading, len(inliers))

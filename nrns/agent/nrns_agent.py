@@ -93,7 +93,8 @@ class NRNSAgentSpec(AgentSpec):
         approach: how it closes in on the goal once the switch fires.
         last_mile: the keypoint-and-PnP goal fix (`nrns.agent.last_mile`, beyond the
             paper): at every expansion where it finds the goal image's view, its fix
-            replaces G_T's estimate, and a stop needs one within ``approach.stop_distance``.
+            replaces G_T's estimate, and in closed loop a stop needs one within
+            ``approach.stop_distance``.
         travel_weight: metres of predicted distance one metre of travel along the map
             costs when choosing the next sub-goal (the paper adds it at full weight).
         look_around: turn to look again where the frontier in view leads nowhere closer.
@@ -270,6 +271,11 @@ class NRNSAgent:
             self.map.add_frontier(node, float(bearing), seen_from=pose)
         estimate = self.target(feature, self.goal_feature, observation)
         fix = self.last_mile.fix(observation.rgb, observation.depth) if self.last_mile else None
+        if fix is not None and estimate.switch < self.spec.last_mile.min_switch:
+            self.lines.append(
+                f"keypoints fix the goal {fix.distance:.2f} m away, but G_T's switch is {estimate.switch:.2f}: ignored"
+            )
+            fix = None
         if fix is not None:
             self.lines.append(
                 f"keypoints fix the goal {fix.distance:.2f} m away at {math.degrees(fix.bearing):.0f} deg "
@@ -286,19 +292,23 @@ class NRNSAgent:
             "switch": estimate.switch,
         }
         approach = self.spec.approach
-        if estimate.switch >= self.spec.switch_threshold and node != self.goal_unreachable_from:
+        if estimate.switch >= self.spec.switch_threshold:
             sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
             near = approach.closed_loop and estimate.distance <= approach.stop_distance
             if near and (fix is not None or self.last_mile is None):
                 self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
                 return Action.STOP
-            if not approach.closed_loop or self.goal_legs < approach.max_legs:
+            if node == self.goal_unreachable_from:
+                self.lines.append(f"{sighting}, but G_LP could not get there from here: explore on")
+            elif not approach.closed_loop or self.goal_legs < approach.max_legs:
                 self.heading_for_goal = True
                 self.goal_legs += 1
-                self.expected = math.inf  # where the goal is not confirmed, look around first
+                if approach.closed_loop:  # where the goal is not confirmed on arrival, look around first
+                    self.looks, self.expected = 0, math.inf
                 self.lines.append(f"{sighting}: drive there, at {math.degrees(estimate.bearing):.0f} deg")
                 return self._navigate(observation, estimate.distance, estimate.bearing)
-            self.lines.append(f"{sighting}, but {approach.max_legs} drives toward it did not get there: explore on")
+            else:
+                self.lines.append(f"{sighting}, but {approach.max_legs} drives toward it did not get there: explore on")
         predicted = self.distance(self.map, self.goal_feature)
         self.expansion["predicted"] = predicted
         candidates = [

@@ -233,7 +233,7 @@ def _target_views(folder: Path, graphs: list[VideoGraph], views: str, stride: in
     for graph in graphs:
         odometry = store.dataset.motion(graph.video_id)["odometry"]
         frames = np.arange(0, len(odometry), stride)
-        yield store.get(graph.video_id)[frames], odometry[frames], along_video(odometry)[np.ix_(frames, frames)]
+        yield store.get(graph.video_id)[frames], odometry[frames], along_video(odometry, frames)
 
 
 class _TargetPairs(Dataset):
@@ -254,7 +254,11 @@ class _TargetPairs(Dataset):
                 columns["goal"].append(features[merged["goal"][i]])
                 for name in ("switch", "distance", "bearing", "in_view"):
                     columns[name].append(merged[name][i])
-        empty = {"current": np.zeros((0, FEATURE_DIM)), "goal": np.zeros((0, FEATURE_DIM))}
+        empty = {
+            "current": np.zeros((0, FEATURE_DIM)),
+            "goal": np.zeros((0, FEATURE_DIM)),
+            "in_view": np.zeros(0, bool),
+        }
         self.tensors = {
             name: torch.as_tensor(np.stack(columns[name]) if columns[name] else empty.get(name, np.zeros(0)))
             for name in ("current", "goal", "switch", "distance", "bearing", "in_view")
@@ -362,13 +366,18 @@ class _FramePairs(Dataset):
 class SceneBatches(torch.utils.data.Sampler):
     """Batches of pairs from one scene each (every scene's pairs shuffled and cut into full
     batches, the batches shuffled, anew each epoch): the other pairs of a batch are other
-    places of the same scene, hard negatives, not frames of another scene."""
+    places of the same scene, hard negatives, not frames of another scene. A scene with
+    fewer pairs than a batch gives none. One process only (not sharded for DDP)."""
 
     def __init__(self, scenes: list[str], batch_size: int, seed: int):
         self.by_scene = defaultdict(list)
         for index, scene in enumerate(scenes):
             self.by_scene[scene].append(index)
         self.batch_size, self.seed, self.epoch = batch_size, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """Lightning calls this before each epoch, a resumed run too."""
+        self.epoch = epoch
 
     def _batches(self, rng: np.random.Generator) -> list[list[int]]:
         batches = []
@@ -381,9 +390,7 @@ class SceneBatches(torch.utils.data.Sampler):
         return [batches[i] for i in rng.permutation(len(batches))]
 
     def __iter__(self):
-        rng = np.random.default_rng((self.seed, self.epoch))
-        self.epoch += 1
-        return iter(self._batches(rng))
+        return iter(self._batches(np.random.default_rng((self.seed, self.epoch))))
 
     def __len__(self):
         return sum(len(items) // self.batch_size for items in self.by_scene.values())
@@ -436,6 +443,10 @@ class FramePairData(_DatasetFolderData):
         h = self.hparams
         if h.batches == "mixed":
             return super().train_dataloader()
+        if self.trainer is not None and self.trainer.world_size > 1:
+            raise ConfigError(
+                "data.init_args.batches: scene trains on one process; use batches: mixed with several processes"
+            )
         sampler = SceneBatches(self.datasets["train"].scenes, h.batch_size, h.seed)
         return DataLoader(self.datasets["train"], batch_sampler=sampler, num_workers=h.num_workers)
 

@@ -58,7 +58,7 @@ def distance_sample(
     src, dst = graph.edge_index
     spots = ~graph.explored & np.isin(graph.parent, np.nonzero(visited)[0])
     on_frontier = spots.copy()
-    if frontier == "all":
+    if frontier == "all" or graph.explored.all():  # a video without depth: its spots merged
         touches = np.zeros(graph.nodes, dtype=bool)
         touches[dst[visited[src]]] = True
         on_frontier |= graph.explored & ~visited & touches
@@ -100,8 +100,9 @@ class SightRule:
     rule: nothing hides a goal walked to in a straight line); and the goal inside the field
     of view. Pairs within a tier but outside the view are left out (the views overlap but
     the goal is behind); every other pair within ``negative_within`` metres along the
-    video is a negative. ``tiers: [[2.0, 180.0, 1000.0]]`` is the older rule (any heading,
-    any walk).
+    video is a negative. ``tiers: [[2.0, 180.0, 1000.0]]`` is close to the older rule (within
+    2 m in view, any heading, any walk; the older one also left out in-view pairs 2-3 m
+    away, and counted pairs behind and pairs farther along the video as negatives).
 
     Args:
         tiers: (metres, degrees, straightness) of each tier.
@@ -149,8 +150,8 @@ def sight_pairs(poses: np.ndarray, along: np.ndarray, rule: SightRule = SightRul
     )
 
 
-def along_video(odometry: np.ndarray) -> np.ndarray:
-    """(T, T) metres walked between every two frames of a video, from its odometry."""
+def along_video(odometry: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """(F, F) metres walked between every two of ``frames`` of a video, from its odometry."""
     steps = np.linalg.norm(np.diff(np.asarray(odometry)[:, :2], axis=0), axis=1)
-    walked = np.concatenate([[0.0], np.cumsum(steps)])
+    walked = np.concatenate([[0.0], np.cumsum(steps)])[frames]
     return np.abs(walked[:, None] - walked[None])

@@ -7,8 +7,9 @@ that are not at least ``negative_distance`` metres or ``negative_heading_deg`` d
 (the same place seen again is no negative). Batches drawn within one scene
 (`FramePairData.batches`) make the negatives other places of the same scene. Odometry is all it needs, so
 it runs on any passive video, RealEstate10K included (pairs:
-`nrns.data.datamodules.FramePairData`). The encoder is exported as a torchvision-format
-ResNet18 (``checkpoints/network.pt``) that `EncoderConfig.checkpoint` loads.
+`nrns.data.datamodules.FramePairData`). The encoder is exported as ``checkpoints/network.pt``
+(a `ResNetEncoder`: its ResNet18 trunk's weights under ``trunk.``) that
+`EncoderConfig.checkpoint` loads.
 """
 
 from __future__ import annotations
