@@ -149,3 +149,13 @@ def test_random_frontier_agent_differs_from_the_oracle_distance(sweep_episodes, 
     assert [r["metrics"] for r in b] == [r["metrics"] for r in again], "seeded per episode"
     assert np.mean([r["metrics"]["spl"] for r in a]) > np.mean([r["metrics"]["spl"] for r in b])
     assert json.loads((tmp_path / "random" / RESULTS).read_text().splitlines()[0])["metrics"]
+
+
+def test_a_sweep_row_can_add_the_last_mile():
+    from nrns.agent.last_mile import LastMileConfig
+    from nrns.eval.sweep import Oracles
+
+    row = SweepRow("all learned + last mile", last_mile=LastMileConfig(keypoints="orb"))
+    agent, _ = row.apply(NRNSAgentSpec(), Oracles(), 0)
+    assert agent.last_mile == LastMileConfig(keypoints="orb") and "last mile orb" in agent.label
+    assert SweepRow("all learned").apply(agent, Oracles(), 1)[0].last_mile == agent.last_mile

@@ -36,6 +36,12 @@ rows:
   - name: G_EA + G_T learned
     oracle: [distance]
   - name: all learned
+  - name: all learned + last mile     # beyond the paper: keypoints and PnP for the last metres
+    last_mile:
+      keypoints: sift
+  - name: random frontier             # the baseline: G_D replaced by a random pick
+    distance:
+      class_path: nrns.agent.modules.RandomDistance
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Optional
 
+from nrns.agent.last_mile import LastMileConfig
 from nrns.agent.modules import (
     DistanceModule,
     ExplorableModule,
@@ -76,6 +77,8 @@ class SweepRow:
         target: a G_T of this row's own; None as for ``explorable``.
         distance: a G_D of this row's own (``RandomDistance`` for the random-frontier
             baseline); None as for ``explorable``.
+        last_mile: the keypoint last-mile module for this row (None keeps the base
+            agent's).
     """
 
     name: str
@@ -83,6 +86,7 @@ class SweepRow:
     explorable: Optional[ExplorableModule] = None
     target: Optional[TargetModule] = None
     distance: Optional[DistanceModule] = None
+    last_mile: Optional[LastMileConfig] = None
 
     def apply(self, base: NRNSAgentSpec, oracles: Oracles, number: int) -> tuple[NRNSAgentSpec, dict[str, str]]:
         """The row's agent (row ``number`` of the sweep), and the config key each of its
@@ -98,7 +102,8 @@ class SweepRow:
             slot: "oracles." + slot if slot in swapped else f"rows[{number}].{slot}" if slot in own else "agent." + slot
             for slot in MODULE_SLOTS
         }
-        return base.with_settings(**swapped, **own), keys
+        last_mile = {"last_mile": self.last_mile} if self.last_mile is not None else {}
+        return base.with_settings(**swapped, **own, **last_mile), keys
 
     @property
     def slug(self) -> str:
