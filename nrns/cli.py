@@ -38,6 +38,7 @@ COMMANDS = {
         "place-recognition": ("nrns.eval.commands", "place_recognition"),
     },
     "sweep": ("nrns.eval.commands", "sweep"),
+    "reproduce": ("nrns.pipeline", "reproduce"),
 }
 TRAIN = "Lightning CLI: train and evaluate G_D, G_T, the encoder and BC (configs in conf/train/)"
 

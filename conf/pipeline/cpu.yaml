@@ -1,0 +1,33 @@
+# The whole study on a 2-core CPU: `nrns reproduce --config conf/pipeline/cpu.yaml --out DIR`.
+# Apartment scenes (Gibson-like), 120x160 frames, noise off; every stage is the nrns command
+# a user would run by hand (printed as it starts); rerun to finish, finished stages are skipped.
+videos:
+  family: apartment
+  frame_height: 120
+  frame_width: 160
+  scenes: 20
+  videos_per_scene: 10
+  val_scenes: 5
+  val_videos_per_scene: 8
+encoder:
+  epochs: 5
+  input_height: 48
+  input_width: 64
+target:
+  epochs: 30
+  samples_per_scene: 10000
+distance:
+  epochs: 10
+  samples_per_scene: 1000
+bc:
+  epochs: 10
+  samples_per_scene: 50
+episodes:
+  scenes: 50
+  per_setting: 100
+  seed: 0              # --episodes.seed N: other starts and goals in the same test scenes
+evaluation:
+  max_steps: 500
+  workers: null        # every core
+  record: failures
+out: runs/reproduce/cpu

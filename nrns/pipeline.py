@@ -1,0 +1,362 @@
+"""`nrns reproduce`: the whole study in one resumable command.
+
+Each stage is the `nrns` command a user would run by hand (printed before it runs): passive
+videos of train and val scenes, encoder pretraining, graphs, G_T, G_D and the BC baseline,
+test episodes, the Table 3 sweep with the last-mile and random-frontier rows, and the BC
+evaluation. ``OUT/stages.jsonl`` journals every finished stage with its command line; a
+rerun skips those whose command line is the same, and a stage whose command changed runs
+again (the folders it writes refuse settings other than their own, so nothing finished is
+overwritten silently). At the end ``OUT/results.md`` and ``OUT/results.csv`` hold every
+row, in the layout of `nrns sweep`'s.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from nrns.errors import InputError, RunFolderError
+
+CONF = Path(__file__).resolve().parent.parent / "conf"
+STAGES = "stages.jsonl"
+
+
+@dataclass(frozen=True)
+class StudyVideos:
+    """Passive videos of the study.
+
+    Args:
+        family: the world family (``apartment``, like Gibson; ``home``, like Matterport3D).
+        frame_height: camera rows (the paper: 480).
+        frame_width: camera columns (the paper: 640).
+        scenes: training scenes.
+        videos_per_scene: videos per training scene.
+        val_scenes: held-out validation scenes.
+        val_videos_per_scene: videos per validation scene.
+    """
+
+    family: str = "apartment"
+    frame_height: int = 120
+    frame_width: int = 160
+    scenes: int = 20
+    videos_per_scene: int = 10
+    val_scenes: int = 5
+    val_videos_per_scene: int = 8
+
+
+@dataclass(frozen=True)
+class StudyEncoder:
+    """Self-supervised encoder pretraining.
+
+    Args:
+        epochs: training epochs.
+        input_height: encoder input rows.
+        input_width: encoder input columns.
+        batch_size: pairs per batch (batches are drawn within one scene).
+    """
+
+    epochs: int = 5
+    input_height: int = 48
+    input_width: int = 64
+    batch_size: int = 64
+
+
+@dataclass(frozen=True)
+class StudyTraining:
+    """One network's training.
+
+    Args:
+        epochs: training epochs (the best by the module's metric is exported).
+        samples_per_scene: training samples drawn per scene (BC: segments per video).
+    """
+
+    epochs: int = 10
+    samples_per_scene: int = 1000
+
+
+@dataclass(frozen=True)
+class StudyEpisodes:
+    """Test episodes.
+
+    Args:
+        scenes: test scenes.
+        per_setting: episodes per path type and difficulty.
+        seed: another seed draws other starts and goals in the same scenes.
+    """
+
+    scenes: int = 50
+    per_setting: int = 100
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class StudyEvaluation:
+    """The evaluation of every row.
+
+    Args:
+        max_steps: the episode step limit (the paper's 500).
+        workers: worker processes; None uses every core.
+        record: which episodes become Rerun recordings: all, failures or none.
+    """
+
+    max_steps: int = 500
+    workers: int | None = None
+    record: str = "failures"
+
+
+@dataclass
+class Stage:
+    """One `nrns` command of the study."""
+
+    name: str
+    argv: list[str] = field(default_factory=list)
+
+    @property
+    def command(self) -> str:
+        return "nrns " + shlex.join(self.argv)
+
+
+def study_stages(
+    videos: StudyVideos,
+    encoder: StudyEncoder,
+    target: StudyTraining,
+    distance: StudyTraining,
+    bc: StudyTraining,
+    episodes: StudyEpisodes,
+    evaluation: StudyEvaluation,
+    out: Path,
+    encoder_key: str,
+) -> list[Stage]:
+    """The study's commands, in order; ``encoder_key`` names the graph folder of the
+    pretrained encoder (known once it is trained). Episodes and evaluations of episode
+    seed N go to ``OUT/seed<N>/``."""
+    out = Path(out)
+    data, train, tested = out / "data", out / "train", out / f"seed{episodes.seed}"
+    family = ["--world.building.family", videos.family, "--world.camera.height", str(videos.frame_height)]
+    family += ["--world.camera.width", str(videos.frame_width)]
+    videos_config = str(CONF / "data" / "apartment_videos.yaml")
+    size = ["--encoder.input_height", str(encoder.input_height), "--encoder.input_width", str(encoder.input_width)]
+    checkpoint = ["--encoder.checkpoint", str(train / "encoder" / "checkpoints" / "network.pt"), *size]
+    graphs = {split: data / split / "graphs" / encoder_key for split in ("train", "val")}
+    quiet = ["--trainer.enable_progress_bar", "false"]
+
+    def fit(model: str, settings: StudyTraining, data_args: list[str]) -> Stage:
+        return Stage(
+            f"train {model}",
+            [
+                "train",
+                "fit",
+                "--config",
+                str(CONF / "train" / f"{model}.yaml"),
+                *data_args,
+                "--trainer.max_epochs",
+                str(settings.epochs),
+                "--trainer.default_root_dir",
+                str(train / model),
+                *quiet,
+            ],
+        )
+
+    graph_data = [
+        "--data.init_args.train_graphs",
+        str(graphs["train"]),
+        "--data.init_args.val_graphs",
+        str(graphs["val"]),
+    ]
+    episode_file = tested / "episodes" / "episodes.json.gz"
+    agent_args = [
+        "--agent.target.checkpoint",
+        str(train / "target" / "checkpoints" / "network.pt"),
+        "--agent.distance.checkpoint",
+        str(train / "distance" / "checkpoints" / "network.pt"),
+        *[f"--agent.{arg[2:]}" if arg.startswith("--") else arg for arg in checkpoint],
+    ]
+    run_args = [
+        "--evaluation.episodes",
+        str(episode_file),
+        "--evaluation.max_steps",
+        str(evaluation.max_steps),
+        "--evaluation.per_setting",
+        str(episodes.per_setting),
+        "--record",
+        evaluation.record,
+        *(["--workers", str(evaluation.workers)] if evaluation.workers else []),
+    ]
+    return [
+        Stage(
+            "videos train",
+            ["data", "videos", "--config", videos_config, *family, "--videos.scenes", str(videos.scenes)]
+            + ["--videos.videos_per_scene", str(videos.videos_per_scene), "--out", str(data / "train")],
+        ),
+        Stage(
+            "videos val",
+            ["data", "videos", "--config", videos_config, *family, "--videos.split", "val"]
+            + ["--videos.scenes", str(videos.val_scenes), "--videos.videos_per_scene", str(videos.val_videos_per_scene)]
+            + ["--out", str(data / "val")],
+        ),
+        fit(
+            "encoder",
+            StudyTraining(encoder.epochs),
+            [
+                "--data.init_args.train_dataset",
+                str(data / "train"),
+                "--data.init_args.val_dataset",
+                str(data / "val"),
+                "--model.init_args.network.init_args.input_height",
+                str(encoder.input_height),
+                "--model.init_args.network.init_args.input_width",
+                str(encoder.input_width),
+                "--data.init_args.batch_size",
+                str(encoder.batch_size),
+            ],
+        ),
+        Stage("graphs train", ["data", "graphs", "--dataset", str(data / "train"), *checkpoint]),
+        Stage("graphs val", ["data", "graphs", "--dataset", str(data / "val"), *checkpoint]),
+        fit("target", target, [*graph_data, "--data.init_args.samples_per_scene", str(target.samples_per_scene)]),
+        fit("distance", distance, [*graph_data, "--data.init_args.samples_per_scene", str(distance.samples_per_scene)]),
+        fit(
+            "bc",
+            bc,
+            [
+                "--data.init_args.train_dataset",
+                str(data / "train"),
+                "--data.init_args.val_dataset",
+                str(data / "val"),
+                "--data.init_args.sequences_per_video",
+                str(bc.samples_per_scene),
+                *[f"--data.init_args.{arg[2:]}" if arg.startswith("--") else arg for arg in checkpoint],
+            ],
+        ),
+        Stage(
+            "episodes",
+            ["eval", "episodes", "--config", str(CONF / "eval" / "apartment_episodes.yaml"), *family]
+            + ["--episodes.scenes", str(episodes.scenes), "--episodes.per_setting", str(episodes.per_setting)]
+            + ["--episodes.seed", str(episodes.seed), "--out", str(tested / "episodes")],
+        ),
+        Stage(
+            "sweep",
+            ["sweep", "--config", str(CONF / "sweep" / "ablation.yaml"), *family, *agent_args, *run_args]
+            + ["--out", str(tested / "sweep")],
+        ),
+        Stage(
+            "bc evaluation",
+            ["eval", "run", "--config", str(CONF / "eval" / "bc.yaml"), *family]
+            + ["--agent.checkpoint", str(train / "bc" / "checkpoints" / "network.pt")]
+            + [f"--agent.{arg[2:]}" if arg.startswith("--") else arg for arg in checkpoint]
+            + [*run_args, "--out", str(tested / "bc")],
+        ),
+    ]
+
+
+def _parse_stage(path: Path, number: int, line: str) -> dict:
+    try:
+        record = json.loads(line)
+    except json.JSONDecodeError as error:
+        raise RunFolderError(f"{path}: line {number} is not JSON ({error.msg})") from error
+    if not isinstance(record, dict) or not isinstance(record.get("stage"), str):
+        raise RunFolderError(f"{path}: line {number} is not a stage record")
+    return record
+
+
+def run_stages(stages: list[Stage], journal: Path, run) -> list[dict]:
+    """Run every stage not journaled with its command line (``run(argv)`` returns an exit
+    status); stop at the first that fails. Returns the journal's records."""
+    from nrns.journal import read_journal, run_journaled
+
+    done = {r["stage"]: r for r in read_journal(journal, _parse_stage)}
+    pending = [s for s in stages if done.get(s.name, {}).get("command") != s.command]
+    for stage in stages:
+        if stage not in pending:
+            print(f"[done] {stage.command}", flush=True)
+
+    def work(stage: Stage) -> dict:
+        print(f"[run] {stage.command}", flush=True)
+        start = time.time()
+        status = run(stage.argv)
+        if status:
+            raise StageError(
+                f"{journal.parent}: stage '{stage.name}' failed with exit status {status}: {stage.command}"
+            )
+        return {"stage": stage.name, "command": stage.command, "seconds": round(time.time() - start, 1)}
+
+    run_journaled(journal, pending, work, workers=1)
+    return read_journal(journal, _parse_stage)
+
+
+class StageError(InputError):
+    """A stage's command failed; the stages before it stay done."""
+
+
+BC_ROW = "BC w/ ResNet + GRU"
+
+
+def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) -> None:
+    """``OUT/results.md`` and ``OUT/results.csv`` (and the same in ``OUT/seed<N>/``): every
+    sweep row and the BC baseline, from their per-episode records."""
+    from nrns.cli import COMMANDS
+    from nrns.config import parse_command
+    from nrns.eval.runner import RESULTS, finished_records
+    from nrns.eval.sweep import SweepRow, write_sweep_tables
+
+    by_name = {stage.name: stage for stage in stages}
+    sweep_argv = by_name["sweep"].argv
+    module, attribute = COMMANDS["sweep"]
+    import importlib
+
+    sweep = parse_command("nrns sweep", getattr(importlib.import_module(module), attribute), sweep_argv[1:]).kwargs
+    tested = Path(out) / f"seed{episodes.seed}"
+    rows = list(sweep["rows"])
+    records = {row.name: list(finished_records(tested / "sweep" / row.slug / RESULTS).values()) for row in rows}
+    records[BC_ROW] = list(finished_records(tested / "bc" / RESULTS).values())
+    rows.append(SweepRow(BC_ROW))
+    settings = [f"{stage.name}: `{stage.command}`" for stage in stages]
+    for folder in (tested, Path(out)):
+        write_sweep_tables(folder, rows, records, settings)
+
+
+def reproduce(
+    videos: StudyVideos = StudyVideos(),
+    encoder: StudyEncoder = StudyEncoder(),
+    target: StudyTraining = StudyTraining(epochs=30, samples_per_scene=10000),
+    distance: StudyTraining = StudyTraining(epochs=10, samples_per_scene=1000),
+    bc: StudyTraining = StudyTraining(epochs=10, samples_per_scene=50),
+    episodes: StudyEpisodes = StudyEpisodes(),
+    evaluation: StudyEvaluation = StudyEvaluation(),
+    out: Path = Path("runs/reproduce"),
+) -> None:
+    """Run the whole study (videos, encoder, graphs, G_T, G_D, BC, episodes, the Table 3
+    sweep with the last-mile and random-frontier rows, BC) and write OUT/results.md and
+    OUT/results.csv (resumable: rerun to finish; finished stages are not redone).
+
+    Args:
+        videos: passive videos of train and val scenes.
+        encoder: the encoder's pretraining.
+        target: G_T's training (samples: pairs per scene).
+        distance: G_D's training (samples: sub-graphs per scene).
+        bc: the BC baseline's training (samples: segments per video).
+        episodes: test episodes (another seed: other starts and goals, in OUT/seed<N>/).
+        evaluation: step limit, workers and recordings of every evaluation.
+        out: the study's folder.
+    """
+    from nrns.cli import main
+    from nrns.models.encoder import EncoderConfig, encoder_key
+
+    out = Path(out)
+    parts = (videos, encoder, target, distance, bc, episodes, evaluation, out)
+    first = study_stages(*parts, encoder_key="")[:3]  # up to the encoder, whose weights name the graphs
+    run_stages(first, out / STAGES, main)
+    trained = EncoderConfig(
+        checkpoint=out / "train" / "encoder" / "checkpoints" / "network.pt",
+        input_height=encoder.input_height,
+        input_width=encoder.input_width,
+    )
+    stages = study_stages(*parts, encoder_key=encoder_key(trained))
+    run_stages(stages, out / STAGES, main)
+    write_study_tables(out, stages, episodes)
+    print((out / "results.md").read_text())
+
+
+reproduce.output_folder = lambda kwargs: kwargs["out"]

@@ -1,0 +1,44 @@
+"""`nrns reproduce` end to end at a toy scale: every stage runs, the tables hold every row,
+and a rerun redoes nothing."""
+
+import csv
+
+from nrns.cli import main as cli
+from nrns.pipeline import STAGES
+
+TOY = [
+    "--videos.frame_height=60",
+    "--videos.frame_width=80",
+    "--videos.scenes=1",
+    "--videos.videos_per_scene=2",
+    "--videos.val_scenes=1",
+    "--videos.val_videos_per_scene=2",
+    "--encoder.epochs=1",
+    "--encoder.batch_size=8",
+    "--target.epochs=1",
+    "--target.samples_per_scene=50",
+    "--distance.epochs=1",
+    "--distance.samples_per_scene=20",
+    "--bc.epochs=1",
+    "--bc.samples_per_scene=4",
+    "--episodes.scenes=1",
+    "--episodes.per_setting=1",
+    "--evaluation.max_steps=30",
+    "--evaluation.workers=1",
+    "--evaluation.record=none",
+]
+
+
+def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
+    assert cli(["reproduce", *TOY, f"--out={tmp_path}"]) == 0
+    journal = (tmp_path / STAGES).read_text().splitlines()
+    assert len(journal) == 11
+    table = list(csv.DictReader((tmp_path / "results.csv").open()))
+    agents = {row["agent"] for row in table}
+    assert {"all oracle", "all learned", "all learned + last mile", "random frontier", "BC w/ ResNet + GRU"} <= agents
+    assert (tmp_path / "seed0" / "results.md").read_text() == (tmp_path / "results.md").read_text()
+    capsys.readouterr()
+    assert cli(["reproduce", *TOY, f"--out={tmp_path}"]) == 0
+    printed = capsys.readouterr().out
+    assert "[run]" not in printed and "[done] nrns sweep" in printed
+    assert (tmp_path / STAGES).read_text().splitlines() == journal
