@@ -119,6 +119,9 @@ def test_target_pairs_of_frames_and_of_nodes(tiny_graphs):
     )
     frames.setup("fit"), nodes.setup("fit")
     assert len(frames.datasets["train"]) > 5 * len(nodes.datasets["train"]), "single frames give many more pairs"
+    fewer = TargetData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=200, positive_fraction=0.25)
+    fewer.setup("fit")
+    assert fewer.datasets["train"].tensors["switch"].mean() == pytest.approx(0.25, abs=0.02)
 
 
 def test_frontier_ranking_on_known_predictions():

@@ -207,12 +207,15 @@ def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
         raise ConfigError(f"data.init_args.{name} is {value!r}, expected one of {', '.join(choices)}")
 
 
-def _balanced(switch: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices of as many goals in sight as out of sight, ``count`` in all at most, drawn
-    without replacement."""
+def _balanced(switch: np.ndarray, count: int, rng: np.random.Generator, positive_fraction: float = 0.5) -> np.ndarray:
+    """Indices of goals in sight and out of sight in the ratio ``positive_fraction``,
+    ``count`` in all at most, drawn without replacement."""
     positives, negatives = np.nonzero(switch > 0.5)[0], np.nonzero(switch <= 0.5)[0]
-    keep = min(len(positives), len(negatives), count // 2)
-    return np.sort(np.concatenate([rng.choice(items, size=keep, replace=False) for items in (positives, negatives)]))
+    total = min(count, len(positives) / positive_fraction, len(negatives) / (1 - positive_fraction))
+    sizes = (int(total * positive_fraction), int(total * (1 - positive_fraction)))
+    return np.sort(
+        np.concatenate([rng.choice(items, size=n, replace=False) for items, n in zip((positives, negatives), sizes)])
+    )
 
 
 TARGET_VIEWS = ("frames", "nodes")
@@ -237,7 +240,16 @@ def _target_views(folder: Path, graphs: list[VideoGraph], views: str, stride: in
 
 
 class _TargetPairs(Dataset):
-    def __init__(self, folder: Path, per_scene: int, seed: int, views: str, stride: int, rule: SightRule):
+    def __init__(
+        self,
+        folder: Path,
+        per_scene: int,
+        seed: int,
+        views: str,
+        stride: int,
+        rule: SightRule,
+        positive_fraction: float,
+    ):
         graphs = load_graphs(folder)
         by_scene: dict[str, list] = defaultdict(list)
         for graph, (features, poses, along) in zip(graphs, _target_views(folder, graphs, views, stride)):
@@ -248,7 +260,7 @@ class _TargetPairs(Dataset):
             videos = by_scene[scene]
             video = np.concatenate([np.full(len(pairs.switch), i) for i, (_, pairs) in enumerate(videos)])
             merged = {name: np.concatenate([getattr(p, name) for _, p in videos]) for name in vars(videos[0][1])}
-            for i in _balanced(merged["switch"], per_scene, rng):
+            for i in _balanced(merged["switch"], per_scene, rng, positive_fraction):
                 features = videos[video[i]][0]
                 columns["current"].append(features[merged["current"][i]])
                 columns["goal"].append(features[merged["goal"][i]])
@@ -287,6 +299,8 @@ class TargetData(_GraphFolderData):
         views: ``frames`` or ``nodes``.
         frame_stride: with ``views: frames``, frames apart of the views used.
         sight: when the goal counts as in sight.
+        positive_fraction: share of pairs with the goal in sight (the agent asks G_T far
+            more often out of sight than in: fewer positives, fewer false alarms).
         batch_size: pairs per batch.
         num_workers: DataLoader workers.
         seed: seed of the sampling.
@@ -301,12 +315,15 @@ class TargetData(_GraphFolderData):
         views: str = "frames",
         frame_stride: int = 3,
         sight: SightRule = SightRule(),
+        positive_fraction: float = 0.5,
         batch_size: int = 256,
         num_workers: int = 0,
         seed: int = 0,
     ):
         super().__init__()
         _check_choice("views", views, TARGET_VIEWS)
+        if not 0.0 < positive_fraction < 1.0:
+            raise ConfigError(f"data.init_args.positive_fraction is {positive_fraction}, expected between 0 and 1")
         if frame_stride < 1:
             raise ConfigError(f"data.init_args.frame_stride is {frame_stride}, expected at least 1")
         self.save_hyperparameters()
@@ -314,7 +331,7 @@ class TargetData(_GraphFolderData):
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         h = self.hparams
-        return _TargetPairs(folder, h.samples_per_scene, seed, h.views, h.frame_stride, self.sight)
+        return _TargetPairs(folder, h.samples_per_scene, seed, h.views, h.frame_stride, self.sight, h.positive_fraction)
 
 
 def pose_positive_pairs(
