@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Optional
 
 import numpy as np
 
@@ -38,6 +39,9 @@ class ExplorableAreaConfig:
 
     Args:
         distance: metres of free space a direction needs.
+        fallback_distance: where no direction has ``distance`` free, the directions with
+            this much (None: none then). Small rooms and doorways seldom show 3 m of free
+            floor, and without a frontier there the agent cannot go on.
         clearance: half-width of the corridor tested along each direction (agent radius).
         min_height: points lower than this are floor.
         max_height: points higher than this (ceiling, door lintels) do not block.
@@ -47,6 +51,7 @@ class ExplorableAreaConfig:
     """
 
     distance: float = 3.0
+    fallback_distance: Optional[float] = None
     clearance: float = 0.18
     min_height: float = 0.1
     max_height: float = 1.6
@@ -117,10 +122,16 @@ def free_directions(
     depth: np.ndarray, hfov_deg: float, sensor_height: float, config: ExplorableAreaConfig = ExplorableAreaConfig()
 ) -> np.ndarray:
     """Angles (radians, left positive) among [0, +-15, +-30, +-45, +-60] degrees with
-    ``config.distance`` metres of free space, judged from the depth image."""
+    ``config.distance`` metres of free space (or, where there are none, with
+    ``config.fallback_distance``), judged from the depth image."""
     points = back_project(depth, hfov_deg, sensor_height, config.pixel_stride)
     counts = top_down_map(points, config)
-    masks = _corridor_masks(counts.shape, config.cell_size, config.distance, config.clearance, DIRECTIONS_DEG)
     occupied = counts >= config.min_points
-    blocked = (masks & occupied[None]).any(axis=(1, 2))
-    return np.radians(np.array(DIRECTIONS_DEG)[~blocked])
+    for distance in (config.distance, config.fallback_distance):
+        if distance is None:
+            break
+        masks = _corridor_masks(counts.shape, config.cell_size, distance, config.clearance, DIRECTIONS_DEG)
+        free = ~(masks & occupied[None]).any(axis=(1, 2))
+        if free.any():
+            break
+    return np.radians(np.array(DIRECTIONS_DEG)[free])

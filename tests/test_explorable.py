@@ -87,3 +87,15 @@ def test_on_a_real_render(apartment_sim):
     along_room = apartment_sim.reset(room, Pose2(1.0, 2.0, 0.0)).depth
     assert 0 not in degrees(free_directions(facing_wall, HFOV, SENSOR))
     assert 0 in degrees(free_directions(along_room, HFOV, SENSOR))
+
+
+def test_a_room_without_three_free_metres_falls_back_to_shorter_free_directions():
+    room = ray_cast([("x", 2.0), ("y", 1.2), ("y", -1.2), ("z", 0.0)])  # 2 m deep, 2.4 m wide: nothing free for 3 m
+    assert degrees(free_directions(room, HFOV, SENSOR)) == []
+    fallback = ExplorableAreaConfig(fallback_distance=1.5)
+    assert 0 in degrees(free_directions(room, HFOV, SENSOR, fallback))
+    open_space = ray_cast([("z", 0.0)])
+    assert (
+        free_directions(open_space, HFOV, SENSOR, fallback).tolist()
+        == free_directions(open_space, HFOV, SENSOR).tolist()
+    )
