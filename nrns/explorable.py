@@ -1,5 +1,5 @@
-"""G_EA, the explorable-area heuristic: which of 9 directions are free for 3 m, from one
-depth image alone, and where the unexplored node of a free direction goes
+"""G_EA, the explorable-area heuristic: which of 9 directions are free for 3 m (or, where
+none is, for 1.5 m), from one depth image alone, and where the unexplored node of a free direction goes
 (`FRONTIER_DISTANCE` ahead). The agent and graph building on passive videos both use this
 module, so that, with the same `ExplorableAreaConfig`, the frontier a G_D is trained on is
 the one it is asked about.
@@ -40,8 +40,8 @@ class ExplorableAreaConfig:
     Args:
         distance: metres of free space a direction needs.
         fallback_distance: where no direction has ``distance`` free, the directions with
-            this much (None: none then). Small rooms and doorways seldom show 3 m of free
-            floor, and without a frontier there the agent cannot go on.
+            this much (None: none then, the paper's rule). Small rooms and doorways seldom
+            show 3 m of free floor, and without a frontier there the agent cannot go on.
         clearance: half-width of the corridor tested along each direction (agent radius).
         min_height: points lower than this are floor.
         max_height: points higher than this (ceiling, door lintels) do not block.
@@ -51,7 +51,7 @@ class ExplorableAreaConfig:
     """
 
     distance: float = 3.0
-    fallback_distance: Optional[float] = None
+    fallback_distance: Optional[float] = 1.5
     clearance: float = 0.18
     min_height: float = 0.1
     max_height: float = 1.6

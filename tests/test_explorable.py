@@ -62,7 +62,7 @@ def test_open_corridor_is_free_ahead_only():
 
 
 def test_low_obstacle_blocks_but_overhang_does_not():
-    config = ExplorableAreaConfig()
+    config = ExplorableAreaConfig(fallback_distance=None)
     # A box 0.5 m high from 1.5 m ahead: seen on its face below eye level.
     face = ray_cast([("z", 0.0)])
     focal = (W / 2) / math.tan(math.radians(HFOV) / 2)
@@ -85,17 +85,17 @@ def test_on_a_real_render(apartment_sim):
     room = Building("apartment", 0, 2.6, (Room("office", 0.0, 0.0, 8.0, 4.0),), (), (), ())
     facing_wall = apartment_sim.reset(room, Pose2(6.5, 2.0, 0.0)).depth
     along_room = apartment_sim.reset(room, Pose2(1.0, 2.0, 0.0)).depth
-    assert 0 not in degrees(free_directions(facing_wall, HFOV, SENSOR))
-    assert 0 in degrees(free_directions(along_room, HFOV, SENSOR))
+    papers = ExplorableAreaConfig(fallback_distance=None)  # 3 m of free space, nothing less
+    assert 0 not in degrees(free_directions(facing_wall, HFOV, SENSOR, papers))
+    assert 0 in degrees(free_directions(along_room, HFOV, SENSOR, papers))
 
 
 def test_a_room_without_three_free_metres_falls_back_to_shorter_free_directions():
     room = ray_cast([("x", 2.0), ("y", 1.2), ("y", -1.2), ("z", 0.0)])  # 2 m deep, 2.4 m wide: nothing free for 3 m
-    assert degrees(free_directions(room, HFOV, SENSOR)) == []
-    fallback = ExplorableAreaConfig(fallback_distance=1.5)
-    assert 0 in degrees(free_directions(room, HFOV, SENSOR, fallback))
+    papers = ExplorableAreaConfig(fallback_distance=None)
+    assert degrees(free_directions(room, HFOV, SENSOR, papers)) == []
+    assert 0 in degrees(free_directions(room, HFOV, SENSOR))  # the default falls back to 1.5 m
     open_space = ray_cast([("z", 0.0)])
     assert (
-        free_directions(open_space, HFOV, SENSOR, fallback).tolist()
-        == free_directions(open_space, HFOV, SENSOR).tolist()
+        free_directions(open_space, HFOV, SENSOR, papers).tolist() == free_directions(open_space, HFOV, SENSOR).tolist()
     )
