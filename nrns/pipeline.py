@@ -20,7 +20,19 @@ from pathlib import Path
 
 from nrns.errors import InputError, RunFolderError
 
-CONF = Path(__file__).resolve().parent.parent / "conf"
+CONF = Path(__file__).resolve().parent.parent / "conf"  # the repository's configs
+
+
+def _conf(*parts: str) -> str:
+    """A config file of the repository, relative to the working folder when inside it (so
+    that a stage's command line, which says whether it is done, survives a moved clone)."""
+    path = CONF.joinpath(*parts)
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
 STAGES = "stages.jsonl"
 
 
@@ -119,6 +131,11 @@ class Stage:
         return "nrns " + shlex.join(self.argv)
 
 
+def _under(prefix: str, options: list[str]) -> list[str]:
+    """Command-line options moved under ``prefix``: ``--encoder.x`` -> ``--agent.encoder.x``."""
+    return [f"--{prefix}.{option[2:]}" if option.startswith("--") else option for option in options]
+
+
 def study_stages(
     videos: StudyVideos,
     encoder: StudyEncoder,
@@ -137,7 +154,7 @@ def study_stages(
     data, train, tested = out / "data", out / "train", out / f"seed{episodes.seed}"
     family = ["--world.building.family", videos.family, "--world.camera.height", str(videos.frame_height)]
     family += ["--world.camera.width", str(videos.frame_width)]
-    videos_config = str(CONF / "data" / "apartment_videos.yaml")
+    videos_config = _conf("data", "apartment_videos.yaml")
     size = ["--encoder.input_height", str(encoder.input_height), "--encoder.input_width", str(encoder.input_width)]
     checkpoint = ["--encoder.checkpoint", str(train / "encoder" / "checkpoints" / "network.pt"), *size]
     graphs = {split: data / split / "graphs" / encoder_key for split in ("train", "val")}
@@ -150,7 +167,7 @@ def study_stages(
                 "train",
                 "fit",
                 "--config",
-                str(CONF / "train" / f"{model}.yaml"),
+                _conf("train", f"{model}.yaml"),
                 *data_args,
                 "--trainer.max_epochs",
                 str(settings.epochs),
@@ -172,7 +189,7 @@ def study_stages(
         str(train / "target" / "checkpoints" / "network.pt"),
         "--agent.distance.checkpoint",
         str(train / "distance" / "checkpoints" / "network.pt"),
-        *[f"--agent.{arg[2:]}" if arg.startswith("--") else arg for arg in checkpoint],
+        *_under("agent", checkpoint),
     ]
     run_args = [
         "--evaluation.episodes",
@@ -227,25 +244,25 @@ def study_stages(
                 str(data / "val"),
                 "--data.init_args.sequences_per_video",
                 str(bc.samples_per_scene),
-                *[f"--data.init_args.{arg[2:]}" if arg.startswith("--") else arg for arg in checkpoint],
+                *_under("data.init_args", checkpoint),
             ],
         ),
         Stage(
             "episodes",
-            ["eval", "episodes", "--config", str(CONF / "eval" / "apartment_episodes.yaml"), *family]
+            ["eval", "episodes", "--config", _conf("eval", "apartment_episodes.yaml"), *family]
             + ["--episodes.scenes", str(episodes.scenes), "--episodes.per_setting", str(episodes.per_setting)]
             + ["--episodes.seed", str(episodes.seed), "--out", str(tested / "episodes")],
         ),
         Stage(
             "sweep",
-            ["sweep", "--config", str(CONF / "sweep" / "ablation.yaml"), *family, *agent_args, *run_args]
+            ["sweep", "--config", _conf("sweep", "ablation.yaml"), *family, *agent_args, *run_args]
             + ["--out", str(tested / "sweep")],
         ),
         Stage(
             "bc evaluation",
-            ["eval", "run", "--config", str(CONF / "eval" / "bc.yaml"), *family]
+            ["eval", "run", "--config", _conf("eval", "bc.yaml"), *family]
             + ["--agent.checkpoint", str(train / "bc" / "checkpoints" / "network.pt")]
-            + [f"--agent.{arg[2:]}" if arg.startswith("--") else arg for arg in checkpoint]
+            + _under("agent", checkpoint)
             + [*run_args, "--out", str(tested / "bc")],
         ),
     ]
