@@ -108,7 +108,9 @@ def test_target_pairs_of_frames_and_of_nodes(tiny_graphs):
     from nrns.data.datamodules import TargetData
 
     for views in ("frames", "nodes"):
-        data = TargetData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=200, views=views)
+        data = TargetData(
+            tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=200, views=views, positive_fraction=0.5
+        )
         data.setup("fit")
         train = data.datasets["train"]
         assert len(train) > 0 and train.tensors["switch"].mean() == 0.5
@@ -119,7 +121,7 @@ def test_target_pairs_of_frames_and_of_nodes(tiny_graphs):
     )
     frames.setup("fit"), nodes.setup("fit")
     assert len(frames.datasets["train"]) > 5 * len(nodes.datasets["train"]), "single frames give many more pairs"
-    fewer = TargetData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=200, positive_fraction=0.25)
+    fewer = TargetData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=200)  # the default: a quarter
     fewer.setup("fit")
     assert fewer.datasets["train"].tensors["switch"].mean() == pytest.approx(0.25, abs=0.02)
 

@@ -31,7 +31,7 @@ data:
       tiers: [[1.0, 60.0, 1.1], [2.25, 45.0, 1.01], [3.5, 25.0, 1.001]]
       negative_within: 10.0
       hfov_deg: 120.0
-    positive_fraction: 0.5   # share of pairs with the goal in sight
+    positive_fraction: 0.25  # share of pairs with the goal in sight (fewer false alarms than 0.5)
     batch_size: 256
     num_workers: 0
     seed: 0

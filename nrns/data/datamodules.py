@@ -207,7 +207,7 @@ def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
         raise ConfigError(f"data.init_args.{name} is {value!r}, expected one of {', '.join(choices)}")
 
 
-def _balanced(switch: np.ndarray, count: int, rng: np.random.Generator, positive_fraction: float = 0.5) -> np.ndarray:
+def _balanced(switch: np.ndarray, count: int, rng: np.random.Generator, positive_fraction: float) -> np.ndarray:
     """Indices of goals in sight and out of sight in the ratio ``positive_fraction``,
     ``count`` in all at most, drawn without replacement."""
     positives, negatives = np.nonzero(switch > 0.5)[0], np.nonzero(switch <= 0.5)[0]
@@ -286,7 +286,7 @@ class _TargetPairs(Dataset):
 
 
 class TargetData(_GraphFolderData):
-    """G_T pairs, balanced between goals in sight and out of sight, of views of one video:
+    """G_T pairs of views of one video, ``positive_fraction`` of them with the goal in sight:
     single frames (``views: frames``, every ``frame_stride``-th, with the features the
     graphs were built from: what the agent gives G_T) or explored graph nodes (``views:
     nodes``, cluster means). Labels follow ``sight`` (`nrns.data.samples.SightRule`).
@@ -315,7 +315,7 @@ class TargetData(_GraphFolderData):
         views: str = "frames",
         frame_stride: int = 3,
         sight: SightRule = SightRule(),
-        positive_fraction: float = 0.5,
+        positive_fraction: float = 0.25,
         batch_size: int = 256,
         num_workers: int = 0,
         seed: int = 0,
