@@ -313,19 +313,14 @@ BC_ROW = "BC w/ ResNet + GRU"
 def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) -> None:
     """``OUT/results.md`` and ``OUT/results.csv`` (and the same in ``OUT/seed<N>/``): every
     sweep row and the BC baseline, from their per-episode records."""
-    from nrns.cli import COMMANDS
     from nrns.config import parse_command
+    from nrns.eval.commands import sweep
     from nrns.eval.runner import RESULTS, finished_records
     from nrns.eval.sweep import SweepRow, write_sweep_tables
 
-    by_name = {stage.name: stage for stage in stages}
-    sweep_argv = by_name["sweep"].argv
-    module, attribute = COMMANDS["sweep"]
-    import importlib
-
-    sweep = parse_command("nrns sweep", getattr(importlib.import_module(module), attribute), sweep_argv[1:]).kwargs
+    sweep_argv = next(stage.argv for stage in stages if stage.name == "sweep")
+    rows = list(parse_command("nrns sweep", sweep, sweep_argv[1:]).kwargs["rows"])
     tested = Path(out) / f"seed{episodes.seed}"
-    rows = list(sweep["rows"])
     records = {row.name: list(finished_records(tested / "sweep" / row.slug / RESULTS).values()) for row in rows}
     records[BC_ROW] = list(finished_records(tested / "bc" / RESULTS).values())
     rows.append(SweepRow(BC_ROW))
