@@ -34,12 +34,11 @@ from nrns.geometry import pairwise_polar
 from nrns.models.encoder import FEATURE_DIM, EncoderConfig
 
 
-def _exemplar_features(folder: Path, graph: VideoGraph) -> np.ndarray:
+def _exemplar_features(store, graph: VideoGraph) -> np.ndarray:
     """The graph's node features with each explored node's row its exemplar frame's own
-    feature (one frame, as the agent encodes), not the cluster's mean."""
-    from nrns.data.features import FeatureStore
-
-    frames = FeatureStore.of_graphs(folder).get(graph.video_id)
+    feature (one frame, as the agent encodes; from ``store``, the graphs' `FeatureStore`),
+    not the cluster's mean."""
+    frames = store.get(graph.video_id)
     features = graph.feature.copy()
     features[graph.explored] = frames[graph.frame[graph.explored]]
     return features
@@ -49,7 +48,10 @@ class _DistanceSamples(Dataset):
     def __init__(self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str):
         from torch_geometric.data import Data
 
+        from nrns.data.features import FeatureStore
+
         graphs = load_graphs(folder)
+        store = FeatureStore.of_graphs(folder) if node_features == "exemplar" else None
         by_scene: dict[str, list] = defaultdict(list)
         for index, graph in enumerate(graphs):
             by_scene[graph.scene] += [(index, t, goal) for t, goal in distance_candidates(graph)]
@@ -58,7 +60,7 @@ class _DistanceSamples(Dataset):
         self.items = []
         for index, t, goal in chosen:
             if node_features == "exemplar" and index not in features:
-                features[index] = _exemplar_features(folder, graphs[index])
+                features[index] = _exemplar_features(store, graphs[index])
             sample = distance_sample(graphs[index], t, goal, frontier, features.get(index))
             if sample is None:
                 continue

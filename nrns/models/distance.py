@@ -125,7 +125,11 @@ class DistanceModule(StagedModule):
         self.network = network if network is not None else DistanceNetwork()
         self.lr = lr
         self.weight_decay = weight_decay
-        self.distance_cap = self.network.distance_cap
+
+    @property
+    def distance_cap(self) -> float:
+        """The cap of the labels: the network's own (saved with it)."""
+        return self.network.distance_cap
 
     def forward(self, batch, nodes=None):
         return self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch, nodes)
