@@ -67,7 +67,7 @@ class StudyEncoder:
         epochs: training epochs.
         input_height: encoder input rows.
         input_width: encoder input columns.
-        batch_size: pairs per batch (batches are drawn within one scene).
+        batch_size: pairs per batch.
     """
 
     epochs: int = 5

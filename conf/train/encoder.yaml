@@ -1,5 +1,5 @@
 # Self-supervised encoder pretraining on passive frames: pose-contrastive InfoNCE (frames of a
-# video within 0.5 m and 20 degrees are positives; batches from one scene). Exports checkpoints/network.pt, a
+# video within 0.5 m and 20 degrees are positives). Exports checkpoints/network.pt, a
 # ResNetEncoder (a ResNet18 trunk) for `--encoder.checkpoint`. Input resolution is small so that
 # CPU runs stay fast; raise it on a GPU.
 seed_everything: 0
@@ -31,7 +31,7 @@ data:
     pairs_per_video: 20
     max_distance: 0.5
     max_heading_deg: 20.0
-    batches: scene      # negatives from the same scene; mixed draws batches across scenes
+    batches: mixed      # across scenes; scene draws each batch within one scene (not measured yet)
     batch_size: 64
     num_workers: 0
     seed: 0

@@ -445,7 +445,7 @@ class FramePairData(_DatasetFolderData):
         pairs_per_video: int = 20,
         max_distance: float = 0.5,
         max_heading_deg: float = 20.0,
-        batches: str = "scene",
+        batches: str = "mixed",
         batch_size: int = 64,
         num_workers: int = 0,
         seed: int = 0,
