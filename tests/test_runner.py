@@ -165,6 +165,36 @@ def test_a_switch_that_fires_far_away_ends_the_episode_only_in_open_loop(apartme
         assert metrics["success"] == 0.0 and 1.0 < metrics["euclidean_distance_to_goal"] < 1.5
 
 
+class _FooledOnceTarget(OracleTarget):
+    """A G_T whose first answer is a false positive half a metre ahead; the oracle after."""
+
+    def build(self, context):
+        target = super().build(context)
+        calls = []
+
+        def fooled_once(current_feature, goal_feature, observation):
+            calls.append(1)
+            if len(calls) == 1:
+                return TargetEstimate(0.9, 0.5, 0.0)
+            return target(current_feature, goal_feature, observation)
+
+        return fooled_once
+
+
+@pytest.mark.parametrize("confirm", [True, False])
+def test_one_false_sighting_nearby_ends_the_episode_only_without_confirmation(apartment_sim, confirm):
+    room = room_with_a_block()
+    episode = Episode("room_ep0002", "room", Pose2(1.0, 1.0, 0.0), Pose2(4.0, 1.0, 0.0), 3.0, 3.0, "straight", "medium")
+    apartment_sim.load(room)
+    spec = ORACLES.with_settings(target=_FooledOnceTarget(), approach=GoalApproach(confirm=confirm))
+    record = run_episode(_RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=200)
+    metrics = record["metrics"]
+    if confirm:  # it drove the half metre, looked again, and found the goal was not there
+        assert metrics["success"] == 1.0
+    else:
+        assert metrics["success"] == 0.0 and metrics["euclidean_distance_to_goal"] == pytest.approx(3.0, abs=0.1)
+
+
 def test_wilson_interval_on_known_values():
     from nrns.eval.stats import wilson_interval
 

@@ -163,6 +163,60 @@ def test_networks_shapes_and_head_on_selected_nodes():
     assert {k: v.shape for k, v in target.items()} == {k: (4,) for k in ("distance", "bearing", "switch_logit")}
 
 
+def _one_parent_two_spots(feature, left_closer: bool):
+    """An explored node with two frontier spots, 1 m to its left and to its right; the
+    closer one is given by ``left_closer`` alone (the parent's feature says nothing)."""
+    from torch_geometric.data import Data
+
+    def edge(y):
+        transform = torch.eye(4)
+        transform[1, 3] = y
+        return transform.flatten()
+
+    x = torch.zeros(3, 512)
+    x[0] = feature
+    edges = torch.tensor([[0, 0, 1, 2], [1, 2, 0, 0]])
+    attr = torch.stack([edge(1.0), edge(-1.0), edge(-1.0), edge(1.0)])
+    label = torch.tensor([0.0, 0.9, 0.1] if left_closer else [0.0, 0.1, 0.9])
+    return Data(x=x, edge_index=edges, edge_attr=attr, goal=feature[None], label=label)
+
+
+@pytest.mark.parametrize("conv, observed_flag", [("gat", False), ("transformer", True)])
+def test_which_spot_of_one_parent_is_closer_is_learnt_from_its_direction(conv, observed_flag, tmp_path):
+    """Two spots of one parent differ only in their edge's pose: both graph layers rank
+    them (GAT through its attention weights, the transformer through its messages), and
+    the trained network comes back from its checkpoint with its layer."""
+    from torch_geometric.data import Batch
+
+    from nrns.models.checkpoints import load_network, save_network
+
+    torch.manual_seed(0)
+    features = torch.randn(16, 512)
+    batch = Batch.from_data_list([_one_parent_two_spots(f, i % 2 == 0) for i, f in enumerate(features)])
+    network = DistanceNetwork(hidden_dim=32, dropout=0.0, conv=conv, observed_flag=observed_flag)
+    optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)
+    for _ in range(100):
+        optimizer.zero_grad()
+        out = network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch)
+        loss = torch.nn.functional.mse_loss(out[batch.label > 0], batch.label[batch.label > 0])
+        loss.backward()
+        optimizer.step()
+    network.eval()
+    out = network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch).view(-1, 3)
+    ranked = ((out[:, 1] > out[:, 2]) == (batch.label.view(-1, 3)[:, 1] > 0.5)).float().mean().item()
+    assert ranked == 1.0
+    save_network(network, tmp_path / "network.pt")
+    loaded = load_network(DistanceNetwork, tmp_path / "network.pt", "agent.distance.checkpoint")
+    assert (loaded.init_args["conv"], loaded.init_args["observed_flag"]) == (conv, observed_flag)
+    again = loaded(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch).view(-1, 3)
+    torch.testing.assert_close(again, out)
+
+
+def test_an_unknown_graph_layer_is_refused():
+    with pytest.raises(ValueError, match="conv: expected one of"):
+        DistanceNetwork(conv="gcn")
+
+
 def cli(args):
     from nrns.cli import main
 

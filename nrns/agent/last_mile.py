@@ -37,7 +37,8 @@ class LastMileConfig:
             this bearing (the goal image was taken where the camera could see; tiled
             textures give fixes beside the agent).
         near: metres within which the bearing is not checked (it means little there).
-        min_switch: G_T's switch probability a fix needs to count (0: keypoints alone).
+        min_switch: G_T's switch probability from which keypoints are matched at all (0: at
+            every expansion; higher is faster and trusts G_T to notice the goal first).
     """
 
     keypoints: str = "sift"

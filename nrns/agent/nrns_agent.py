@@ -72,12 +72,16 @@ class GoalApproach:
             (closed loop).
         stop_radius: when G_LP gives up on the predicted goal position this close to it,
             the agent stops there anyway (open loop).
+        confirm: a stop needs the goal within ``stop_distance`` at two expansions in a row
+            (closed loop): at the first, the agent drives to the estimate and asks again
+            from there, a step closer and from another view.
     """
 
     closed_loop: bool = True
     stop_distance: float = 0.75
     max_legs: int = 4
     stop_radius: float = 0.75
+    confirm: bool = False
 
 
 class NRNSAgentSpec(AgentSpec):
@@ -204,6 +208,7 @@ class NRNSAgent:
         self.failed: set[int] = set()
         self.heading_for_goal = False
         self.goal_legs = 0  # drives toward G_T's estimates since the last sub-goal
+        self.near_before = False  # the last expansion placed the goal within stop_distance
         self.goal_unreachable_from: int | None = None
         self.navigating = False
         self.turns_left = 0
@@ -270,12 +275,8 @@ class NRNSAgent:
         for bearing in free:
             self.map.add_frontier(node, float(bearing), seen_from=pose)
         estimate = self.target(feature, self.goal_feature, observation)
-        fix = self.last_mile.fix(observation.rgb, observation.depth) if self.last_mile else None
-        if fix is not None and estimate.switch < self.spec.last_mile.min_switch:
-            self.lines.append(
-                f"keypoints fix the goal {fix.distance:.2f} m away, but G_T's switch is {estimate.switch:.2f}: ignored"
-            )
-            fix = None
+        looks_for_keypoints = self.last_mile is not None and estimate.switch >= self.spec.last_mile.min_switch
+        fix = self.last_mile.fix(observation.rgb, observation.depth) if looks_for_keypoints else None
         if fix is not None:
             self.lines.append(
                 f"keypoints fix the goal {fix.distance:.2f} m away at {math.degrees(fix.bearing):.0f} deg "
@@ -292,12 +293,16 @@ class NRNSAgent:
             "switch": estimate.switch,
         }
         approach = self.spec.approach
+        confirmed, self.near_before = self.near_before or not approach.confirm, False
         if estimate.switch >= self.spec.switch_threshold:
             sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
             near = approach.closed_loop and estimate.distance <= approach.stop_distance
-            if near and (fix is not None or self.last_mile is None):
+            near = near and (fix is not None or self.last_mile is None)
+            if near and confirmed:
                 self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
                 return Action.STOP
+            if near:
+                sighting += f", within {approach.stop_distance:.2f} m for the first time"
             if node == self.goal_unreachable_from:
                 self.lines.append(f"{sighting}, but G_LP could not get there from here: explore on")
             elif not approach.closed_loop or self.goal_legs < approach.max_legs:
@@ -305,6 +310,7 @@ class NRNSAgent:
                 self.goal_legs += 1
                 if approach.closed_loop:  # where the goal is not confirmed on arrival, look around first
                     self.looks, self.expected = 0, math.inf
+                self.near_before = near
                 self.lines.append(f"{sighting}: drive there, at {math.degrees(estimate.bearing):.0f} deg")
                 return self._navigate(observation, estimate.distance, estimate.bearing)
             else:

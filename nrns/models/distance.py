@@ -9,6 +9,9 @@ running statistics learnt in training (a BatchNorm without affine terms, saved w
 network): frozen ResNet features share a large common component (random-init ones have a
 cosine similarity near 0.99 between any two frames), which would otherwise drown the
 differences G_D needs. Unexplored nodes' features stay zero.
+With `conv: transformer` the two layers are PyG `TransformerConv`s instead: their messages
+carry the edge's pose as well, where a GAT's edge features only weigh its messages (two
+frontier spots of one parent in different directions differ there by one attention weight).
 ReLU follows each layer. Each node's output is concatenated with the goal's feature and fed
 to an MLP 1024-256-1 with ReLU and a sigmoid. The output is the label
 ``1 - min(d, D) / D`` (D = the network's `distance_cap` metres, saved with it);
@@ -21,13 +24,19 @@ from __future__ import annotations
 import torch
 from torch import nn
 from torch.nn import functional as F
-from torch_geometric.nn import GATConv
+from torch_geometric.nn import GATConv, TransformerConv
 from torch_geometric.utils import add_self_loops, scatter
 
 from nrns.models.staged import StagedModule
 
 EDGE_DIM = 16
 IDENTITY_EDGE = torch.eye(4).flatten()
+
+
+GRAPH_LAYERS = {
+    "gat": lambda d_in, d_out, dropout: GATConv(d_in, d_out, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False),
+    "transformer": lambda d_in, d_out, dropout: TransformerConv(d_in, d_out, edge_dim=EDGE_DIM, dropout=dropout),
+}
 
 
 def distance_to_label(distance: torch.Tensor, cap: float) -> torch.Tensor:
@@ -41,19 +50,41 @@ def label_to_distance(label: torch.Tensor, cap: float) -> torch.Tensor:
 class DistanceNetwork(nn.Module):
     """GAT x2 (edge_dim 16, ReLU) -> concat goal feature -> MLP -> sigmoid, one value per
     node: the label of its distance to the goal, capped at ``distance_cap`` metres (paper:
-    30 steps of 0.25 m)."""
+    30 steps of 0.25 m).
 
-    def __init__(self, feature_dim: int = 512, hidden_dim: int = 512, dropout: float = 0.6, distance_cap: float = 7.5):
+    Args:
+        conv: ``gat`` (the paper's graph layers) or ``transformer`` (messages that carry
+            the edge's relative pose).
+        observed_flag: give every node one more input, 1 for an explored node and 0 for
+            an unexplored one (whose zero features, once explored nodes are standardised,
+            look like an average explored node).
+    """
+
+    def __init__(
+        self,
+        feature_dim: int = 512,
+        hidden_dim: int = 512,
+        dropout: float = 0.6,
+        distance_cap: float = 7.5,
+        conv: str = "gat",
+        observed_flag: bool = False,
+    ):
         super().__init__()
+        if conv not in GRAPH_LAYERS:
+            raise ValueError(f"DistanceNetwork conv: expected one of {sorted(GRAPH_LAYERS)}, got {conv!r}")
         self.init_args = {
             "feature_dim": feature_dim,
             "hidden_dim": hidden_dim,
             "dropout": dropout,
             "distance_cap": distance_cap,
+            "conv": conv,
+            "observed_flag": observed_flag,
         }
+        self.observed_flag = observed_flag
         self.distance_cap = distance_cap
-        self.gat1 = GATConv(feature_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False)
-        self.gat2 = GATConv(hidden_dim, hidden_dim, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False)
+        layer = GRAPH_LAYERS[conv]
+        self.gat1 = layer(feature_dim + int(observed_flag), hidden_dim, dropout)
+        self.gat2 = layer(hidden_dim, hidden_dim, dropout)
         self.hidden_dim = hidden_dim
         self.standardize = nn.BatchNorm1d(feature_dim, affine=False)
         self.joint = nn.Linear(hidden_dim + feature_dim, 256)
@@ -76,12 +107,15 @@ class DistanceNetwork(nn.Module):
         return torch.sigmoid(self.out(F.relu(joint))).squeeze(1)
 
     def _standardize(self, x, goal):
-        """Standardise the features of observed nodes (non-zero rows) and of the goals."""
+        """Standardise the features of observed nodes (non-zero rows) and of the goals;
+        with ``observed_flag``, append the column saying which nodes are observed."""
         observed = x.abs().amax(dim=1) > 0
         rows = x[observed]
         nodes, goal = self.standardize(torch.cat([rows, goal])).split([len(rows), len(goal)])
         out = torch.zeros_like(x)
         out[observed] = nodes
+        if self.observed_flag:
+            out = torch.cat([out, observed.to(out.dtype)[:, None]], dim=1)
         return out, goal
 
 
