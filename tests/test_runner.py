@@ -195,6 +195,20 @@ def test_one_false_sighting_nearby_ends_the_episode_only_without_confirmation(ap
         assert metrics["success"] == 0.0 and metrics["euclidean_distance_to_goal"] == pytest.approx(3.0, abs=0.1)
 
 
+@pytest.mark.parametrize("stop_similarity", [-1.0, 1.01])
+def test_a_stop_needs_a_view_alike_the_goal_image(apartment_sim, stop_similarity):
+    """With every view alike enough (-1) the oracle agent stops at the goal; with none
+    (above 1) it looks around there and explores on, never stopping."""
+    room = room_with_a_block()
+    episode = Episode("room_ep0003", "room", Pose2(1.0, 1.0, 0.0), Pose2(4.0, 1.0, 0.0), 3.0, 3.0, "straight", "medium")
+    apartment_sim.load(room)
+    spec = ORACLES.with_settings(approach=GoalApproach(stop_similarity=stop_similarity))
+    assert spec.needs_features
+    record = run_episode(_RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=120)
+    metrics = record["metrics"]
+    assert metrics["habitat_success"] == (1.0 if stop_similarity < 0 else 0.0)
+
+
 def test_wilson_interval_on_known_values():
     from nrns.eval.stats import wilson_interval
 

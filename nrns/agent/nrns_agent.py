@@ -75,6 +75,10 @@ class GoalApproach:
         confirm: a stop needs the goal within ``stop_distance`` at two expansions in a row
             (closed loop): at the first, the agent drives to the estimate and asks again
             from there, a step closer and from another view.
+        stop_similarity: the cosine similarity between the encoder's features of the
+            current view and of the goal image that a stop needs as well (None: no such
+            check); below it, the agent looks around where it stands for a view alike the
+            goal's, then explores on.
     """
 
     closed_loop: bool = True
@@ -82,6 +86,7 @@ class GoalApproach:
     max_legs: int = 4
     stop_radius: float = 0.75
     confirm: bool = False
+    stop_similarity: Optional[float] = None
 
 
 class NRNSAgentSpec(AgentSpec):
@@ -153,7 +158,7 @@ class NRNSAgentSpec(AgentSpec):
 
     @property
     def needs_features(self) -> bool:
-        return any(m.needs_features for m in self.modules.values())
+        return self.approach.stop_similarity is not None or any(m.needs_features for m in self.modules.values())
 
     def checkpoints(self) -> dict[str, Path | None]:
         return {
@@ -175,6 +180,13 @@ class NRNSAgentSpec(AgentSpec):
         self, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0
     ) -> "NRNSAgent":
         return NRNSAgent(self, camera, body, truth=truth, seed=seed)
+
+
+def _cosine(a: np.ndarray | None, b: np.ndarray | None) -> float:
+    """Cosine similarity of two feature vectors (NaN without features)."""
+    if a is None or b is None:
+        return math.nan
+    return float(np.dot(a, b) / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12))
 
 
 class NRNSAgent:
@@ -298,12 +310,20 @@ class NRNSAgent:
             sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
             near = approach.closed_loop and estimate.distance <= approach.stop_distance
             near = near and (fix is not None or self.last_mile is None)
-            if near and confirmed:
+            similarity = _cosine(feature, self.goal_feature)
+            alike = approach.stop_similarity is None or similarity >= approach.stop_similarity
+            if near and confirmed and alike:
                 self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
                 return Action.STOP
-            if near:
+            unlike = f"the view is {similarity:.2f} alike the goal image (a stop needs {approach.stop_similarity})"
+            if near and confirmed and self.looks < LOOKS_PER_PLACE:
+                self.near_before = True  # confirmed; only the view is not the goal's yet
+                return self._look_around(pose, f"{sighting}, but {unlike}")
+            if near and not confirmed:
                 sighting += f", within {approach.stop_distance:.2f} m for the first time"
-            if node == self.goal_unreachable_from:
+            if near and confirmed:
+                self.lines.append(f"{sighting}, but {unlike}, looking all around: explore on")
+            elif node == self.goal_unreachable_from:
                 self.lines.append(f"{sighting}, but G_LP could not get there from here: explore on")
             elif not approach.closed_loop or self.goal_legs < approach.max_legs:
                 self.heading_for_goal = True
