@@ -151,14 +151,19 @@ class _ShortSightedTarget(OracleTarget):
         return short
 
 
-@pytest.mark.parametrize("closed_loop", [True, False])
-def test_a_switch_that_fires_far_away_ends_the_episode_only_in_open_loop(apartment_sim, closed_loop):
+def _three_metres_ahead(apartment_sim, spec, max_steps: int = 200) -> dict:
+    """The metrics of ``spec``'s episode in the room with a block, the goal 3 m ahead."""
     room = room_with_a_block()
     episode = Episode("room_ep0001", "room", Pose2(1.0, 1.0, 0.0), Pose2(4.0, 1.0, 0.0), 3.0, 3.0, "straight", "medium")
     apartment_sim.load(room)
+    record = run_episode(_RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=max_steps)
+    return record["metrics"]
+
+
+@pytest.mark.parametrize("closed_loop", [True, False])
+def test_a_switch_that_fires_far_away_ends_the_episode_only_in_open_loop(apartment_sim, closed_loop):
     spec = ORACLES.with_settings(target=_ShortSightedTarget(), approach=GoalApproach(closed_loop=closed_loop))
-    record = run_episode(_RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=200)
-    metrics = record["metrics"]
+    metrics = _three_metres_ahead(apartment_sim, spec)
     if closed_loop:
         assert metrics["success"] == 1.0 and metrics["habitat_success"] == 1.0
     else:  # it stopped after the first 1.8 m, about 1.2 m short
@@ -183,12 +188,8 @@ class _FooledOnceTarget(OracleTarget):
 
 @pytest.mark.parametrize("confirm", [True, False])
 def test_one_false_sighting_nearby_ends_the_episode_only_without_confirmation(apartment_sim, confirm):
-    room = room_with_a_block()
-    episode = Episode("room_ep0002", "room", Pose2(1.0, 1.0, 0.0), Pose2(4.0, 1.0, 0.0), 3.0, 3.0, "straight", "medium")
-    apartment_sim.load(room)
     spec = ORACLES.with_settings(target=_FooledOnceTarget(), approach=GoalApproach(confirm=confirm))
-    record = run_episode(_RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=200)
-    metrics = record["metrics"]
+    metrics = _three_metres_ahead(apartment_sim, spec)
     if confirm:  # it drove the half metre, looked again, and found the goal was not there
         assert metrics["success"] == 1.0
     else:
@@ -199,13 +200,9 @@ def test_one_false_sighting_nearby_ends_the_episode_only_without_confirmation(ap
 def test_a_stop_needs_a_view_alike_the_goal_image(apartment_sim, stop_similarity):
     """With every view alike enough (-1) the oracle agent stops at the goal; with none
     (above 1) it looks around there and explores on, never stopping."""
-    room = room_with_a_block()
-    episode = Episode("room_ep0003", "room", Pose2(1.0, 1.0, 0.0), Pose2(4.0, 1.0, 0.0), 3.0, 3.0, "straight", "medium")
-    apartment_sim.load(room)
     spec = ORACLES.with_settings(approach=GoalApproach(stop_similarity=stop_similarity))
     assert spec.needs_features
-    record = run_episode(_RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=120)
-    metrics = record["metrics"]
+    metrics = _three_metres_ahead(apartment_sim, spec, max_steps=120)
     assert metrics["habitat_success"] == (1.0 if stop_similarity < 0 else 0.0)
 
 
