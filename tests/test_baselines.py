@@ -159,3 +159,14 @@ def test_a_sweep_row_can_add_the_last_mile():
     agent, _ = row.apply(NRNSAgentSpec(), Oracles(), 0)
     assert agent.last_mile == LastMileConfig(keypoints="orb") and "last mile orb" in agent.label
     assert SweepRow("all learned").apply(agent, Oracles(), 1)[0].last_mile == agent.last_mile
+
+
+def test_a_sweep_row_can_close_in_on_the_goal_its_own_way():
+    from nrns.agent.nrns_agent import GoalApproach
+    from nrns.eval.sweep import Oracles
+
+    checked = GoalApproach(confirm=True, stop_similarity=0.9)
+    agent, _ = SweepRow("all learned", approach=checked).apply(NRNSAgentSpec(), Oracles(), 0)
+    assert agent.approach == checked and agent.needs_features
+    oracle, _ = SweepRow("all oracle", oracle=["explorable", "target", "distance"]).apply(NRNSAgentSpec(), Oracles(), 1)
+    assert oracle.approach == GoalApproach() and not oracle.needs_features

@@ -16,6 +16,9 @@ agent:
       init_args:
         checkpoint: runs/train/distance/checkpoints/network.pt
     switch_threshold: 0.5
+    approach:               # a learned G_T's stop: two near sightings in a row, a view alike the goal's
+      confirm: true
+      stop_similarity: 0.915  # chosen on the val episodes (docs/results.md)
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

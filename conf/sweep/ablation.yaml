@@ -35,13 +35,19 @@ rows:
     oracle: [target, distance]
   - name: G_EA + G_T learned
     oracle: [distance]
+    approach: &checked_stop           # a learned G_T's stop: two near sightings, a view alike the goal's
+      confirm: true
+      stop_similarity: 0.915          # chosen on the val episodes (docs/results.md)
   - name: all learned
+    approach: *checked_stop
   - name: all learned + last mile     # beyond the paper: keypoints and PnP for the last metres
     last_mile:
       keypoints: sift
+    approach: *checked_stop
   - name: random frontier             # the baseline: G_D replaced by a random pick
     distance:
       class_path: nrns.agent.modules.RandomDistance
+    approach: *checked_stop
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

@@ -1,5 +1,7 @@
-# G_D, the distance network, as in the paper: GAT x2 (edge_dim 16), dropout 0.6, MLP
-# 1024-256-1, MSE on frontier nodes, Adam 1e-4. Graphs from `nrns data graphs`.
+# G_D, the distance network: two graph layers (edge_dim 16), dropout 0.6, MLP 1024-256-1,
+# MSE on frontier nodes, Adam 1e-4, as in the paper, but with transformer layers, whose
+# messages carry the edge's pose (`conv: gat` is the paper's; docs/results.md compares them).
+# Graphs from `nrns data graphs`.
 seed_everything: 0
 trainer:
   default_root_dir: runs/train/distance
@@ -19,6 +21,7 @@ model:
         feature_dim: 512
         hidden_dim: 512
         dropout: 0.6
+        conv: transformer
         distance_cap: 7.5   # 30 forward steps of 0.25 m; saved in network.pt for the agent
 data:
   class_path: nrns.data.datamodules.DistanceData

@@ -23,7 +23,7 @@ from nrns.agent.modules import (
     OracleTarget,
     TargetModule,
 )
-from nrns.agent.nrns_agent import MODULE_SLOTS, NRNSAgentSpec
+from nrns.agent.nrns_agent import MODULE_SLOTS, GoalApproach, NRNSAgentSpec
 from nrns.errors import ConfigError
 from nrns.eval.episodes import PATH_TYPES
 from nrns.eval.runner import (
@@ -79,6 +79,8 @@ class SweepRow:
             baseline); None as for ``explorable``.
         last_mile: the keypoint last-mile module for this row (None keeps the base
             agent's).
+        approach: how this row's agent closes in on the goal (None keeps the base
+            agent's): the stop checks a learned G_T needs are extra steps for an oracle.
     """
 
     name: str
@@ -87,6 +89,7 @@ class SweepRow:
     target: Optional[TargetModule] = None
     distance: Optional[DistanceModule] = None
     last_mile: Optional[LastMileConfig] = None
+    approach: Optional[GoalApproach] = None
 
     def apply(self, base: NRNSAgentSpec, oracles: Oracles, number: int) -> tuple[NRNSAgentSpec, dict[str, str]]:
         """The row's agent (row ``number`` of the sweep), and the config key each of its
@@ -102,8 +105,8 @@ class SweepRow:
             slot: "oracles." + slot if slot in swapped else f"rows[{number}].{slot}" if slot in own else "agent." + slot
             for slot in MODULE_SLOTS
         }
-        last_mile = {"last_mile": self.last_mile} if self.last_mile is not None else {}
-        return base.with_settings(**swapped, **own, **last_mile), keys
+        settings = {key: getattr(self, key) for key in ("last_mile", "approach") if getattr(self, key) is not None}
+        return base.with_settings(**swapped, **own, **settings), keys
 
     @property
     def slug(self) -> str:
