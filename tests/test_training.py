@@ -250,7 +250,7 @@ def test_fast_dev_run_through_the_cli(tiny_graphs, tmp_path, model):
         == 0
     )
     exported = torch.load(tmp_path / "checkpoints" / "network.pt", weights_only=True)
-    network = DistanceNetwork() if model == "distance" else TargetNetwork()
+    network = DistanceNetwork(conv="transformer") if model == "distance" else TargetNetwork()  # the configs'
     assert exported["class_path"] == f"nrns.models.{model}.{type(network).__name__}"
     assert exported["init_args"] == network.init_args
     network.load_state_dict(exported["state_dict"])
