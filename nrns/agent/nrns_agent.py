@@ -310,18 +310,17 @@ class NRNSAgent:
             sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
             near = approach.closed_loop and estimate.distance <= approach.stop_distance
             near = near and (fix is not None or self.last_mile is None)
-            similarity = _cosine(feature, self.goal_feature)
-            alike = approach.stop_similarity is None or similarity >= approach.stop_similarity
-            if near and confirmed and alike:
-                self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
-                return Action.STOP
-            unlike = f"the view is {similarity:.2f} alike the goal image (a stop needs {approach.stop_similarity})"
-            if near and confirmed and self.looks < LOOKS_PER_PLACE:
-                self.near_before = True  # confirmed; only the view is not the goal's yet
-                return self._look_around(pose, f"{sighting}, but {unlike}")
             if near and not confirmed:
                 sighting += f", within {approach.stop_distance:.2f} m for the first time"
             if near and confirmed:
+                similarity = _cosine(feature, self.goal_feature)
+                if approach.stop_similarity is None or similarity >= approach.stop_similarity:
+                    self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
+                    return Action.STOP
+                unlike = f"the view is {similarity:.2f} alike the goal image (a stop needs {approach.stop_similarity})"
+                if self.looks < LOOKS_PER_PLACE:
+                    self.near_before = True  # confirmed; only the view is not the goal's yet
+                    return self._look_around(pose, f"{sighting}, but {unlike}")
                 self.lines.append(f"{sighting}, but {unlike}, looking all around: explore on")
             elif node == self.goal_unreachable_from:
                 self.lines.append(f"{sighting}, but G_LP could not get there from here: explore on")
