@@ -206,6 +206,17 @@ def test_a_stop_needs_a_view_alike_the_goal_image(apartment_sim, stop_similarity
     assert metrics["habitat_success"] == (1.0 if stop_similarity < 0 else 0.0)
 
 
+def test_a_stop_refused_for_its_view_goes_ahead_after_looking_all_around(apartment_sim):
+    """No view is alike enough (above 1), but G_T keeps placing the goal within reach: with
+    ``stop_after_look`` the agent looks all around there, three quarter turns, then stops."""
+    approach = GoalApproach(stop_similarity=1.01, stop_after_look=True)
+    metrics = _three_metres_ahead(apartment_sim, ORACLES.with_settings(approach=approach), max_steps=120)
+    alike = GoalApproach(stop_similarity=-1.0)
+    at_once = _three_metres_ahead(apartment_sim, ORACLES.with_settings(approach=alike), max_steps=120)
+    assert metrics["habitat_success"] == 1.0
+    assert metrics["steps"] == at_once["steps"] + 3 * 90 / 15
+
+
 def test_wilson_interval_on_known_values():
     from nrns.eval.stats import wilson_interval
 
