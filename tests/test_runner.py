@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 
 from nrns.agent.modules import LearnedDistance, OracleTarget, TargetEstimate
-from nrns.agent.nrns_agent import GoalApproach, NRNSAgent
+from nrns.agent.nrns_agent import GoalApproach, NRNSAgent, NRNSAgentSpec
 from nrns.errors import CheckpointError
 from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation
 from nrns.geometry import Pose2
 from nrns.sim.config import WorldConfig
+from nrns.sim.protocol import Action
 from tests.helpers import ROOT, all_oracle_agent, rerun_verify, room_with_a_block
 
 ORACLES = all_oracle_agent()
@@ -206,15 +207,34 @@ def test_a_stop_needs_a_view_alike_the_goal_image(apartment_sim, stop_similarity
     assert metrics["habitat_success"] == (1.0 if stop_similarity < 0 else 0.0)
 
 
-def test_a_stop_refused_for_its_view_goes_ahead_after_looking_all_around(apartment_sim):
-    """No view is alike enough (above 1), but G_T keeps placing the goal within reach: with
-    ``stop_after_look`` the agent looks all around there, three quarter turns, then stops."""
-    approach = GoalApproach(stop_similarity=1.01, stop_after_look=True)
-    metrics = _three_metres_ahead(apartment_sim, ORACLES.with_settings(approach=approach), max_steps=120)
-    alike = GoalApproach(stop_similarity=-1.0)
-    at_once = _three_metres_ahead(apartment_sim, ORACLES.with_settings(approach=alike), max_steps=120)
-    assert metrics["habitat_success"] == 1.0
-    assert metrics["steps"] == at_once["steps"] + 3 * 90 / 15
+def test_looking_around_turns_a_quarter_turn_between_views(apartment_sim, monkeypatch):
+    """Where no view is alike the goal image (above 1) the agent looks around; each look is
+    a quarter turn: six turns of 15 degrees from one view to the next."""
+    traces = []
+    real = NRNSAgentSpec.make
+
+    class Watched:
+        def __init__(self, agent):
+            self.agent = agent
+
+        def reset(self, goal_image):
+            self.agent.reset(goal_image)
+
+        def act(self, observation):
+            traces.append(self.agent.act(observation))
+            return traces[-1]
+
+    monkeypatch.setattr(NRNSAgentSpec, "make", lambda *args, **kwargs: Watched(real(*args, **kwargs)))
+    _three_metres_ahead(
+        apartment_sim, ORACLES.with_settings(approach=GoalApproach(stop_similarity=1.01)), max_steps=120
+    )
+    looks = [i for i, trace in enumerate(traces) if trace.log and trace.log[-1].endswith(": look around")]
+    assert len(looks) >= 3
+    for i in looks:
+        following = [j for j in range(i + 1, len(traces)) if traces[j].expansion is not None]
+        if following:
+            assert following[0] - i == 90 / 15
+            assert all(trace.action == Action.TURN_LEFT for trace in traces[i : following[0]])
 
 
 def test_wilson_interval_on_known_values():

@@ -79,9 +79,6 @@ class GoalApproach:
             current view and of the goal image that a stop needs as well (None: no such
             check); below it, the agent looks around where it stands for a view alike the
             goal's, then explores on.
-        stop_after_look: where a stop was refused only for its view and the look-around
-            found no view alike the goal's, stop there anyway instead of exploring on (G_T
-            twice placed the goal within reach; leaving loses it more often than not).
     """
 
     closed_loop: bool = True
@@ -90,7 +87,6 @@ class GoalApproach:
     stop_radius: float = 0.75
     confirm: bool = False
     stop_similarity: Optional[float] = None
-    stop_after_look: bool = False
 
 
 class NRNSAgentSpec(AgentSpec):
@@ -225,7 +221,6 @@ class NRNSAgent:
         self.heading_for_goal = False
         self.goal_legs = 0  # drives toward G_T's estimates since the last sub-goal
         self.near_before = False  # the last expansion placed the goal within stop_distance
-        self.view_refused = False  # a stop here was refused for its view alone
         self.goal_unreachable_from: int | None = None
         self.navigating = False
         self.turns_left = 0
@@ -323,29 +318,22 @@ class NRNSAgent:
                     self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
                     return Action.STOP
                 unlike = f"the view is {similarity:.2f} alike the goal image (a stop needs {approach.stop_similarity})"
-                self.view_refused = True
                 if self.looks < LOOKS_PER_PLACE:
                     self.near_before = True  # confirmed; only the view is not the goal's yet
                     return self._look_around(pose, f"{sighting}, but {unlike}")
-                self.lines.append(f"{sighting}, but {unlike}")
+                self.lines.append(f"{sighting}, but {unlike}, looking all around: explore on")
             elif node == self.goal_unreachable_from:
                 self.lines.append(f"{sighting}, but G_LP could not get there from here: explore on")
             elif not approach.closed_loop or self.goal_legs < approach.max_legs:
                 self.heading_for_goal = True
                 self.goal_legs += 1
                 if approach.closed_loop:  # where the goal is not confirmed on arrival, look around first
-                    self.looks, self.expected, self.view_refused = 0, math.inf, False
+                    self.looks, self.expected = 0, math.inf
                 self.near_before = near
                 self.lines.append(f"{sighting}: drive there, at {math.degrees(estimate.bearing):.0f} deg")
                 return self._navigate(observation, estimate.distance, estimate.bearing)
             else:
                 self.lines.append(f"{sighting}, but {approach.max_legs} drives toward it did not get there: explore on")
-        if self.view_refused and self.looks >= LOOKS_PER_PLACE:
-            if approach.stop_after_look:
-                self.lines.append("looked all around where G_T placed the goal within reach, no view alike: stop")
-                return Action.STOP
-            self.lines.append("looked all around where G_T placed the goal within reach, no view alike: explore on")
-            self.view_refused = False
         predicted = self.distance(self.map, self.goal_feature)
         self.expansion["predicted"] = predicted
         candidates = [
@@ -371,7 +359,7 @@ class NRNSAgent:
                 f"({self.expected:.2f} m)",
             )
         self.subgoal = self.expansion["subgoal"] = best
-        self.looks, self.expected, self.goal_legs, self.view_refused = 0, float(predicted[best]), 0, False
+        self.looks, self.expected, self.goal_legs = 0, float(predicted[best]), 0
         self.lines.append(
             f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m"
         )
@@ -403,7 +391,7 @@ class NRNSAgent:
             self.lines.append("no unexplored node left anywhere: turn")
             return Action.TURN_LEFT
         node = self.expansion["revisit"] = min(unsurveyed, key=lambda i: travel[i])
-        self.looks, self.expected, self.view_refused = 0, math.inf, False
+        self.looks, self.expected = 0, math.inf
         self.lines.append(
             f"no unexplored node left here: back to node {node} ({travel[node]:.2f} m) to look around there"
         )
