@@ -11,13 +11,13 @@ OPEN = 30.0  # depth of a frame that sees nothing within range
 WALL = 0.8  # depth of a frame facing a wall close by
 
 
-def straight_video(places=3, frames_per_place=4, spacing=1.0, depth=OPEN, with_depth=True):
-    """A walk along +x that dwells at ``places`` spots ``spacing`` apart; each spot has its
-    own look (a one-hot feature)."""
+def walk_video(places, frames_per_place=4, depth=OPEN, with_depth=True):
+    """A walk that dwells at each (x, y, heading) of ``places``, 2 cm forward per frame;
+    each place has its own look (a one-hot feature)."""
     rows = []
-    for place in range(places):
+    for x, y, heading in places:
         for k in range(frames_per_place):
-            rows.append((place * spacing + 0.02 * k, 0.0, 0.0))
+            rows.append((x + 0.02 * k * np.cos(heading), y + 0.02 * k * np.sin(heading), heading))
     odometry = np.array(rows)
     t = len(rows)
     features = np.zeros((t, 512), dtype=np.float32)
@@ -34,6 +34,11 @@ def straight_video(places=3, frames_per_place=4, spacing=1.0, depth=OPEN, with_d
         frame_index=np.arange(t, dtype=np.int32),
     )
     return video, features
+
+
+def straight_video(places=3, frames_per_place=4, spacing=1.0, depth=OPEN, with_depth=True):
+    """A walk along +x that dwells at ``places`` spots ``spacing`` apart."""
+    return walk_video([(p * spacing, 0.0, 0.0) for p in range(places)], frames_per_place, depth, with_depth)
 
 
 def test_clustering_finds_the_places_of_a_synthetic_trajectory():
@@ -105,6 +110,36 @@ def test_frontier_nodes_merge_with_existing_nodes():
     last = graph.first_frame.argmax()
     beyond = [u for u in np.nonzero(~graph.explored)[0] if graph.parent[u] == last and abs(graph.pose[u, 1]) < 1e-9]
     assert beyond and graph.distance[beyond[0], 0] == pytest.approx(graph.distance[last, 0] + 1.0, abs=1e-5)
+
+
+@pytest.mark.parametrize("label_radius", [0.5, 1.5])
+def test_a_spot_toward_where_the_video_goes_later_is_labelled_nearer(label_radius):
+    """A U-turn: 2 m along +x, then back along y = 1.2 m to the goal above the start. The
+    start's spot on the left (toward the way back) is 0.6 m from the goal's frames; the
+    one on the right only reaches the goal along about the whole walk. Within 0.5 m no
+    frame is near either, and both take the start's distance plus one metre."""
+    places = [
+        (0.0, 0.0, 0.0),
+        (1.0, 0.0, 0.0),
+        (2.0, 0.0, 0.0),
+        (2.0, 1.2, np.pi),
+        (1.0, 1.2, np.pi),
+        (0.0, 1.2, np.pi),
+    ]
+    video, features = walk_video(places)
+    graph = build_graph(video, features, GraphConfig(label_radius=label_radius))
+    goal = graph.cluster_of_frame[-1]
+    spots = [u for u in np.nonzero(graph.parent == graph.cluster_of_frame[0])[0]]
+    left = max(spots, key=lambda u: graph.pose[u, 1])
+    right = min(spots, key=lambda u: graph.pose[u, 1])
+    assert graph.pose[left, 1] > 0.8 and graph.pose[right, 1] < -0.8
+    start_to_goal = graph.distance[graph.cluster_of_frame[0], goal]
+    assert start_to_goal > 5.0
+    assert graph.distance[right, goal] > start_to_goal - 0.5
+    if label_radius < 0.6:
+        assert graph.distance[left, goal] == pytest.approx(start_to_goal + 1.0, abs=0.1)
+    else:
+        assert graph.distance[left, goal] < 1.0
 
 
 def test_videos_without_depth_take_frontiers_from_the_trajectory():

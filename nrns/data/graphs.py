@@ -15,9 +15,10 @@ frames, depth and odometry; never the true pose).
   the trajectory not yet walked, as for every video.
 - Labels: distance along the trajectory between every pair of nodes (metres, odometry path
   length). A node is attached to trajectory frames (its member frames; for an unexplored
-  node, the frames within ``merge_radius`` of it, at their distance, or else its parent's
-  frames one metre further), and the distance of two nodes is the shortest
-  ``offset_a + offset_b + |s(frame_a) - s(frame_b)|`` over their attachments.
+  node, its parent's frames one metre further and the frames within ``label_radius`` of
+  it, at their distance), and the distance of two nodes is the shortest
+  ``offset_a + offset_b + |s(frame_a) - s(frame_b)|`` over their attachments. So a spot
+  pointing where the video goes later is nearer its goals than one pointing away.
 """
 
 from __future__ import annotations
@@ -59,6 +60,12 @@ class GraphConfig:
         preference_quantile: affinity propagation preference as this quantile of the
             similarities (lower gives fewer, larger clusters).
         merge_radius: metres within which a frontier spot reuses an existing node.
+        label_radius: metres within which an unexplored node's label attaches it to the
+            trajectory's frames. On the val graphs of the CPU study (516 pairs of spots of
+            one parent), labels order two spots as their geodesic distances to the goal do
+            92% of the time at 3 m, 91% at 1.5 m, 71% at 0.5 m and with the earlier rule
+            (the parent's frames one metre further unless a frame is within the merge
+            radius). Straight lines that long can cross a wall; here they seldom mislead.
         hfov_deg: camera field of view (for G_EA and for trajectory frontiers).
         sensor_height: camera height in metres (for G_EA).
         explorable_area: G_EA's settings, as the agent's (`nrns.explorable`).
@@ -70,6 +77,7 @@ class GraphConfig:
     damping: float = 0.9
     preference_quantile: float = 0.5
     merge_radius: float = 0.5
+    label_radius: float = 3.0
     hfov_deg: float = 120.0
     sensor_height: float = 1.25
     explorable_area: ExplorableAreaConfig = field(default_factory=ExplorableAreaConfig)
@@ -265,18 +273,15 @@ def _frontier_spots_from_trajectory(pose: Pose2, odometry: np.ndarray, config: G
 
 
 def _attachments(
-    explored_members: list[np.ndarray], spots: list[tuple[Pose2, int]], odometry: np.ndarray, merge_radius: float
+    explored_members: list[np.ndarray], spots: list[tuple[Pose2, int]], odometry: np.ndarray, label_radius: float
 ):
     """Per node, (frames, offsets) where it touches the trajectory."""
     attach = [(members, np.zeros(len(members))) for members in explored_members]
     for spot, parent in spots:
         distance = np.linalg.norm(odometry[:, :2] - spot.xy, axis=1)
-        near = np.nonzero(distance <= merge_radius)[0]
-        if len(near):
-            attach.append((near, distance[near]))
-        else:
-            frames, offsets = attach[parent]
-            attach.append((frames, offsets + FRONTIER_DISTANCE))
+        near = np.nonzero(distance <= label_radius)[0]
+        frames, offsets = attach[parent]
+        attach.append((np.concatenate([frames, near]), np.concatenate([offsets + FRONTIER_DISTANCE, distance[near]])))
     return attach
 
 
@@ -330,7 +335,7 @@ def build_graph(video: Video, features: np.ndarray, config: GraphConfig = GraphC
     for k in range(clusters):
         feature[k] = features[members[k]].mean(axis=0)
     arrays = graph_arrays(all_poses, feature, explored, edges)
-    distance = _trajectory_distances(_attachments(members, spots, odometry, config.merge_radius), odometry)
+    distance = _trajectory_distances(_attachments(members, spots, odometry, config.label_radius), odometry)
     return VideoGraph(
         video_id=video.video_id,
         scene=video.scene,
