@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nrns.agent.modules import LearnedDistance, OracleTarget, TargetEstimate
+from nrns.agent.modules import LearnedDistance, OracleTarget, RandomDistance, TargetEstimate
 from nrns.agent.nrns_agent import GoalApproach, NRNSAgent, NRNSAgentSpec
 from nrns.errors import CheckpointError
 from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, save_episodes
@@ -152,10 +152,11 @@ class _ShortSightedTarget(OracleTarget):
         return short
 
 
-def _three_metres_ahead(apartment_sim, spec, max_steps: int = 200) -> dict:
-    """The metrics of ``spec``'s episode in the room with a block, the goal 3 m ahead."""
+def _goal_ahead(apartment_sim, spec, max_steps: int = 200, metres: float = 3.0) -> dict:
+    """The metrics of ``spec``'s episode in the room with a block, the goal ``metres`` ahead."""
     room = room_with_a_block()
-    episode = Episode("room_ep0001", "room", Pose2(1.0, 1.0, 0.0), Pose2(4.0, 1.0, 0.0), 3.0, 3.0, "straight", "medium")
+    goal = Pose2(1.0 + metres, 1.0, 0.0)
+    episode = Episode("room_ep0001", "room", Pose2(1.0, 1.0, 0.0), goal, metres, metres, "straight", "medium")
     apartment_sim.load(room)
     record = run_episode(_RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=max_steps)
     return record["metrics"]
@@ -164,7 +165,7 @@ def _three_metres_ahead(apartment_sim, spec, max_steps: int = 200) -> dict:
 @pytest.mark.parametrize("closed_loop", [True, False])
 def test_a_switch_that_fires_far_away_ends_the_episode_only_in_open_loop(apartment_sim, closed_loop):
     spec = ORACLES.with_settings(target=_ShortSightedTarget(), approach=GoalApproach(closed_loop=closed_loop))
-    metrics = _three_metres_ahead(apartment_sim, spec)
+    metrics = _goal_ahead(apartment_sim, spec)
     if closed_loop:
         assert metrics["success"] == 1.0 and metrics["habitat_success"] == 1.0
     else:  # it stopped after the first 1.8 m, about 1.2 m short
@@ -190,7 +191,7 @@ class _FooledOnceTarget(OracleTarget):
 @pytest.mark.parametrize("confirm", [True, False])
 def test_one_false_sighting_nearby_ends_the_episode_only_without_confirmation(apartment_sim, confirm):
     spec = ORACLES.with_settings(target=_FooledOnceTarget(), approach=GoalApproach(confirm=confirm))
-    metrics = _three_metres_ahead(apartment_sim, spec)
+    metrics = _goal_ahead(apartment_sim, spec)
     if confirm:  # it drove the half metre, looked again, and found the goal was not there
         assert metrics["success"] == 1.0
     else:
@@ -203,8 +204,43 @@ def test_a_stop_needs_a_view_alike_the_goal_image(apartment_sim, stop_similarity
     (above 1) it looks around there and explores on, never stopping."""
     spec = ORACLES.with_settings(approach=GoalApproach(stop_similarity=stop_similarity))
     assert spec.needs_features
-    metrics = _three_metres_ahead(apartment_sim, spec, max_steps=120)
+    metrics = _goal_ahead(apartment_sim, spec, max_steps=120)
     assert metrics["habitat_success"] == (1.0 if stop_similarity < 0 else 0.0)
+
+
+class _SightedOnceTarget(OracleTarget):
+    """A G_T that answers as the oracle until it places the goal within reach once, and
+    never sees the goal again after."""
+
+    def build(self, context):
+        target = super().build(context)
+        seen = []
+
+        def sighted_once(current_feature, goal_feature, observation):
+            if seen:
+                return TargetEstimate(0.0, 0.0, 0.0)
+            estimate = target(current_feature, goal_feature, observation)
+            if estimate.switch >= 0.5 and estimate.distance <= 0.75:
+                seen.append(estimate)
+            return estimate
+
+        return sighted_once
+
+
+@pytest.mark.parametrize("head_back", [True, False])
+def test_the_agent_heads_back_to_its_best_sighting_as_its_steps_run_out(apartment_sim, head_back):
+    """The goal 1.5 m ahead: G_T places it within reach once and never again, so the stop is
+    not confirmed; a random G_D then leads the agent away. With ``head_back`` it comes back, as its steps
+    run out, to where G_T saw the goal best, and stops there; without, it ends the episode
+    wherever the search is."""
+    spec = ORACLES.with_settings(
+        target=_SightedOnceTarget(), distance=RandomDistance(), approach=GoalApproach(confirm=True, head_back=head_back)
+    )
+    metrics = _goal_ahead(apartment_sim, spec, max_steps=240, metres=1.5)
+    if head_back:
+        assert metrics["habitat_success"] == 1.0 and metrics["steps"] < 240
+    else:
+        assert metrics["habitat_success"] == 0.0 and metrics["euclidean_distance_to_goal"] > 1.0
 
 
 def test_looking_around_turns_a_quarter_turn_between_views(apartment_sim, monkeypatch):
@@ -225,9 +261,7 @@ def test_looking_around_turns_a_quarter_turn_between_views(apartment_sim, monkey
             return traces[-1]
 
     monkeypatch.setattr(NRNSAgentSpec, "make", lambda *args, **kwargs: Watched(real(*args, **kwargs)))
-    _three_metres_ahead(
-        apartment_sim, ORACLES.with_settings(approach=GoalApproach(stop_similarity=1.01)), max_steps=120
-    )
+    _goal_ahead(apartment_sim, ORACLES.with_settings(approach=GoalApproach(stop_similarity=1.01)), max_steps=120)
     looks = [i for i, trace in enumerate(traces) if trace.log and trace.log[-1].endswith(": look around")]
     assert len(looks) >= 3
     for i in looks:

@@ -47,7 +47,12 @@ class BCAgentSpec(AgentSpec):
         super().check(key)
 
     def make(
-        self, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0
+        self,
+        camera: CameraConfig,
+        body: AgentConfig,
+        truth: GroundTruth | None = None,
+        seed: int = 0,
+        max_steps: int | None = None,
     ) -> "BehaviorCloningAgent":
         return BehaviorCloningAgent(self.network(), self.encoder)
 

@@ -49,7 +49,7 @@ from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
 from nrns.errors import ConfigError
 from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE
-from nrns.geometry import relative_pose
+from nrns.geometry import Pose2, relative_pose
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
@@ -79,6 +79,9 @@ class GoalApproach:
             current view and of the goal image that a stop needs as well (None: no such
             check); below it, the agent looks around where it stands for a view alike the
             goal's, then explores on.
+        head_back: when the steps left are about those the way back needs, go back along
+            the map to where G_T saw the goal best (highest switch; nearest estimate among
+            equals) and stop there, rather than end the episode wherever the search is.
     """
 
     closed_loop: bool = True
@@ -87,6 +90,7 @@ class GoalApproach:
     stop_radius: float = 0.75
     confirm: bool = False
     stop_similarity: Optional[float] = None
+    head_back: bool = False
 
 
 class NRNSAgentSpec(AgentSpec):
@@ -177,9 +181,19 @@ class NRNSAgentSpec(AgentSpec):
         super().check(key)
 
     def make(
-        self, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0
+        self,
+        camera: CameraConfig,
+        body: AgentConfig,
+        truth: GroundTruth | None = None,
+        seed: int = 0,
+        max_steps: int | None = None,
     ) -> "NRNSAgent":
-        return NRNSAgent(self, camera, body, truth=truth, seed=seed)
+        return NRNSAgent(self, camera, body, truth=truth, seed=seed, max_steps=max_steps)
+
+
+def _polar(target: Pose2) -> tuple[float, float]:
+    """Distance and bearing of a pose relative to the agent."""
+    return math.hypot(target.x, target.y), math.atan2(target.y, target.x)
 
 
 def _cosine(a: np.ndarray | None, b: np.ndarray | None) -> float:
@@ -197,6 +211,7 @@ class NRNSAgent:
         body: AgentConfig,
         truth: GroundTruth | None = None,
         seed: int = 0,
+        max_steps: int | None = None,
     ):
         if spec.needs_truth and truth is None:
             raise ValueError(f"agent '{spec.label}' has oracle modules and needs ground truth")
@@ -208,6 +223,7 @@ class NRNSAgent:
         self.distance = spec.distance.build(context)
         self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
         self.hfov_deg = camera.hfov_deg
+        self.max_steps = max_steps
         self._start_episode(None, None)
 
     def _start_episode(self, goal_feature: np.ndarray | None, last_mile: LastMile | None) -> None:
@@ -221,6 +237,10 @@ class NRNSAgent:
         self.heading_for_goal = False
         self.goal_legs = 0  # drives toward G_T's estimates since the last sub-goal
         self.near_before = False  # the last expansion placed the goal within stop_distance
+        self.steps = 0  # actions so far
+        self.best_sighting: tuple[float, float, int] | None = None  # (switch, -distance, node)
+        self.way_back = math.inf  # metres along the map from the last expansion to the best sighting
+        self.route: list[int] | None = None  # nodes still to pass on the way back
         self.goal_unreachable_from: int | None = None
         self.navigating = False
         self.turns_left = 0
@@ -245,6 +265,7 @@ class NRNSAgent:
     def act(self, observation: Observation) -> StepTrace:
         self.lines, self.expansion = [], None
         action = self._decide(observation)
+        self.steps += 1
         expansion = (
             ExpansionTrace(self.map.positions, self.map.explored, sorted(self.map.edges), **self.expansion)
             if self.expansion
@@ -253,6 +274,16 @@ class NRNSAgent:
         return StepTrace(action, self.lines, expansion, self._plan_trace())
 
     def _decide(self, observation: Observation) -> Action:
+        if self.route is None and self._time_to_head_back():
+            sighting = self.best_sighting
+            self.route = self.map.route(self.current, sighting[2])
+            self.navigating, self.turns_left, self.heading_for_goal, self.subgoal = False, 0, False, None
+            self.lines.append(
+                f"{self.max_steps - self.steps} steps left, about what the {self.way_back:.2f} m back to node "
+                f"{sighting[2]} need, where G_T saw the goal best (switch {sighting[0]:.2f}): head back"
+            )
+        if self.route is not None:
+            return self._head_back(observation)
         if self.turns_left:
             self.turns_left -= 1
             if self.turns_left:
@@ -263,6 +294,36 @@ class NRNSAgent:
             if action is not None:
                 return action
         return self._expand_and_decide(observation)
+
+    def _time_to_head_back(self) -> bool:
+        """Whether the steps left are down to those the way back to the best sighting
+        needs, with room to spare: twice the forward steps of its length, and two full
+        turns."""
+        if not self.spec.approach.head_back or self.max_steps is None or self.best_sighting is None:
+            return False
+        needed = 2.0 * self.way_back / self.body.forward_step + 2.0 * 360.0 / self.body.turn_deg
+        return self.max_steps - self.steps <= needed
+
+    def _head_back(self, observation: Observation) -> Action:
+        """The next action on the way back to the best sighting; STOP there."""
+        if self.navigating:
+            action = self.local.act(observation.odometry, observation.depth, observation.collided)
+            if action != Action.STOP:
+                return action
+            self.navigating = False
+        while self.route:
+            node = self.route.pop(0)
+            if (
+                np.linalg.norm(self.map.nodes[node].pose.xy - observation.odometry.xy)
+                > self.local.config.goal_tolerance
+            ):
+                self.local.start(
+                    observation.odometry, *_polar(relative_pose(observation.odometry, self.map.nodes[node].pose))
+                )
+                self.navigating = True
+                return self._head_back(observation)
+        self.lines.append(f"back where G_T saw the goal best (switch {self.best_sighting[0]:.2f}): stop")
+        return Action.STOP
 
     def _plan_trace(self) -> PlanTrace | None:
         """G_LP's plan when it made one or walked it again since the last report, while
@@ -306,6 +367,8 @@ class NRNSAgent:
         }
         approach = self.spec.approach
         confirmed, self.near_before = self.near_before or not approach.confirm, False
+        if approach.head_back:
+            self._note_sighting(node, estimate)
         if estimate.switch >= self.spec.switch_threshold:
             sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
             near = approach.closed_loop and estimate.distance <= approach.stop_distance
@@ -365,6 +428,16 @@ class NRNSAgent:
         )
         return self._navigate_to(observation, self.subgoal)
 
+    def _note_sighting(self, node: int, estimate: TargetEstimate) -> None:
+        """Keep the best sighting so far, and the way back to it from ``node``."""
+        if estimate.switch >= self.spec.switch_threshold:
+            self.best_sighting = max(self.best_sighting or (-math.inf,), (estimate.switch, -estimate.distance, node))
+        if self.best_sighting is not None:
+            best = self.best_sighting[2]
+            travel = float(self.map.travel_costs(node)[best])
+            straight = float(np.linalg.norm(self.map.nodes[best].pose.xy - self.map.nodes[node].pose.xy))
+            self.way_back = travel if math.isfinite(travel) else straight
+
     def _look_around(self, pose, reason: str) -> Action:
         """Turn a quarter turn to the left, then expand and decide again; after the third,
         the place counts as surveyed."""
@@ -398,8 +471,7 @@ class NRNSAgent:
         return self._navigate_to(observation, node)
 
     def _navigate_to(self, observation: Observation, node: int) -> Action:
-        target = relative_pose(observation.odometry, self.map.nodes[node].pose)
-        return self._navigate(observation, math.hypot(target.x, target.y), math.atan2(target.y, target.x))
+        return self._navigate(observation, *_polar(relative_pose(observation.odometry, self.map.nodes[node].pose)))
 
     def _navigate(self, observation: Observation, distance: float, bearing: float) -> Action:
         self.local.start(observation.odometry, distance, bearing)

@@ -65,8 +65,16 @@ class AgentSpec(Configurable):
         if self.needs_features:
             inference_encoder(self.encoder, f"{key}.encoder.checkpoint")
 
-    def make(self, camera: CameraConfig, body: AgentConfig, truth: GroundTruth | None = None, seed: int = 0) -> Agent:
-        """The agent for one episode, ready for `Agent.reset`."""
+    def make(
+        self,
+        camera: CameraConfig,
+        body: AgentConfig,
+        truth: GroundTruth | None = None,
+        seed: int = 0,
+        max_steps: int | None = None,
+    ) -> Agent:
+        """The agent for one episode, ready for `Agent.reset`; ``max_steps`` is the
+        episode's step limit (part of the task), for agents that plan against it."""
         raise NotImplementedError
 
     @property

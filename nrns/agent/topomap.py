@@ -122,6 +122,27 @@ class TopologicalMap:
         )
         return dijkstra(graph, directed=True, indices=source)
 
+    def route(self, source: int, target: int) -> list[int]:
+        """The nodes after ``source`` on the shortest way to ``target`` along edges between
+        explored nodes (the places the agent has been), or along any edges where those do
+        not connect them; ``[target]`` where nothing does."""
+        explored = self.explored
+        for edges in ([e for e in sorted(self.edges) if explored[list(e)].all()], sorted(self.edges)):
+            if not edges:
+                continue
+            a, b = np.array(edges).T
+            length = np.linalg.norm(self.positions[a] - self.positions[b], axis=1)
+            both = (np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a])))
+            _, previous = dijkstra(
+                csr_matrix(both, shape=(len(self), len(self))), indices=source, return_predecessors=True
+            )
+            if previous[target] >= 0:
+                path = [target]
+                while path[-1] != source:
+                    path.append(int(previous[path[-1]]))
+                return path[-2::-1]
+        return [] if source == target else [target]
+
     def graph_arrays(self, feature_dim: int = 512) -> dict[str, np.ndarray]:
         """x (zeros on unexplored nodes), edge_index and edge_attr (both directions) as G_D
         reads them."""

@@ -92,7 +92,7 @@ def run_episode(
     obs = sim.reset(episode.scene_id, episode.start, seed=seed)
     goal_rgb, _ = sim.render(episode.goal)
     truth = GroundTruth(sim, episode.start, episode.goal) if spec.needs_truth else None
-    agent = spec.make(world.camera, world.agent, truth=truth, seed=seed)
+    agent = spec.make(world.camera, world.agent, truth=truth, seed=seed, max_steps=max_steps)
     agent.reset(goal_rgb)
     goal = episode.goal.xy
     recorder = None
