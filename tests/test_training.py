@@ -212,6 +212,56 @@ def test_which_spot_of_one_parent_is_closer_is_learnt_from_its_direction(conv, o
     torch.testing.assert_close(again, out)
 
 
+def _two_places_two_spots(features, goal_at: int):
+    """Two explored nodes 2 m apart, each with a spot 1 m beyond it, and a goal that looks
+    like node ``goal_at``: its spot is the closer one (labels here are distances)."""
+    from torch_geometric.data import Data
+
+    def edge(x):
+        transform = torch.eye(4)
+        transform[0, 3] = x
+        return transform.flatten()
+
+    x = torch.zeros(4, features.shape[1])
+    x[:2] = features
+    edges = torch.tensor([[0, 1, 0, 2, 1, 3], [1, 0, 2, 0, 3, 1]])
+    attr = torch.stack([edge(2.0), edge(-2.0), edge(-1.0), edge(1.0), edge(1.0), edge(-1.0)])
+    goal = features[goal_at] + 0.3 * torch.randn(features.shape[1])
+    label = torch.tensor([0.0, 0.0, 0.1, 0.9] if goal_at == 0 else [0.0, 0.0, 0.9, 0.1])
+    return Data(x=x, edge_index=edges, edge_attr=attr, goal=goal[None], label=label)
+
+
+@pytest.mark.parametrize("goal_similarity", [True, False])
+def test_the_spot_beside_the_place_alike_the_goal_is_ranked_closer_with_goal_similarity(goal_similarity):
+    """Which spot is closer depends on which explored node looks like the goal. With the
+    similarity as an input the graph layers carry it to the spots, and graphs with features
+    never seen in training are ranked right; without it, they are not (16 feature
+    dimensions: with 512 random ones, 64 graphs are learnt by heart either way)."""
+    from torch_geometric.data import Batch
+
+    torch.manual_seed(0)
+
+    def graphs(count):
+        return Batch.from_data_list([_two_places_two_spots(torch.randn(2, 16), i % 2) for i in range(count)])
+
+    train, held_out = graphs(64), graphs(64)
+    network = DistanceNetwork(16, hidden_dim=32, dropout=0.0, conv="transformer", goal_similarity=goal_similarity)
+    optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)
+    for _ in range(200):
+        optimizer.zero_grad()
+        out = network(train.x, train.edge_index, train.edge_attr, train.goal, train.batch)
+        loss = torch.nn.functional.mse_loss(out[train.label > 0], train.label[train.label > 0])
+        loss.backward()
+        optimizer.step()
+    network.eval()
+    out = network(held_out.x, held_out.edge_index, held_out.edge_attr, held_out.goal, held_out.batch).view(-1, 4)
+    ranked = ((out[:, 2] < out[:, 3]) == (held_out.label.view(-1, 4)[:, 2] < 0.5)).float().mean().item()
+    if goal_similarity:
+        assert ranked == 1.0
+    else:
+        assert ranked < 0.8
+
+
 def test_an_unknown_graph_layer_is_refused():
     with pytest.raises(ValueError, match="conv: expected one of"):
         DistanceNetwork(conv="gcn")

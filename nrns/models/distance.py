@@ -58,6 +58,10 @@ class DistanceNetwork(nn.Module):
         observed_flag: give every node one more input, 1 for an explored node and 0 for
             an unexplored one (whose zero features, once explored nodes are standardised,
             look like an average explored node).
+        goal_similarity: give every node one more input, the cosine similarity of its
+            features to the goal's (0 for an unexplored node), so that the graph layers,
+            which otherwise never see the goal, carry where the goal looks alike to the
+            frontier.
     """
 
     def __init__(
@@ -68,6 +72,7 @@ class DistanceNetwork(nn.Module):
         distance_cap: float = 7.5,
         conv: str = "gat",
         observed_flag: bool = False,
+        goal_similarity: bool = False,
     ):
         super().__init__()
         if conv not in GRAPH_LAYERS:
@@ -79,11 +84,13 @@ class DistanceNetwork(nn.Module):
             "distance_cap": distance_cap,
             "conv": conv,
             "observed_flag": observed_flag,
+            "goal_similarity": goal_similarity,
         }
         self.observed_flag = observed_flag
+        self.goal_similarity = goal_similarity
         self.distance_cap = distance_cap
         layer = GRAPH_LAYERS[conv]
-        self.gat1 = layer(feature_dim + int(observed_flag), hidden_dim, dropout)
+        self.gat1 = layer(feature_dim + int(observed_flag) + int(goal_similarity), hidden_dim, dropout)
         self.gat2 = layer(hidden_dim, hidden_dim, dropout)
         self.hidden_dim = hidden_dim
         self.standardize = nn.BatchNorm1d(feature_dim, affine=False)
@@ -94,7 +101,10 @@ class DistanceNetwork(nn.Module):
         """Predicted label of every node, or of ``nodes`` (an index or mask) only: the MLP
         runs on those alone. The first MLP layer acts on [node output, goal feature]; its
         goal half is applied once per graph, not once per node."""
+        similarity = F.cosine_similarity(x, goal[batch], dim=1)[:, None] if self.goal_similarity else None
         x, goal = self._standardize(x, goal)
+        if similarity is not None:
+            x = torch.cat([x, similarity], dim=1)
         edge_index, edge_attr = add_self_loops(
             edge_index, edge_attr, fill_value=IDENTITY_EDGE.to(edge_attr), num_nodes=x.shape[0]
         )
