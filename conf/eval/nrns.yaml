@@ -19,6 +19,7 @@ agent:
     approach:               # a learned G_T's stop: two near sightings in a row, a view alike the goal's
       confirm: true
       stop_similarity: 0.915  # chosen on the val episodes (docs/results.md)
+      head_back: true         # as the steps run out, back to where G_T saw the goal best
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

@@ -38,6 +38,7 @@ rows:
     approach: &checked_stop           # a learned G_T's stop: two near sightings, a view alike the goal's
       confirm: true
       stop_similarity: 0.915          # chosen on the val episodes (docs/results.md)
+      head_back: true                 # as the steps run out, back to the best sighting
   - name: all learned
     approach: *checked_stop
   - name: all learned + last mile     # beyond the paper: keypoints and PnP for the last metres

@@ -62,7 +62,8 @@ class GraphConfig:
         merge_radius: metres within which a frontier spot reuses an existing node.
         label_radius: metres within which an unexplored node's label attaches it to the
             trajectory's frames. On the val graphs of the CPU study (516 pairs of spots of
-            one parent), labels order two spots as their geodesic distances to the goal do
+            one parent; `tools/check_spot_labels.py`), labels order two spots as their
+            geodesic distances to the goal do
             92% of the time at 3 m, 91% at 1.5 m, 71% at 0.5 m and with the earlier rule
             (the parent's frames one metre further unless a frame is within the merge
             radius). Straight lines that long can cross a wall; here they seldom mislead.
@@ -285,6 +286,14 @@ def _attachments(
     return attach
 
 
+def trajectory_labels(
+    explored_members: list[np.ndarray], spots: list[tuple[Pose2, int]], odometry: np.ndarray, label_radius: float
+) -> np.ndarray:
+    """(N, N) label distances between the explored nodes (their member frames) and the
+    unexplored ``spots`` (pose, parent node), in that order (see the module)."""
+    return _trajectory_distances(_attachments(explored_members, spots, odometry, label_radius), odometry)
+
+
 def _trajectory_distances(attach, odometry: np.ndarray) -> np.ndarray:
     steps = np.linalg.norm(np.diff(odometry[:, :2], axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(steps)])
@@ -335,7 +344,7 @@ def build_graph(video: Video, features: np.ndarray, config: GraphConfig = GraphC
     for k in range(clusters):
         feature[k] = features[members[k]].mean(axis=0)
     arrays = graph_arrays(all_poses, feature, explored, edges)
-    distance = _trajectory_distances(_attachments(members, spots, odometry, config.label_radius), odometry)
+    distance = trajectory_labels(members, spots, odometry, config.label_radius)
     return VideoGraph(
         video_id=video.video_id,
         scene=video.scene,
