@@ -163,6 +163,18 @@ def test_networks_shapes_and_head_on_selected_nodes():
     assert {k: v.shape for k, v in target.items()} == {k: (4,) for k in ("distance", "bearing", "switch_logit")}
 
 
+def _fitted(network: DistanceNetwork, batch, steps: int) -> DistanceNetwork:
+    """``network`` after ``steps`` of Adam on the labelled nodes of ``batch``, in eval mode."""
+    optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)
+    for _ in range(steps):
+        optimizer.zero_grad()
+        out = network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch)
+        loss = torch.nn.functional.mse_loss(out[batch.label > 0], batch.label[batch.label > 0])
+        loss.backward()
+        optimizer.step()
+    return network.eval()
+
+
 def _one_parent_two_spots(feature, left_closer: bool):
     """An explored node with two frontier spots, 1 m to its left and to its right; the
     closer one is given by ``left_closer`` alone (the parent's feature says nothing)."""
@@ -193,15 +205,7 @@ def test_which_spot_of_one_parent_is_closer_is_learnt_from_its_direction(conv, o
     torch.manual_seed(0)
     features = torch.randn(16, 512)
     batch = Batch.from_data_list([_one_parent_two_spots(f, i % 2 == 0) for i, f in enumerate(features)])
-    network = DistanceNetwork(hidden_dim=32, dropout=0.0, conv=conv, observed_flag=observed_flag)
-    optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)
-    for _ in range(100):
-        optimizer.zero_grad()
-        out = network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch)
-        loss = torch.nn.functional.mse_loss(out[batch.label > 0], batch.label[batch.label > 0])
-        loss.backward()
-        optimizer.step()
-    network.eval()
+    network = _fitted(DistanceNetwork(hidden_dim=32, dropout=0.0, conv=conv, observed_flag=observed_flag), batch, 100)
     out = network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch).view(-1, 3)
     ranked = ((out[:, 1] > out[:, 2]) == (batch.label.view(-1, 3)[:, 1] > 0.5)).float().mean().item()
     assert ranked == 1.0
@@ -246,14 +250,7 @@ def test_the_spot_beside_the_place_alike_the_goal_is_ranked_closer_with_goal_sim
 
     train, held_out = graphs(64), graphs(64)
     network = DistanceNetwork(16, hidden_dim=32, dropout=0.0, conv="transformer", goal_similarity=goal_similarity)
-    optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)
-    for _ in range(200):
-        optimizer.zero_grad()
-        out = network(train.x, train.edge_index, train.edge_attr, train.goal, train.batch)
-        loss = torch.nn.functional.mse_loss(out[train.label > 0], train.label[train.label > 0])
-        loss.backward()
-        optimizer.step()
-    network.eval()
+    network = _fitted(network, train, 200)
     out = network(held_out.x, held_out.edge_index, held_out.edge_attr, held_out.goal, held_out.batch).view(-1, 4)
     ranked = ((out[:, 2] < out[:, 3]) == (held_out.label.view(-1, 4)[:, 2] < 0.5)).float().mean().item()
     if goal_similarity:
