@@ -14,7 +14,7 @@ encoder:
   input_height: 48
   input_width: 64
 target:
-  epochs: 20           # switch AUC within 0.002 of its best from epoch 10 on (docs/results.md)
+  epochs: 30
   samples_per_scene: 10000
 distance:
   epochs: 6            # best rank accuracy at epochs 3-5 of 10 in every run so far
