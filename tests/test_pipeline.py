@@ -2,6 +2,7 @@
 and a rerun redoes nothing."""
 
 import csv
+import json
 
 from nrns.cli import main as cli
 from nrns.pipeline import STAGES
@@ -37,6 +38,8 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
     agents = {row["agent"] for row in table}
     assert {"all oracle", "all learned", "all learned + last mile", "random frontier", "BC w/ ResNet + GRU"} <= agents
     assert (tmp_path / "seed0" / "results.md").read_text() == (tmp_path / "results.md").read_text()
+    exported = json.loads((tmp_path / "train" / "target" / "checkpoints" / "network.json").read_text())
+    assert exported["monitor"] == "val/selection", "G_T's epoch is chosen by AUC among those meeting the FPR"
     capsys.readouterr()
     assert cli(["reproduce", *TOY, f"--out={tmp_path}"]) == 0
     printed = capsys.readouterr().out

@@ -310,6 +310,16 @@ class _Trainer:
         self.current_epoch, self.callback_metrics = 0, {}
 
 
+def test_g_t_exports_the_best_auc_among_epochs_that_meet_the_false_positive_target():
+    from nrns.models.target import TargetModule, selection_score
+
+    epochs = [(0.94, 0.11), (0.93, 0.06), (0.92, 0.09), (0.95, 0.15)]  # (AUC, FPR 2-4 m)
+    scores = [selection_score(auc, fpr, 0.10) for auc, fpr in epochs]
+    assert int(np.argmax(scores)) == 1
+    assert selection_score(0.8, 0.2, 0.10) < selection_score(0.6, 0.0, 0.10)
+    assert TargetModule.monitor == ("val/selection", "max")
+
+
 def test_the_best_epoch_is_exported_not_the_last(tmp_path):
     from types import SimpleNamespace
 

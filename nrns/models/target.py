@@ -59,12 +59,20 @@ class TargetModule(StagedModule):
         weight_decay: Adam weight decay.
         threshold: switch probability the diagnostics count as firing (the agent's
             ``switch_threshold``).
+        max_fpr: the ``switch_fpr_2_4m`` an exported epoch should meet: ``val/selection``,
+            which picks the exported epoch, is the AUC, less 1 where the epoch misses it
+            (that rate moves by several points from one epoch to the next).
     """
 
-    monitor = ("val/switch_auc", "max")
+    monitor = ("val/selection", "max")
 
     def __init__(
-        self, network: TargetNetwork | None = None, lr: float = 1e-4, weight_decay: float = 0.0, threshold: float = 0.5
+        self,
+        network: TargetNetwork | None = None,
+        lr: float = 1e-4,
+        weight_decay: float = 0.0,
+        threshold: float = 0.5,
+        max_fpr: float = 0.10,
     ):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
@@ -72,6 +80,9 @@ class TargetModule(StagedModule):
         self.lr = lr
         self.weight_decay = weight_decay
         self.threshold = threshold
+        self.max_fpr = max_fpr
+        self.selection_auc = BinaryAUROC()
+        self.close_negatives = torch.zeros(2)  # (fired, all) this validation epoch
         metrics = (
             ("acc", lambda: BinaryAccuracy(threshold=threshold)),
             ("auc", BinaryAUROC),
@@ -112,6 +123,10 @@ class TargetModule(StagedModule):
         low, high = CLOSE_NEGATIVE_BAND
         close_negative = ~positive & batch["in_view"] & (distance >= low) & (distance <= high)
         log_mean("switch_fpr_2_4m", probability >= self.threshold, close_negative)
+        if stage == "val":
+            self.selection_auc.update(probability, switch.long())
+            fired = (probability >= self.threshold)[close_negative].sum().item()
+            self.close_negatives += torch.tensor([fired, close_negative.sum().item()])
         error = (out["distance"] - distance).abs()
         log_mean("distance_error_m", error, positive)
         for low, high in DISTANCE_BANDS:
@@ -121,3 +136,21 @@ class TargetModule(StagedModule):
     def predict_step(self, batch, batch_idx):
         out = self.network(batch["current"], batch["goal"])
         return {"switch": torch.sigmoid(out["switch_logit"]), "distance": out["distance"], "bearing": out["bearing"]}
+
+    def on_validation_epoch_start(self) -> None:
+        self.selection_auc.reset()
+        self.close_negatives.zero_()
+
+    def on_validation_epoch_end(self) -> None:
+        if self.selection_auc.update_count == 0:
+            return
+        fired, negatives = self.close_negatives.tolist()
+        fpr = fired / negatives if negatives else 0.0
+        self.log("val/selection", selection_score(float(self.selection_auc.compute()), fpr, self.max_fpr))
+
+
+def selection_score(auc: float, fpr: float, max_fpr: float) -> float:
+    """What picks G_T's exported epoch: the switch AUC, less 1 where the false-positive rate
+    on in-view 2-4 m negatives is above ``max_fpr`` (any epoch that meets it beats all
+    that do not)."""
+    return auc - (1.0 if fpr > max_fpr else 0.0)
