@@ -49,7 +49,7 @@ from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
 from nrns.errors import ConfigError
 from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE
-from nrns.geometry import Pose2, relative_pose
+from nrns.geometry import relative_pose
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
@@ -191,11 +191,6 @@ class NRNSAgentSpec(AgentSpec):
         return NRNSAgent(self, camera, body, truth=truth, seed=seed, max_steps=max_steps)
 
 
-def _polar(target: Pose2) -> tuple[float, float]:
-    """Distance and bearing of a pose relative to the agent."""
-    return math.hypot(target.x, target.y), math.atan2(target.y, target.x)
-
-
 def _cosine(a: np.ndarray | None, b: np.ndarray | None) -> float:
     """Cosine similarity of two feature vectors (NaN without features)."""
     if a is None or b is None:
@@ -317,9 +312,7 @@ class NRNSAgent:
                 np.linalg.norm(self.map.nodes[node].pose.xy - observation.odometry.xy)
                 > self.local.config.goal_tolerance
             ):
-                self.local.start(
-                    observation.odometry, *_polar(relative_pose(observation.odometry, self.map.nodes[node].pose))
-                )
+                self.local.start(observation.odometry, *self._toward(observation, node))
                 self.navigating = True
                 return self._head_back(observation)
         self.lines.append(f"back where G_T saw the goal best (switch {self.best_sighting[0]:.2f}): stop")
@@ -367,8 +360,9 @@ class NRNSAgent:
         }
         approach = self.spec.approach
         confirmed, self.near_before = self.near_before or not approach.confirm, False
+        travel = self.map.travel_costs(node)  # the map is whole for this expansion
         if approach.head_back:
-            self._note_sighting(node, estimate)
+            self._note_sighting(node, estimate, travel)
         if estimate.switch >= self.spec.switch_threshold:
             sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
             near = approach.closed_loop and estimate.distance <= approach.stop_distance
@@ -404,7 +398,6 @@ class NRNSAgent:
             for i, n in enumerate(self.map.nodes)
             if not n.explored and i not in self.failed and math.isfinite(predicted[i])
         ]
-        travel = self.map.travel_costs(node)
         if not candidates:
             if self.looks < LOOKS_PER_PLACE:
                 return self._look_around(pose, "no unexplored node left")
@@ -428,15 +421,15 @@ class NRNSAgent:
         )
         return self._navigate_to(observation, self.subgoal)
 
-    def _note_sighting(self, node: int, estimate: TargetEstimate) -> None:
-        """Keep the best sighting so far, and the way back to it from ``node``."""
+    def _note_sighting(self, node: int, estimate: TargetEstimate, travel: np.ndarray) -> None:
+        """Keep the best sighting so far, and the way back to it from ``node`` (``travel``:
+        the map's travel costs from there)."""
         if estimate.switch >= self.spec.switch_threshold:
             self.best_sighting = max(self.best_sighting or (-math.inf,), (estimate.switch, -estimate.distance, node))
         if self.best_sighting is not None:
             best = self.best_sighting[2]
-            travel = float(self.map.travel_costs(node)[best])
             straight = float(np.linalg.norm(self.map.nodes[best].pose.xy - self.map.nodes[node].pose.xy))
-            self.way_back = travel if math.isfinite(travel) else straight
+            self.way_back = float(travel[best]) if math.isfinite(travel[best]) else straight
 
     def _look_around(self, pose, reason: str) -> Action:
         """Turn a quarter turn to the left, then expand and decide again; after the third,
@@ -470,8 +463,13 @@ class NRNSAgent:
         )
         return self._navigate_to(observation, node)
 
+    def _toward(self, observation: Observation, node: int) -> tuple[float, float]:
+        """Distance and bearing of ``node`` from the current pose estimate."""
+        target = relative_pose(observation.odometry, self.map.nodes[node].pose)
+        return math.hypot(target.x, target.y), math.atan2(target.y, target.x)
+
     def _navigate_to(self, observation: Observation, node: int) -> Action:
-        return self._navigate(observation, *_polar(relative_pose(observation.odometry, self.map.nodes[node].pose)))
+        return self._navigate(observation, *self._toward(observation, node))
 
     def _navigate(self, observation: Observation, distance: float, bearing: float) -> Action:
         self.local.start(observation.odometry, distance, bearing)

@@ -110,17 +110,18 @@ class TopologicalMap:
     def travel_costs(self, source: int) -> np.ndarray:
         """Shortest path length (metres, along edges) from ``source`` to every node; inf
         where unconnected."""
-        count = len(self)
         if not self.edges:
-            costs = np.full(count, np.inf)
+            costs = np.full(len(self), np.inf)
             costs[source] = 0.0
             return costs
-        a, b = np.array(sorted(self.edges)).T
+        return dijkstra(self._edge_lengths(sorted(self.edges)), directed=True, indices=source)
+
+    def _edge_lengths(self, edges: list[tuple[int, int]]) -> csr_matrix:
+        """The (N, N) sparse matrix of ``edges``' lengths in metres, both directions."""
+        a, b = np.array(edges).T
         length = np.linalg.norm(self.positions[a] - self.positions[b], axis=1)
-        graph = csr_matrix(
-            (np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a]))), shape=(count, count)
-        )
-        return dijkstra(graph, directed=True, indices=source)
+        both = (np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a])))
+        return csr_matrix(both, shape=(len(self), len(self)))
 
     def route(self, source: int, target: int) -> list[int]:
         """The nodes after ``source`` on the shortest way to ``target`` along edges between
@@ -130,12 +131,7 @@ class TopologicalMap:
         for edges in ([e for e in sorted(self.edges) if explored[list(e)].all()], sorted(self.edges)):
             if not edges:
                 continue
-            a, b = np.array(edges).T
-            length = np.linalg.norm(self.positions[a] - self.positions[b], axis=1)
-            both = (np.concatenate([length, length]), (np.concatenate([a, b]), np.concatenate([b, a])))
-            _, previous = dijkstra(
-                csr_matrix(both, shape=(len(self), len(self))), indices=source, return_predecessors=True
-            )
+            _, previous = dijkstra(self._edge_lengths(edges), indices=source, return_predecessors=True)
             if previous[target] >= 0:
                 path = [target]
                 while path[-1] != source:

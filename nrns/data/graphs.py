@@ -63,10 +63,10 @@ class GraphConfig:
         label_radius: metres within which an unexplored node's label attaches it to the
             trajectory's frames. On the val graphs of the CPU study (516 pairs of spots of
             one parent; `tools/check_spot_labels.py`), labels order two spots as their
-            geodesic distances to the goal do
-            92% of the time at 3 m, 91% at 1.5 m, 71% at 0.5 m and with the earlier rule
-            (the parent's frames one metre further unless a frame is within the merge
-            radius). Straight lines that long can cross a wall; here they seldom mislead.
+            geodesic distances to the goal do 92% of the time at 3 m, 91% at 1.5 m, 71% at
+            0.5 m and with the earlier rule (the parent's frames one metre further unless a
+            frame is within the merge radius). Straight lines that long can cross a wall;
+            here they seldom mislead.
         hfov_deg: camera field of view (for G_EA and for trajectory frontiers).
         sensor_height: camera height in metres (for G_EA).
         explorable_area: G_EA's settings, as the agent's (`nrns.explorable`).

@@ -81,7 +81,6 @@ class TargetModule(StagedModule):
         self.weight_decay = weight_decay
         self.threshold = threshold
         self.max_fpr = max_fpr
-        self.selection_auc = BinaryAUROC()
         self.close_negatives = torch.zeros(2)  # (fired, all) this validation epoch
         metrics = (
             ("acc", lambda: BinaryAccuracy(threshold=threshold)),
@@ -124,7 +123,6 @@ class TargetModule(StagedModule):
         close_negative = ~positive & batch["in_view"] & (distance >= low) & (distance <= high)
         log_mean("switch_fpr_2_4m", probability >= self.threshold, close_negative)
         if stage == "val":
-            self.selection_auc.update(probability, switch.long())
             fired = (probability >= self.threshold)[close_negative].sum().item()
             self.close_negatives += torch.tensor([fired, close_negative.sum().item()])
         error = (out["distance"] - distance).abs()
@@ -138,15 +136,17 @@ class TargetModule(StagedModule):
         return {"switch": torch.sigmoid(out["switch_logit"]), "distance": out["distance"], "bearing": out["bearing"]}
 
     def on_validation_epoch_start(self) -> None:
-        self.selection_auc.reset()
         self.close_negatives.zero_()
 
     def on_validation_epoch_end(self) -> None:
-        if self.selection_auc.update_count == 0:
+        """Log ``val/selection`` from the epoch's AUC metric (its state is still whole here:
+        Lightning resets it after this hook) and the close negatives counted."""
+        auc = self.switch_metrics["val_auc"]
+        if auc.update_count == 0:
             return
         fired, negatives = self.close_negatives.tolist()
         fpr = fired / negatives if negatives else 0.0
-        self.log("val/selection", selection_score(float(self.selection_auc.compute()), fpr, self.max_fpr))
+        self.log("val/selection", selection_score(float(auc.compute()), fpr, self.max_fpr))
 
 
 def selection_score(auc: float, fpr: float, max_fpr: float) -> float:
