@@ -1,10 +1,13 @@
+import atexit
 import os
+import shutil
 import tempfile
 
 import pytest
 
 # Nothing a test runs may write into the home folder (rerun, matplotlib and friends).
 _HOME = tempfile.mkdtemp(prefix="nrns-tests-home-")
+atexit.register(shutil.rmtree, _HOME, ignore_errors=True)
 os.environ.setdefault("XDG_CONFIG_HOME", os.path.join(_HOME, "config"))
 os.environ.setdefault("XDG_DATA_HOME", os.path.join(_HOME, "data"))
 os.environ.setdefault("XDG_CACHE_HOME", os.path.join(_HOME, "cache"))

@@ -13,7 +13,10 @@ import numpy as np
 from nrns.agent.modules import OracleDistance, OracleExplorableArea, OracleTarget
 from nrns.agent.nrns_agent import NRNSAgentSpec
 from nrns.data.shards import MANIFEST, Video, manifest_text, write_shard
+from nrns.eval.episodes import Episode
+from nrns.eval.runner import run_episode
 from nrns.geometry import Pose2
+from nrns.sim.config import WorldConfig
 from nrns.sim.embedded.building import Building, Furniture, Part, Room
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -84,6 +87,29 @@ def room_with_a_block():
 
 
 UNITS_PER_METRE = 2.5  # the SLAM scale of the hand-made clip
+
+
+class RoomSim:
+    """The shared simulator, resetting into a hand-made room whatever scene id it is given."""
+
+    def __init__(self, sim, room):
+        self._sim, self._room = sim, room
+
+    def reset(self, scene, pose=None, seed=0):
+        return self._sim.reset(self._room, pose, seed)
+
+    def __getattr__(self, name):
+        return getattr(self._sim, name)
+
+
+def goal_ahead(apartment_sim, spec, max_steps: int = 200, metres: float = 3.0) -> dict:
+    """The metrics of ``spec``'s episode in the room with a block, the goal ``metres`` ahead."""
+    room = room_with_a_block()
+    goal = Pose2(1.0 + metres, 1.0, 0.0)
+    episode = Episode("room_ep0001", "room", Pose2(1.0, 1.0, 0.0), goal, metres, metres, "straight", "medium")
+    apartment_sim.load(room)
+    record = run_episode(RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=max_steps)
+    return record["metrics"]
 
 
 def known_trajectory(frames=12) -> np.ndarray:

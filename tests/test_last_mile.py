@@ -58,3 +58,12 @@ def test_an_unknown_keypoint_kind_is_a_config_error():
 
     with pytest.raises(ConfigError, match="agent.last_mile.keypoints is 'surf', expected one of sift, orb"):
         all_oracle_agent(last_mile=LastMileConfig(keypoints="surf")).check("agent")
+
+
+def test_a_stop_needs_no_keypoint_fix_where_none_is_found(apartment_sim):
+    """A last mile that never fixes the goal (no fix has a million inliers) leaves the stop
+    to G_T: the oracle agent still stops at a goal 3 m ahead."""
+    from tests.helpers import all_oracle_agent, goal_ahead
+
+    spec = all_oracle_agent(last_mile=LastMileConfig(min_inliers=10**6))
+    assert goal_ahead(apartment_sim, spec, max_steps=150)["habitat_success"] == 1.0

@@ -20,7 +20,7 @@ from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation
 from nrns.geometry import Pose2
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
-from tests.helpers import ROOT, all_oracle_agent, rerun_verify, room_with_a_block
+from tests.helpers import ROOT, RoomSim, all_oracle_agent, goal_ahead, rerun_verify, room_with_a_block
 
 ORACLES = all_oracle_agent()
 
@@ -29,22 +29,9 @@ def test_oracle_agent_reaches_a_goal_behind_a_block(apartment_sim):
     room = room_with_a_block()
     episode = Episode("room_ep0000", "room", Pose2(1.2, 3.0, 0.0), Pose2(6.8, 3.0, 0.0), 6.0, 5.6, "curved", "hard")
     apartment_sim.load(room)
-    record = run_episode(_RoomSim(apartment_sim, room), ORACLES, WorldConfig(), episode, seed=0, max_steps=300)
+    record = run_episode(RoomSim(apartment_sim, room), ORACLES, WorldConfig(), episode, seed=0, max_steps=300)
     assert record["metrics"]["success"] == 1.0 and record["metrics"]["habitat_success"] == 1.0
     assert record["metrics"]["collisions"] <= 1
-
-
-class _RoomSim:
-    """The shared simulator, resetting into a hand-made room whatever scene id it is given."""
-
-    def __init__(self, sim, room):
-        self._sim, self._room = sim, room
-
-    def reset(self, scene, pose=None, seed=0):
-        return self._sim.reset(self._room, pose, seed)
-
-    def __getattr__(self, name):
-        return getattr(self._sim, name)
 
 
 def test_agents_with_oracles_need_ground_truth():
@@ -152,20 +139,10 @@ class _ShortSightedTarget(OracleTarget):
         return short
 
 
-def _goal_ahead(apartment_sim, spec, max_steps: int = 200, metres: float = 3.0) -> dict:
-    """The metrics of ``spec``'s episode in the room with a block, the goal ``metres`` ahead."""
-    room = room_with_a_block()
-    goal = Pose2(1.0 + metres, 1.0, 0.0)
-    episode = Episode("room_ep0001", "room", Pose2(1.0, 1.0, 0.0), goal, metres, metres, "straight", "medium")
-    apartment_sim.load(room)
-    record = run_episode(_RoomSim(apartment_sim, room), spec, WorldConfig(), episode, seed=0, max_steps=max_steps)
-    return record["metrics"]
-
-
 @pytest.mark.parametrize("closed_loop", [True, False])
 def test_a_switch_that_fires_far_away_ends_the_episode_only_in_open_loop(apartment_sim, closed_loop):
     spec = ORACLES.with_settings(target=_ShortSightedTarget(), approach=GoalApproach(closed_loop=closed_loop))
-    metrics = _goal_ahead(apartment_sim, spec)
+    metrics = goal_ahead(apartment_sim, spec)
     if closed_loop:
         assert metrics["success"] == 1.0 and metrics["habitat_success"] == 1.0
     else:  # it stopped after the first 1.8 m, about 1.2 m short
@@ -191,7 +168,7 @@ class _FooledOnceTarget(OracleTarget):
 @pytest.mark.parametrize("confirm", [True, False])
 def test_one_false_sighting_nearby_ends_the_episode_only_without_confirmation(apartment_sim, confirm):
     spec = ORACLES.with_settings(target=_FooledOnceTarget(), approach=GoalApproach(confirm=confirm))
-    metrics = _goal_ahead(apartment_sim, spec)
+    metrics = goal_ahead(apartment_sim, spec)
     if confirm:  # it drove the half metre, looked again, and found the goal was not there
         assert metrics["success"] == 1.0
     else:
@@ -204,7 +181,7 @@ def test_a_stop_needs_a_view_alike_the_goal_image(apartment_sim, stop_similarity
     (above 1) it looks around there and explores on, never stopping."""
     spec = ORACLES.with_settings(approach=GoalApproach(stop_similarity=stop_similarity))
     assert spec.needs_features
-    metrics = _goal_ahead(apartment_sim, spec, max_steps=120)
+    metrics = goal_ahead(apartment_sim, spec, max_steps=120)
     assert metrics["habitat_success"] == (1.0 if stop_similarity < 0 else 0.0)
 
 
@@ -236,7 +213,7 @@ def test_the_agent_heads_back_to_its_best_sighting_as_its_steps_run_out(apartmen
     spec = ORACLES.with_settings(
         target=_SightedOnceTarget(), distance=RandomDistance(), approach=GoalApproach(confirm=True, head_back=head_back)
     )
-    metrics = _goal_ahead(apartment_sim, spec, max_steps=240, metres=1.5)
+    metrics = goal_ahead(apartment_sim, spec, max_steps=240, metres=1.5)
     if head_back:
         assert metrics["habitat_success"] == 1.0 and metrics["steps"] < 240
     else:
@@ -261,7 +238,7 @@ def test_looking_around_turns_a_quarter_turn_between_views(apartment_sim, monkey
             return traces[-1]
 
     monkeypatch.setattr(NRNSAgentSpec, "make", lambda *args, **kwargs: Watched(real(*args, **kwargs)))
-    _goal_ahead(apartment_sim, ORACLES.with_settings(approach=GoalApproach(stop_similarity=1.01)), max_steps=120)
+    goal_ahead(apartment_sim, ORACLES.with_settings(approach=GoalApproach(stop_similarity=1.01)), max_steps=120)
     looks = [i for i, trace in enumerate(traces) if trace.log and trace.log[-1].endswith(": look around")]
     assert len(looks) >= 3
     for i in looks:

@@ -1,5 +1,6 @@
 """Passive video generation: determinism, resume after a kill, noise, protocol-only use."""
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -170,3 +171,20 @@ def test_noise_switch(tmp_path):
     assert moved.std() > 0.005, "with actuation noise forward steps vary in length"
     settings = json.loads((tmp_path / "dataset.json").read_text())["settings"]
     assert settings["world"]["noise"]["actuation"] and settings["world"]["noise"]["sensor"]
+
+
+def test_videos_can_look_around_at_every_point(apartment_sim):
+    from nrns.data.videos import record_video
+
+    scene = apartment_sim.scene_ids("train")[0]
+    config = VideoGenerationConfig(points=(3, 3), seed=3)
+    plain = record_video(apartment_sim, scene, 0, config)
+    circling = record_video(apartment_sim, scene, 0, dataclasses.replace(config, look_around_turns=24))
+    assert len(circling.action) == len(plain.action) + 3 * 24
+    circles = np.nonzero(np.convolve(circling.action == 2, np.ones(24), mode="valid") == 24)[0]
+    assert circles[0] == 0 and len(circles) >= 3, "a full circle at the start and at each later point"
+    for start in (circles[0], circles[-1]):
+        before, after = circling.true_pose[start], circling.true_pose[start + 24]
+        np.testing.assert_allclose(after[:2], before[:2], atol=1e-9)
+        assert abs(np.angle(np.exp(1j * (after[2] - before[2])))) < 1e-6
+    np.testing.assert_allclose(circling.true_pose[-1], plain.true_pose[-1], atol=1e-6)

@@ -106,8 +106,9 @@ class NRNSAgentSpec(AgentSpec):
         approach: how it closes in on the goal once the switch fires.
         last_mile: the keypoint-and-PnP goal fix (`nrns.agent.last_mile`, beyond the
             paper): at every expansion where it finds the goal image's view, its fix
-            replaces G_T's estimate, and in closed loop a stop needs one within
-            ``approach.stop_distance``.
+            replaces G_T's estimate, to drive on and to stop on; where it finds none,
+            G_T's estimate decides alone (a stop needing a fix kept agents that had
+            reached the goal looking for one until their steps ran out).
         travel_weight: metres of predicted distance one metre of travel along the map
             costs when choosing the next sub-goal (the paper adds it at full weight).
         look_around: turn to look again where the frontier in view leads nowhere closer.
@@ -366,7 +367,6 @@ class NRNSAgent:
         if estimate.switch >= self.spec.switch_threshold:
             sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
             near = approach.closed_loop and estimate.distance <= approach.stop_distance
-            near = near and (fix is not None or self.last_mile is None)
             if near and not confirmed:
                 sighting += f", within {approach.stop_distance:.2f} m for the first time"
             if near and confirmed:

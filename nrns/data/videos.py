@@ -38,6 +38,10 @@ class VideoGenerationConfig:
         videos_per_scene: videos recorded in each scene.
         points: range of navigable points per video (the path visits them in order).
         max_segment_actions: cap on the actions between two points.
+        look_around_turns: left turns at each of the video's points before walking on (24
+            at 15 degrees a turn is a full circle; 0: none). The agent looks around where
+            it stands; videos that do the same give G_D sub-graphs of several views of one
+            place, as the agent's map has them.
         seed: dataset seed; each video's randomness derives from it, the scene and the index.
     """
 
@@ -46,6 +50,7 @@ class VideoGenerationConfig:
     videos_per_scene: PositiveInt = 10
     points: Tuple[PositiveInt, PositiveInt] = (2, 4)
     max_segment_actions: PositiveInt = 500
+    look_around_turns: NonNegativeInt = 0
     seed: NonNegativeInt = 0
 
     def __post_init__(self) -> None:
@@ -89,17 +94,25 @@ def record_video(sim: Simulator, scene: str, index: int, config: VideoGeneration
         [obs.odometry.as_array()],
         [],
     )
-    for goal in points[1:]:
+
+    def take(action: Action) -> None:
+        actions.append(int(action))
+        obs = sim.step(action)
+        rgb.append(obs.rgb)
+        depth.append(obs.depth)
+        poses.append(sim.true_pose.as_array())
+        odometry.append(obs.odometry.as_array())
+
+    for goal in [*points[1:], None]:
+        for _ in range(config.look_around_turns):
+            take(Action.TURN_LEFT)
+        if goal is None:
+            break
         for _ in range(config.max_segment_actions):
             action = sim.shortest_path_next_action(goal)
             if action == Action.STOP:
                 break
-            actions.append(int(action))
-            obs = sim.step(action)
-            rgb.append(obs.rgb)
-            depth.append(obs.depth)
-            poses.append(sim.true_pose.as_array())
-            odometry.append(obs.odometry.as_array())
+            take(action)
     actions.append(int(Action.STOP))
     return Video(
         video_id=video_id(scene, index),
