@@ -100,6 +100,9 @@ def test_sight_rule_tiers():
     assert (1, 0) not in labels  # within a tier but behind: left out
     assert (0, 4) not in labels and (4, 0) not in labels  # 11 m along the video
     assert labels[(1, 2)] == 0.0  # the same spot turned by 90 degrees: another view
+    past = _labels(poses, along, SightRule(behind_negatives_beyond=1.0))
+    assert past[(1, 0)] == 0.0  # 2.5 m past the goal camera, facing as it did: a negative
+    assert past[(0, 1)] == 1.0 and past[(0, 2)] == 0.0
     older = _labels(poses, along, SightRule(tiers=((2.0, 180.0, 1000.0),)))
     assert older[(0, 1)] == 0.0 and older[(1, 2)] == 1.0  # within 2 m in view, whatever the heading
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -99,7 +100,10 @@ class SightRule:
     them along the video at most its straightness times the straight line (the authors'
     rule: nothing hides a goal walked to in a straight line); and the goal inside the field
     of view. Pairs within a tier but outside the view are left out (the views overlap but
-    the goal is behind); every other pair within ``negative_within`` metres along the
+    the goal is behind), unless the goal is farther than ``behind_negatives_beyond``
+    metres: then they are negatives, for the view a metre or two past the goal camera,
+    facing as it did, looks like the goal image (closer up), and an agent never taught
+    otherwise stops there. Every other pair within ``negative_within`` metres along the
     video is a negative. ``tiers: [[2.0, 180.0, 1000.0]]`` is close to the older rule (within
     2 m in view, any heading, any walk; the older one also left out in-view pairs 2-3 m
     away, and counted pairs behind and pairs farther along the video as negatives).
@@ -108,11 +112,15 @@ class SightRule:
         tiers: (metres, degrees, straightness) of each tier.
         negative_within: metres along the video within which pairs are negatives.
         hfov_deg: the camera's horizontal field of view.
+        behind_negatives_beyond: metres beyond which a pair within a tier with the goal
+            outside the view is a negative (None: all such pairs are left out, the
+            authors' rule). Success counts within 1 m.
     """
 
     tiers: tuple[tuple[float, float, float], ...] = ((1.0, 60.0, 1.1), (2.25, 45.0, 1.01), (3.5, 25.0, 1.001))
     negative_within: float = 10.0
     hfov_deg: float = 120.0
+    behind_negatives_beyond: Optional[float] = None
 
 
 @dataclass
@@ -138,6 +146,8 @@ def sight_pairs(poses: np.ndarray, along: np.ndarray, rule: SightRule = SightRul
     in_view = np.abs(phi) <= math.radians(rule.hfov_deg) / 2
     positive = tiered & in_view
     negative = ~tiered & (along <= rule.negative_within)
+    if rule.behind_negatives_beyond is not None:
+        negative |= tiered & ~in_view & (rho > rule.behind_negatives_beyond)
     labelled = (positive | negative) & ~np.eye(len(poses), dtype=bool)
     a, b = np.nonzero(labelled)
     return SightPairs(
