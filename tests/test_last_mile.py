@@ -52,6 +52,22 @@ def test_fixes_the_goal_ahead_in_a_real_scene_and_not_in_another(apartment_sim):
     assert last_mile.fix(elsewhere.rgb, elsewhere.depth) is None
 
 
+@pytest.mark.parametrize("behind_heading_deg", [None, 30.0])
+def test_fixes_a_goal_walked_past_only_when_asked_to(apartment_sim, behind_heading_deg):
+    goal = apartment_sim.reset("apartment_00800", None, 8)
+    goal_pose = apartment_sim.true_pose
+    for _ in range(6):
+        current = apartment_sim.step(Action.FORWARD)
+    true = relative_pose(apartment_sim.true_pose, goal_pose)  # 1.5 m behind, facing the same way
+    last_mile = LastMile(LastMileConfig(behind_heading_deg=behind_heading_deg), goal.rgb, 120.0)
+    fix = last_mile.fix(current.rgb, current.depth)
+    if behind_heading_deg is None:
+        assert fix is None
+    else:
+        assert fix is not None and fix.distance == pytest.approx(math.hypot(true.x, true.y), abs=0.2)
+        assert abs(abs(fix.bearing) - math.pi) < math.radians(15) and abs(fix.heading) < math.radians(10)
+
+
 def test_an_unknown_keypoint_kind_is_a_config_error():
     from nrns.errors import ConfigError
     from tests.helpers import all_oracle_agent

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -37,6 +38,10 @@ class LastMileConfig:
             this bearing (the goal image was taken where the camera could see; tiled
             textures give fixes beside the agent).
         near: metres within which the bearing is not checked (it means little there).
+        behind_heading_deg: a fix beyond ``max_bearing_deg`` is kept all the same where the
+            goal camera faced within this many degrees of the current view: the agent has
+            walked past where the goal image was taken, facing as it did, and sees the
+            goal image's view closer up (the stop G_T gets most wrong); None: never.
         min_switch: G_T's switch probability from which keypoints are matched at all (0: at
             every expansion; higher is faster and trusts G_T to notice the goal first).
     """
@@ -51,6 +56,7 @@ class LastMileConfig:
     max_height_error: float = 0.25
     max_bearing_deg: float = 70.0
     near: float = 0.35
+    behind_heading_deg: Optional[float] = None
     min_switch: float = 0.0
 
 
@@ -157,6 +163,9 @@ class LastMile:
         distance, bearing, heading, up = goal_fix_from_pnp(rvec, tvec)
         if distance > config.max_distance or abs(up) > config.max_height_error:
             return None
-        if distance > config.near and abs(bearing) > math.radians(config.max_bearing_deg):
+        past_the_goal = config.behind_heading_deg is not None and abs(heading) <= math.radians(
+            config.behind_heading_deg
+        )
+        if distance > config.near and abs(bearing) > math.radians(config.max_bearing_deg) and not past_the_goal:
             return None
         return GoalFix(distance, bearing, heading, len(inliers))
