@@ -48,8 +48,6 @@ class StudyVideos:
         videos_per_scene: videos per training scene.
         val_scenes: held-out validation scenes.
         val_videos_per_scene: videos per validation scene.
-        look_around_turns: left turns each video makes at each of its points
-            (`nrns data videos`' ``videos.look_around_turns``; 24 is a full circle).
     """
 
     family: str = "apartment"
@@ -59,7 +57,6 @@ class StudyVideos:
     videos_per_scene: int = 10
     val_scenes: int = 5
     val_videos_per_scene: int = 8
-    look_around_turns: int = 0
 
 
 @dataclass(frozen=True)
@@ -157,7 +154,6 @@ def study_stages(
     data, train, tested = out / "data", out / "train", out / f"seed{episodes.seed}"
     family = ["--world.building.family", videos.family, "--world.camera.height", str(videos.frame_height)]
     family += ["--world.camera.width", str(videos.frame_width)]
-    walk = ["--videos.look_around_turns", str(videos.look_around_turns)]
     videos_config = _conf("data", "apartment_videos.yaml")
     size = ["--encoder.input_height", str(encoder.input_height), "--encoder.input_width", str(encoder.input_width)]
     checkpoint = ["--encoder.checkpoint", str(train / "encoder" / "checkpoints" / "network.pt"), *size]
@@ -209,12 +205,12 @@ def study_stages(
     return [
         Stage(
             "videos train",
-            ["data", "videos", "--config", videos_config, *family, *walk, "--videos.scenes", str(videos.scenes)]
+            ["data", "videos", "--config", videos_config, *family, "--videos.scenes", str(videos.scenes)]
             + ["--videos.videos_per_scene", str(videos.videos_per_scene), "--out", str(data / "train")],
         ),
         Stage(
             "videos val",
-            ["data", "videos", "--config", videos_config, *family, *walk, "--videos.split", "val"]
+            ["data", "videos", "--config", videos_config, *family, "--videos.split", "val"]
             + ["--videos.scenes", str(videos.val_scenes), "--videos.videos_per_scene", str(videos.val_videos_per_scene)]
             + ["--out", str(data / "val")],
         ),

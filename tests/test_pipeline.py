@@ -14,7 +14,6 @@ TOY = [
     "--videos.videos_per_scene=2",
     "--videos.val_scenes=1",
     "--videos.val_videos_per_scene=2",
-    "--videos.look_around_turns=2",
     "--encoder.epochs=1",
     "--encoder.batch_size=8",
     "--target.epochs=1",
@@ -39,9 +38,6 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
     agents = {row["agent"] for row in table}
     assert {"all oracle", "all learned", "all learned + last mile", "random frontier", "BC w/ ResNet + GRU"} <= agents
     assert (tmp_path / "seed0" / "results.md").read_text() == (tmp_path / "results.md").read_text()
-    for split in ("train", "val"):
-        settings = json.loads((tmp_path / "data" / split / "dataset.json").read_text())["settings"]
-        assert settings["videos"]["look_around_turns"] == 2
     exported = json.loads((tmp_path / "train" / "target" / "checkpoints" / "network.json").read_text())
     assert exported["monitor"] == "val/selection", "G_T's epoch is chosen by AUC among those meeting the FPR"
     capsys.readouterr()

@@ -44,6 +44,8 @@ rows:
   - name: all learned + last mile     # beyond the paper: keypoints and PnP for the last metres
     last_mile:
       keypoints: sift
+      min_switch: 0.5                 # keypoints only where G_T half believes the goal in sight
+      behind_heading_deg: 30          # a fix behind the agent, facing as it does: it walked past the goal
     approach: *checked_stop
   - name: random frontier             # the baseline: G_D replaced by a random pick
     distance:
