@@ -163,9 +163,8 @@ class LastMile:
         distance, bearing, heading, up = goal_fix_from_pnp(rvec, tvec)
         if distance > config.max_distance or abs(up) > config.max_height_error:
             return None
-        past_the_goal = config.behind_heading_deg is not None and abs(heading) <= math.radians(
-            config.behind_heading_deg
-        )
+        turned = math.degrees(abs(heading))
+        past_the_goal = config.behind_heading_deg is not None and turned <= config.behind_heading_deg
         if distance > config.near and abs(bearing) > math.radians(config.max_bearing_deg) and not past_the_goal:
             return None
         return GoalFix(distance, bearing, heading, len(inliers))

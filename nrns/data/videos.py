@@ -103,16 +103,18 @@ def record_video(sim: Simulator, scene: str, index: int, config: VideoGeneration
         poses.append(sim.true_pose.as_array())
         odometry.append(obs.odometry.as_array())
 
-    for goal in [*points[1:], None]:
+    def look_around() -> None:
         for _ in range(config.look_around_turns):
             take(Action.TURN_LEFT)
-        if goal is None:
-            break
+
+    for goal in points[1:]:
+        look_around()
         for _ in range(config.max_segment_actions):
             action = sim.shortest_path_next_action(goal)
             if action == Action.STOP:
                 break
             take(action)
+    look_around()
     actions.append(int(Action.STOP))
     return Video(
         video_id=video_id(scene, index),
