@@ -75,9 +75,22 @@ def test_sub_graph_later_and_candidates():
     sample = distance_sample(graph, t=6, goal=0, frontier="all")
     assert sample.frontier.tolist() == [False, False, False, True, True]
     assert sample.distance[3:].tolist() == [1.0, 3.0]
-    assert sorted(distance_candidates(graph)) == [(0, 1), (0, 2), (3, 0), (3, 2), (6, 0), (6, 1)]
+    assert sorted(distance_candidates(graph)) == [(0, 0, 1), (0, 0, 2), (0, 3, 0), (0, 3, 2), (0, 6, 0), (0, 6, 1)]
     picked = sample_per_scene({"a": list(range(10)), "b": list(range(3))}, 4, np.random.default_rng(0))
     assert len(picked) == 7 and len(set(picked[:4])) == 4
+
+
+def test_unseen_goals_lie_outside_a_stretch_of_the_walk_on_both_sides():
+    graph = hand_made_graph()
+    assert sorted(distance_candidates(graph, "unseen")) == [
+        (0, 0, 1), (0, 0, 2), (0, 3, 2), (3, 3, 0), (3, 3, 2), (3, 6, 0), (6, 6, 0), (6, 6, 1)
+    ]  # fmt: skip
+    # The walk from node 1 to node 2, the goal node 0 behind it: only node 2's spot is a
+    # frontier (node 3 hangs off node 0, never visited), and node 0's image is not in the graph.
+    sample = distance_sample(graph, t=6, goal=0, start=3)
+    assert sample.frontier.tolist() == [False, False, True]
+    assert sample.distance.tolist() == [1.0, 2.0, 3.0]
+    assert sample.x[:2, 1:3].tolist() == [[1, 0], [0, 1]] and sample.goal[0] == 1
 
 
 def _labels(poses, along, rule=SightRule()) -> dict:
@@ -140,6 +153,21 @@ def test_frontier_ranking_on_known_predictions():
     constant = torch.ones(6)
     hits, chance = frontier_ranking(constant, true, frontier, batch, 2)
     assert hits.tolist() == chance.tolist() == [0.5, 1.0], "a constant prediction scores chance"
+
+
+def test_a_decision_on_an_agent_map_is_scored_among_its_unexplored_nodes():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("check", ROOT / "tools" / "check_distance_on_agent_maps.py")
+    check = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(check)
+    true = np.array([0.0, 3.0, 1.0, 2.0, np.inf])
+    frontier = np.array([False, True, True, True, False])  # node 0 explored, node 4 unwalkable
+    # The lowest prediction overall is the explored node's; among the frontier, node 3 (2 m,
+    # the closest is 1 m away): a miss with 1 m of regret.
+    assert check.score(np.array([-1.0, 5.0, 4.0, 3.0, 0.0]), true, frontier) == pytest.approx((0.0, 1 / 3, 1.0))
+    hit, _, regret = check.score(np.array([9.0, 5.0, 0.5, 3.0, 0.0]), true, frontier)
+    assert (hit, regret) == (1.0, 0.0)
 
 
 def test_networks_shapes_and_head_on_selected_nodes():
@@ -238,12 +266,13 @@ def _two_places_two_spots(features, goal_at: int):
     return Data(x=x, edge_index=edges, edge_attr=attr, goal=goal[None], label=label)
 
 
-@pytest.mark.parametrize("goal_similarity", [True, False])
-def test_the_spot_beside_the_place_alike_the_goal_is_ranked_closer_with_goal_similarity(goal_similarity):
+@pytest.mark.parametrize("goal_input", ["goal_similarity", "goal_product", None])
+def test_the_spot_beside_the_place_alike_the_goal_is_ranked_closer_with_the_goal_in_the_graph_layers(goal_input):
     """Which spot is closer depends on which explored node looks like the goal. With the
-    similarity as an input the graph layers carry it to the spots, and graphs with features
-    never seen in training are ranked right; without it, they are not (16 feature
-    dimensions: with 512 random ones, 64 graphs are learnt by heart either way)."""
+    similarity, or the features times the goal's, as an input the graph layers carry it to
+    the spots, and graphs with features never seen in training are ranked right; with the
+    goal joining after them only, they are not (16 feature dimensions: with 512 random ones,
+    64 graphs are learnt by heart either way)."""
     from torch_geometric.data import Batch
 
     torch.manual_seed(0)
@@ -252,11 +281,12 @@ def test_the_spot_beside_the_place_alike_the_goal_is_ranked_closer_with_goal_sim
         return Batch.from_data_list([_two_places_two_spots(torch.randn(2, 16), i % 2) for i in range(count)])
 
     train, held_out = graphs(64), graphs(64)
-    network = DistanceNetwork(16, hidden_dim=32, dropout=0.0, conv="transformer", goal_similarity=goal_similarity)
+    options = {goal_input: True} if goal_input else {}
+    network = DistanceNetwork(16, hidden_dim=32, dropout=0.0, conv="transformer", **options)
     network = _fitted(network, train, 200)
     out = network(held_out.x, held_out.edge_index, held_out.edge_attr, held_out.goal, held_out.batch).view(-1, 4)
     ranked = ((out[:, 2] < out[:, 3]) == (held_out.label.view(-1, 4)[:, 2] < 0.5)).float().mean().item()
-    if goal_similarity:
+    if goal_input:
         assert ranked == 1.0
     else:
         assert ranked < 0.8
@@ -392,7 +422,7 @@ def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):
     with open(tmp_path / "logs" / "version_1" / "metrics.csv") as handle:
         rows = list(csv.DictReader(handle))
     assert {row["epoch"] for row in rows} == {"1"}, "the resumed run trains only the epoch that was left"
-    assert {"val/rank_acc", "val/rank_chance", "val/distance_error_m"} <= set(rows[0])
+    assert {"val/rank_acc", "val/rank_chance", "val/distance_error_m", "val/rank_acc_spots_other_goal"} <= set(rows[0])
     assert torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 4
     rest = [a for a in args[2:] if not a.startswith("--trainer.limit_train_batches")]
     for subcommand in ("validate", "test", "predict"):

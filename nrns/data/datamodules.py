@@ -22,6 +22,7 @@ from torch.utils.data import DataLoader, Dataset
 from nrns.data.graphs import VideoGraph, load_graphs
 from nrns.data.samples import (
     FRONTIERS,
+    GOALS,
     SightRule,
     along_video,
     distance_candidates,
@@ -45,7 +46,7 @@ def _exemplar_features(store, graph: VideoGraph) -> np.ndarray:
 
 
 class _DistanceSamples(Dataset):
-    def __init__(self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str):
+    def __init__(self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str, goals: str):
         from torch_geometric.data import Data
 
         from nrns.data.features import FeatureStore
@@ -54,14 +55,14 @@ class _DistanceSamples(Dataset):
         store = FeatureStore.of_graphs(folder) if node_features == "exemplar" else None
         by_scene: dict[str, list] = defaultdict(list)
         for index, graph in enumerate(graphs):
-            by_scene[graph.scene] += [(index, t, goal) for t, goal in distance_candidates(graph)]
+            by_scene[graph.scene] += [(index, *cut) for cut in distance_candidates(graph, goals)]
         chosen = sample_per_scene(by_scene, per_scene, np.random.default_rng(seed))
         features = {}
         self.items = []
-        for index, t, goal in chosen:
+        for index, start, t, goal in chosen:
             if node_features == "exemplar" and index not in features:
                 features[index] = _exemplar_features(store, graphs[index])
-            sample = distance_sample(graphs[index], t, goal, frontier, features.get(index))
+            sample = distance_sample(graphs[index], t, goal, frontier, features.get(index), start)
             if sample is None:
                 continue
             self.items.append(
@@ -170,6 +171,9 @@ class DistanceData(_GraphFolderData):
             ``all``, with the explored nodes next to the visited ones not yet visited.
         node_features: ``mean``, each explored node's cluster mean, or ``exemplar``, its
             exemplar frame's feature (one frame, as the agent has).
+        goals: ``any``, the walk from the video's start and any other explored node as the
+            goal (the authors'), or ``unseen``, a stretch of the walk and a goal outside it,
+            before or after (`nrns.data.samples.distance_candidates`).
         batch_size: graphs per batch.
         num_workers: DataLoader workers.
         seed: seed of the sampling.
@@ -183,6 +187,7 @@ class DistanceData(_GraphFolderData):
         samples_per_scene: int = 1000,
         frontier: str = "spots",
         node_features: str = "exemplar",
+        goals: str = "any",
         batch_size: int = 32,
         num_workers: int = 0,
         seed: int = 0,
@@ -190,11 +195,12 @@ class DistanceData(_GraphFolderData):
         super().__init__()
         _check_choice("frontier", frontier, FRONTIERS)
         _check_choice("node_features", node_features, NODE_FEATURES)
+        _check_choice("goals", goals, GOALS)
         self.save_hyperparameters()
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         h = self.hparams
-        return _DistanceSamples(folder, h.samples_per_scene, seed, h.frontier, h.node_features)
+        return _DistanceSamples(folder, h.samples_per_scene, seed, h.frontier, h.node_features, h.goals)
 
     def _loader(self, dataset: Dataset, shuffle: bool):
         from torch_geometric.loader import DataLoader as GraphLoader

@@ -1,11 +1,11 @@
 """Training samples cut from video graphs, for G_D and for G_T.
 
-G_D: the agent has walked the video up to frame ``t``. Its sub-graph holds the explored
-nodes visited so far (with their features) and their frontier: the unexplored nodes G_EA
-added to them (``spots``, the only frontier an agent has) and, with ``frontier="all"``,
-also the not-yet-visited explored nodes next to them, all with zero features (the agent
-has not seen them). The goal is an explored node; the targets are the frontier nodes'
-distances to it along the trajectory.
+G_D: the agent has walked the video from frame ``start`` to frame ``t``. Its sub-graph
+holds the explored nodes visited in between (with their features) and their frontier: the
+unexplored nodes G_EA added to them (``spots``, the only frontier an agent has) and, with
+``frontier="all"``, also the explored nodes not visited next to them, all with zero
+features (the agent has not seen them). The goal is an explored node; the targets are the
+frontier nodes' distances to it along the trajectory.
 
 G_T: pairs (current view, goal view) of one video, labelled by a `SightRule` (the authors'
 tiers of distance, heading difference and straightness); the views are frames (features of
@@ -36,14 +36,31 @@ class DistanceSample:
     distance: np.ndarray  # (n,) float32 metres to the goal (meaningful on the frontier)
 
 
-def distance_candidates(graph: VideoGraph) -> list[tuple[int, int]]:
-    """Every (frame t, goal node) a G_D sample can be cut at: t where the walk enters a new
-    explored node, goals any explored node other than the current one."""
+GOALS = ("any", "unseen")
+
+
+def distance_candidates(graph: VideoGraph, goals: str = "any") -> list[tuple[int, int, int]]:
+    """Every (frame start, frame t, goal node) a G_D sample can be cut at, t where the walk
+    enters a new explored node. ``any`` (the authors' samples): the walk from the video's
+    start, the goal any explored node other than the current one, so half the goals are
+    already in the sub-graph and the others lie ahead, where the walk goes on. ``unseen``:
+    the walk from where it enters one explored node to t, the goal any explored node it is
+    never in, before it or after it along the video. An agent's goal is one it has not seen
+    (or G_T would have fired), and with goals on both sides of the walk only the goal image
+    tells which frontier leads to it: with ``any``, G_D ranks the video's frontier nearly as
+    well without the goal (tools/check_distance_on_agent_maps.py shows the agent's maps)."""
     explored = np.nonzero(graph.explored)[0]
+    entries = sorted(int(graph.first_frame[n]) for n in explored)
     candidates = []
-    for current in explored:
-        t = int(graph.first_frame[current])
-        candidates += [(t, int(goal)) for goal in explored if goal != current]
+    if goals == "any":
+        for current in explored:
+            t = int(graph.first_frame[current])
+            candidates += [(0, t, int(goal)) for goal in explored if goal != current]
+        return candidates
+    for start in entries:
+        for t in entries[entries.index(start) :]:
+            inside = set(np.unique(graph.cluster_of_frame[start : t + 1]).tolist())
+            candidates += [(start, t, int(goal)) for goal in explored if int(goal) not in inside]
     return candidates
 
 
@@ -51,11 +68,18 @@ FRONTIERS = ("spots", "all")
 
 
 def distance_sample(
-    graph: VideoGraph, t: int, goal: int, frontier: str = "spots", features: np.ndarray | None = None
+    graph: VideoGraph,
+    t: int,
+    goal: int,
+    frontier: str = "spots",
+    features: np.ndarray | None = None,
+    start: int = 0,
 ) -> DistanceSample | None:
-    """The sub-graph observed at frame ``t`` with goal node ``goal``; None without frontier.
-    ``features`` replaces the graph's node features (explored nodes' rows)."""
-    visited = graph.explored & (graph.first_frame >= 0) & (graph.first_frame <= t)
+    """The sub-graph observed from frame ``start`` to frame ``t`` with goal node ``goal``;
+    None without frontier. ``features`` replaces the graph's node features (explored nodes'
+    rows)."""
+    visited = np.zeros(graph.nodes, dtype=bool)
+    visited[graph.cluster_of_frame[start : t + 1]] = True
     src, dst = graph.edge_index
     spots = ~graph.explored & np.isin(graph.parent, np.nonzero(visited)[0])
     on_frontier = spots.copy()

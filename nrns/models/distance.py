@@ -62,6 +62,10 @@ class DistanceNetwork(nn.Module):
             features to the goal's (0 for an unexplored node), so that the graph layers,
             which otherwise never see the goal, carry where the goal looks alike to the
             frontier.
+        goal_product: give every node its standardised features times the goal's as well
+            (zero for an unexplored node), as G_T joins its two views: the graph layers then
+            carry, dimension by dimension, which explored nodes look like the goal toward
+            the frontier, where the goal otherwise joins once, linearly, after them.
     """
 
     def __init__(
@@ -73,6 +77,7 @@ class DistanceNetwork(nn.Module):
         conv: str = "gat",
         observed_flag: bool = False,
         goal_similarity: bool = False,
+        goal_product: bool = False,
     ):
         super().__init__()
         if conv not in GRAPH_LAYERS:
@@ -85,12 +90,15 @@ class DistanceNetwork(nn.Module):
             "conv": conv,
             "observed_flag": observed_flag,
             "goal_similarity": goal_similarity,
+            "goal_product": goal_product,
         }
         self.observed_flag = observed_flag
         self.goal_similarity = goal_similarity
+        self.goal_product = goal_product
         self.distance_cap = distance_cap
         layer = GRAPH_LAYERS[conv]
-        self.gat1 = layer(feature_dim + int(observed_flag) + int(goal_similarity), hidden_dim, dropout)
+        inputs = feature_dim * (1 + int(goal_product)) + int(observed_flag) + int(goal_similarity)
+        self.gat1 = layer(inputs, hidden_dim, dropout)
         self.gat2 = layer(hidden_dim, hidden_dim, dropout)
         self.hidden_dim = hidden_dim
         self.standardize = nn.BatchNorm1d(feature_dim, affine=False)
@@ -103,6 +111,8 @@ class DistanceNetwork(nn.Module):
         goal half is applied once per graph, not once per node."""
         similarity = F.cosine_similarity(x, goal[batch], dim=1)[:, None] if self.goal_similarity else None
         x, goal = self._standardize(x, goal)
+        if self.goal_product:  # zero rows (unexplored nodes) stay zero
+            x = torch.cat([x, x[:, : goal.shape[1]] * goal[batch]], dim=1)
         if similarity is not None:
             x = torch.cat([x, similarity], dim=1)
         edge_index, edge_attr = add_self_loops(
@@ -201,6 +211,15 @@ class DistanceModule(StagedModule):
                 count = int(with_spots.sum())
                 self.log(f"{stage}/rank_acc_spots", hits[with_spots].mean(), batch_size=count, sync_dist=True)
                 self.log(f"{stage}/rank_chance_spots", chance[with_spots].mean(), batch_size=count, sync_dist=True)
+                # The same with each graph given the next one's goal: what G_D ranks without
+                # looking at the goal (the shape of the walk alone).
+                other = self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal.roll(1, 0), batch.batch)
+                hits, _ = frontier_ranking(
+                    label_to_distance(other, self.distance_cap), batch.distance, spots, batch.batch, size
+                )
+                self.log(
+                    f"{stage}/rank_acc_spots_other_goal", hits[with_spots].mean(), batch_size=count, sync_dist=True
+                )
             error = (predicted - batch.distance.clamp(max=self.distance_cap)).abs()[batch.frontier].mean()
             self.log(f"{stage}/distance_error_m", error, batch_size=size, sync_dist=True)
         return loss
