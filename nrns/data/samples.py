@@ -47,16 +47,16 @@ def distance_candidates(graph: VideoGraph, goals: str = "any") -> list[tuple[int
     the walk from where it enters one explored node to t, the goal any explored node it is
     never in, before it or after it along the video. An agent's goal is one it has not seen
     (or G_T would have fired), and with goals on both sides of the walk only the goal image
-    tells which frontier leads to it: with ``any``, G_D ranks the video's frontier nearly as
-    well without the goal (tools/check_distance_on_agent_maps.py shows the agent's maps)."""
+    tells which frontier leads to it (trained on ``any``, G_D keeps two thirds of its
+    margin over chance when given another graph's goal: docs/results.md)."""
     explored = np.nonzero(graph.explored)[0]
-    entries = sorted(int(graph.first_frame[n]) for n in explored)
     candidates = []
     if goals == "any":
         for current in explored:
             t = int(graph.first_frame[current])
             candidates += [(0, t, int(goal)) for goal in explored if goal != current]
         return candidates
+    entries = sorted(int(graph.first_frame[n]) for n in explored)
     for start in entries:
         for t in entries[entries.index(start) :]:
             inside = set(np.unique(graph.cluster_of_frame[start : t + 1]).tolist())
