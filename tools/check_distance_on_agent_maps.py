@@ -6,7 +6,7 @@ the ones it does.
 
     python tools/check_distance_on_agent_maps.py --config conf/eval/nrns.yaml \
         --evaluation.episodes runs/episodes/apartment_val/episodes.json.gz --evaluation.per_setting 10 \
-        [the overrides of nrns eval run] --score A/network.pt B/network.pt --out runs/check/NAME.json
+        [the overrides of nrns eval run] --score '[A/network.pt, B/network.pt]' --out runs/check/NAME.json
 
 Per checkpoint (the driver as "driver"): decisions scored, hits (its lowest-predicted node
 among the unexplored is a truly closest one; ties share the pick, as in training's

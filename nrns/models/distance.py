@@ -211,7 +211,7 @@ class DistanceModule(StagedModule):
                 count = int(with_spots.sum())
                 self.log(f"{stage}/rank_acc_spots", hits[with_spots].mean(), batch_size=count, sync_dist=True)
                 self.log(f"{stage}/rank_chance_spots", chance[with_spots].mean(), batch_size=count, sync_dist=True)
-                # The same with each graph given the next one's goal: what G_D ranks without
+                # The same with each graph given the one before's goal: what G_D ranks without
                 # looking at the goal (the shape of the walk alone).
                 other = self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal.roll(1, 0), batch.batch)
                 hits, _ = frontier_ranking(
