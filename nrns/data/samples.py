@@ -57,8 +57,8 @@ def distance_candidates(graph: VideoGraph, goals: str = "any") -> list[tuple[int
             candidates += [(0, t, int(goal)) for goal in explored if goal != current]
         return candidates
     entries = sorted(int(graph.first_frame[n]) for n in explored)
-    for start in entries:
-        for t in entries[entries.index(start) :]:
+    for i, start in enumerate(entries):
+        for t in entries[i:]:
             inside = set(np.unique(graph.cluster_of_frame[start : t + 1]).tolist())
             candidates += [(start, t, int(goal)) for goal in explored if int(goal) not in inside]
     return candidates
