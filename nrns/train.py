@@ -6,7 +6,8 @@ Configs live in ``conf/train/``. A run's folder is ``trainer.default_root_dir`` 
 ``checkpoints/`` of the run folder (``last.ckpt`` for ``--ckpt_path last``, the best by the
 module's monitored metric), and ``checkpoints/network.pt`` holds the plain network (its
 class, init arguments and state dict, loadable with ``torch.load(..., weights_only=True)``)
-of the best epoch so far by that metric, with ``checkpoints/network.json`` saying which.
+of the best epoch so far by that metric, with ``checkpoints/network.json`` saying which;
+``curves.png`` plots the losses and validation metrics over the epochs.
 ``training.json`` remembers the model, data and seed a run folder was trained
 with: a fit (or a resume with ``--ckpt_path last``) with other ones is refused.
 """
@@ -80,6 +81,28 @@ class ExportNetwork(L.Callback):
         self.best = state_dict.get("best")
 
 
+class Curves(L.Callback):
+    """Draws ``folder/curves.png`` (`nrns.plots.plot_curves`) after every training epoch,
+    from the CSV logs of every run of the folder (``logs/version_N``, a resume's too)."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+
+    @rank_zero_only
+    def on_train_epoch_end(self, trainer, pl_module):
+        import csv
+
+        from nrns.plots import plot_curves
+
+        for logger in trainer.loggers:
+            if isinstance(logger, CSVLogger):
+                logger.save()
+        versions = sorted((self.folder / "logs").glob("version_*/metrics.csv"), key=lambda p: int(p.parent.name[8:]))
+        rows = [row for path in versions for row in csv.DictReader(path.open())]
+        if rows:
+            plot_curves(self.folder / "curves.png", rows)
+
+
 class NRNSCLI(LightningCLI):
     """LightningCLI whose logger, checkpoints and exports follow the run folder."""
 
@@ -101,6 +124,7 @@ class NRNSCLI(LightningCLI):
             ),
             ExportNetwork(root / "checkpoints", monitor, mode),
             RunInfo(),
+            Curves(root),
         ]
         return super().instantiate_trainer(**kwargs)
 

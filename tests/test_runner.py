@@ -97,6 +97,7 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
     assert (killed / "results.csv").read_text() == (reference / "results.csv").read_text()
     table = (killed / "results.md").read_text()
     assert "| Straight |" in table and "G_EA oracle, G_T oracle, G_D oracle" in table and "sliding on" in table
+    assert (killed / "results.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.parametrize(
@@ -254,3 +255,25 @@ def test_wilson_interval_on_known_values():
     assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
     assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
     assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
+
+
+def test_bootstrap_interval_is_seeded_and_holds_the_mean():
+    from nrns.eval.stats import bootstrap_interval
+
+    values = np.random.default_rng(1).uniform(0, 1, 100)
+    low, high = bootstrap_interval(values)
+    assert low < values.mean() < high and high - low < 0.2
+    assert bootstrap_interval(values) == (low, high), "the same episodes give the same interval"
+    assert bootstrap_interval(np.full(10, 0.3)) == pytest.approx((0.3, 0.3))
+
+
+def test_table_cells_carry_episodes_and_intervals():
+    from nrns.eval.runner import RATES, summarise, table_row
+
+    records = [
+        {"path_type": "straight", "difficulty": "easy", "metrics": {k: float(i < 5) for k in RATES}} for i in range(10)
+    ]
+    table = summarise(records)
+    assert table[("straight", "easy")]["success_low"] == pytest.approx(0.2366, abs=1e-4)
+    row = table_row("agent", table, "straight", "success", "spl")
+    assert row.startswith("| agent | 10 | 50.0 [23.7, 76.3] | 50.0 [") and row.endswith("| - | - | - | - | - | - |")

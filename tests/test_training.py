@@ -424,6 +424,7 @@ def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):
     assert {row["epoch"] for row in rows} == {"1"}, "the resumed run trains only the epoch that was left"
     assert {"val/rank_acc", "val/rank_chance", "val/distance_error_m", "val/rank_acc_spots_other_goal"} <= set(rows[0])
     assert torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 4
+    assert (tmp_path / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", "curves of both runs"
     rest = [a for a in args[2:] if not a.startswith("--trainer.limit_train_batches")]
     for subcommand in ("validate", "test", "predict"):
         assert cli(["train", subcommand, *rest, f"--ckpt_path={tmp_path / 'checkpoints' / 'last.ckpt'}"]) == 0

@@ -35,9 +35,11 @@ from nrns.data.shards import sha256_file
 from nrns.errors import RunFolderError
 from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
+from nrns.eval.stats import interval
 from nrns.geometry import Pose2
 from nrns.journal import read_journal, run_journaled
 from nrns.models.checkpoints import file_version
+from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings, check_settings
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
@@ -362,43 +364,52 @@ def world_lines(world: WorldConfig, config: EvalConfig) -> list[str]:
     ]
 
 
+SUCCESS_RULES = (
+    ("success", "spl", "NRNS rule: within 1 m at the end, no stop needed"),
+    ("habitat_success", "habitat_spl", "Habitat rule: stop called within 1 m (geodesic)"),
+)
+RATES = tuple(metric for rule in SUCCESS_RULES for metric in rule[:2])  # the metrics with intervals
+INTERVAL_FIELDS = tuple(f"{metric}_{end}" for metric in RATES for end in ("low", "high"))
+
+
 def summarise(records: list[dict]) -> dict[tuple[str, str], dict[str, float]]:
+    """Per (path type, difficulty): the episodes, every metric's mean, and the 95% interval
+    of each success rate and SPL (``<metric>_low``, ``<metric>_high``, `nrns.eval.stats`)."""
     table = {}
     for path_type in PATH_TYPES:
         for difficulty in DIFFICULTIES:
             rows = [r["metrics"] for r in records if r["path_type"] == path_type and r["difficulty"] == difficulty]
             if rows:
-                table[(path_type, difficulty)] = {
-                    "episodes": len(rows),
-                    **{k: float(np.mean([m[k] for m in rows])) for k in rows[0]},
-                }
+                entry = {"episodes": len(rows), **{k: float(np.mean([m[k] for m in rows])) for k in rows[0]}}
+                for metric in RATES:
+                    entry[f"{metric}_low"], entry[f"{metric}_high"] = interval(metric, [m[metric] for m in rows])
+                table[(path_type, difficulty)] = entry
     return table
 
 
-SUCCESS_RULES = (
-    ("success", "spl", "NRNS rule: within 1 m at the end, no stop needed"),
-    ("habitat_success", "habitat_spl", "Habitat rule: stop called within 1 m (geodesic)"),
-)
-
-
 def table_head(first_column: str) -> list[str]:
-    """Header and rule of a paper-layout table: Success and SPL per difficulty."""
-    return [
-        "| "
-        + first_column
-        + " | "
-        + " | ".join(f"{d.capitalize()} Succ | {d.capitalize()} SPL" for d in DIFFICULTIES)
-        + " |",
-        "|---|" + "---|---|" * len(DIFFICULTIES),
-    ]
+    """Header and rule of a paper-layout table: per difficulty the episodes, Success and
+    SPL."""
+    columns = [f"{d.capitalize()} {c}" for d in DIFFICULTIES for c in ("n", "Succ", "SPL")]
+    return ["| " + " | ".join([first_column, *columns]) + " |", "|---|" + "---|" * len(columns)]
+
+
+def percent_cell(entry: dict, metric: str) -> str:
+    """``45.0 [35.6, 54.8]``: a mean (%) and its 95% interval."""
+    return f"{100 * entry[metric]:.1f} [{100 * entry[f'{metric}_low']:.1f}, {100 * entry[f'{metric}_high']:.1f}]"
 
 
 def table_row(label: str, table: dict, path_type: str, success: str, spl: str) -> str:
-    """One row: Success and SPL (%) of ``table`` (from `summarise`) for each difficulty."""
+    """One row: episodes, Success and SPL (%, with intervals) of ``table`` (from
+    `summarise`) for each difficulty."""
     cells = []
     for difficulty in DIFFICULTIES:
         entry = table.get((path_type, difficulty))
-        cells.append(f"{100 * entry[success]:.2f} | {100 * entry[spl]:.2f}" if entry else "- | -")
+        cells.append(
+            f"{entry['episodes']} | {percent_cell(entry, success)} | {percent_cell(entry, spl)}"
+            if entry
+            else "- | - | -"
+        )
     return f"| {label} | " + " | ".join(cells) + " |"
 
 
@@ -423,6 +434,7 @@ def write_tables(out: Path, records: list[dict], settings: list[str]) -> None:
             "",
         ]
     atomic_write_text(out / "results.md", "\n".join(markdown))
+    plot_results(out / "results.png", {"": table})
     fields = [
         "path_type",
         "difficulty",
@@ -434,6 +446,7 @@ def write_tables(out: Path, records: list[dict], settings: list[str]) -> None:
         "distance_to_goal",
         "steps",
         "collisions",
+        *INTERVAL_FIELDS,
     ]
     rows = [
         {"path_type": p, "difficulty": d, **{k: round(entry[k], 6) for k in fields[2:]}}

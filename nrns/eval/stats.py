@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+BOOTSTRAP_RESAMPLES = 2000
+
 
 def wilson_interval(successes: float, trials: int, z: float = 1.96) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion (95% for z = 1.96): unlike the
@@ -15,3 +19,25 @@ def wilson_interval(successes: float, trials: int, z: float = 1.96) -> tuple[flo
     centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
     half = z / (1 + z * z / trials) * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials))
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def bootstrap_interval(
+    values, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0, level: float = 0.95
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of ``values`` (SPL per episode, which is
+    no proportion). Seeded, so a table made twice from the same episodes is the same."""
+    values = np.asarray(values, dtype=float)
+    if len(values) == 0:
+        return 0.0, 1.0
+    draws = np.random.default_rng(seed).integers(0, len(values), size=(resamples, len(values)))
+    means = values[draws].mean(axis=1)
+    tail = (1.0 - level) / 2.0
+    return float(np.quantile(means, tail)), float(np.quantile(means, 1.0 - tail))
+
+
+def interval(metric: str, values) -> tuple[float, float]:
+    """The 95% interval of a table cell: Wilson for a success rate (``*success``), the
+    bootstrap for any other mean (SPL)."""
+    if metric.endswith("success"):
+        return wilson_interval(float(np.sum(values)), len(values))
+    return bootstrap_interval(values)

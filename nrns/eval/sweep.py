@@ -27,6 +27,8 @@ from nrns.agent.nrns_agent import MODULE_SLOTS, GoalApproach, NRNSAgentSpec
 from nrns.errors import ConfigError
 from nrns.eval.episodes import PATH_TYPES
 from nrns.eval.runner import (
+    INTERVAL_FIELDS,
+    RATES,
     SETTINGS,
     SUCCESS_RULES,
     EvalConfig,
@@ -39,6 +41,7 @@ from nrns.eval.runner import (
     table_row,
     world_lines,
 )
+from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings
 from nrns.sim.config import WorldConfig
 
@@ -187,7 +190,8 @@ def write_sweep_tables(out: Path, rows: list[SweepRow], records: dict[str, list[
             ]
             markdown += [table_row(row.name, tables[row.name], path_type, success, spl) for row in rows]
     atomic_write_text(out / "results.md", "\n".join(markdown) + "\n")
-    fields = ["agent", "path_type", "difficulty", "episodes", "success", "spl", "habitat_success", "habitat_spl"]
+    plot_results(out / "results.png", tables)
+    fields = ["agent", "path_type", "difficulty", "episodes", *RATES, *INTERVAL_FIELDS]
     table_rows = [
         {"agent": row.name, "path_type": p, "difficulty": d, **{k: round(entry[k], 6) for k in fields[3:]}}
         for row in rows
