@@ -14,6 +14,7 @@ exception is a bug and keeps its traceback.
 from __future__ import annotations
 
 import importlib
+import shlex
 import sys
 from functools import partial
 from importlib import metadata
@@ -91,7 +92,7 @@ def _run(prog: str, module: str, attribute: str, options: list[str]) -> int:
     if hasattr(function, "prepare"):
         function.prepare(parsed.kwargs)
     if out is not None:
-        write_run_info(Path(out), prog, parsed.config_yaml)
+        write_run_info(Path(out), prog, parsed.config_yaml, shlex.join([*prog.split(), *options]))
     return function(**parsed.kwargs) or 0
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nrns.errors import InputError, RunFolderError
+from nrns.tracking import TrackingConfig, command_line, config_params, tracked
 
 CONF = Path(__file__).resolve().parent.parent / "conf"  # the repository's configs
 
@@ -338,6 +339,7 @@ def reproduce(
     episodes: StudyEpisodes = StudyEpisodes(),
     evaluation: StudyEvaluation = StudyEvaluation(),
     out: Path = Path("runs/reproduce"),
+    tracking: TrackingConfig = TrackingConfig(),
 ) -> None:
     """Run the whole study (videos, encoder, graphs, G_T, G_D, BC, episodes, the Table 3
     sweep with the last-mile and random-frontier rows, BC) and write OUT/results.md and
@@ -352,22 +354,30 @@ def reproduce(
         episodes: test episodes (another seed: other starts and goals, in OUT/seed<N>/).
         evaluation: step limit, workers and recordings of every evaluation.
         out: the study's folder.
+        tracking: the MLflow runs: the study's, with the runs of its training and
+            evaluation stages as children, and each stage's seconds as its metrics.
     """
     from nrns.cli import main
     from nrns.models.encoder import EncoderConfig, encoder_key
 
     out = Path(out)
     parts = (videos, encoder, target, distance, bc, episodes, evaluation, out)
-    first = study_stages(*parts, encoder_key="")[:3]  # up to the encoder, whose weights name the graphs
-    run_stages(first, out / STAGES, main)
-    trained = EncoderConfig(
-        checkpoint=out / "train" / "encoder" / "checkpoints" / "network.pt",
-        input_height=encoder.input_height,
-        input_width=encoder.input_width,
-    )
-    stages = study_stages(*parts, encoder_key=encoder_key(trained))
-    run_stages(stages, out / STAGES, main)
-    write_study_tables(out, stages, episodes)
+    params = config_params((out / "config.yaml").read_text()) if (out / "config.yaml").is_file() else {}
+    with tracked(tracking, out, f"reproduce {out.name}", command_line(out), params=params) as run:
+        first = study_stages(*parts, encoder_key="")[:3]  # up to the encoder, whose weights name the graphs
+        run_stages(first, out / STAGES, main)
+        trained = EncoderConfig(
+            checkpoint=out / "train" / "encoder" / "checkpoints" / "network.pt",
+            input_height=encoder.input_height,
+            input_width=encoder.input_width,
+        )
+        stages = study_stages(*parts, encoder_key=encoder_key(trained))
+        done = run_stages(stages, out / STAGES, main)
+        write_study_tables(out, stages, episodes)
+        if run is not None:
+            run.log_metrics({f"seconds/{r['stage']}": r["seconds"] for r in done})
+            for name in ("config.yaml", "results.md", "results.csv", "results.png"):
+                run.log_artifact(out / name)
     print((out / "results.md").read_text())
 
 

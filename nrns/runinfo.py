@@ -102,10 +102,13 @@ def run_info(**extra) -> dict:
     }
 
 
-def write_run_info(out_dir: Path, command: str, config_yaml: str) -> None:
+def write_run_info(out_dir: Path, command: str, config_yaml: str, command_line: str | None = None) -> None:
+    """``config.yaml`` and ``run.json`` of a command's folder (``command``: its name;
+    ``command_line``: its arguments as given)."""
     out_dir = Path(out_dir)
     atomic_write_text(out_dir / "config.yaml", config_yaml)
-    atomic_write_text(out_dir / "run.json", json.dumps(run_info(command=command), indent=2) + "\n")
+    info = run_info(command=command, command_line=command_line or command)
+    atomic_write_text(out_dir / "run.json", json.dumps(info, indent=2) + "\n")
 
 
 def first_difference(a, b, prefix: str = "") -> tuple[str, object, object]:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import shlex
 from pathlib import Path
 
 import lightning as L
@@ -26,6 +27,7 @@ from lightning.pytorch.utilities import rank_zero_only
 
 from nrns.models.checkpoints import save_network
 from nrns.runinfo import atomic_write_text
+from nrns.tracking import TrackingConfig
 
 DEFAULT_ROOT = Path("runs/train")
 TRAINER_RESULT_KEYS = ("precision", "accumulate_grad_batches", "gradient_clip_val", "gradient_clip_algorithm")
@@ -103,14 +105,63 @@ class Curves(L.Callback):
             plot_curves(self.folder / "curves.png", rows)
 
 
+class TrackedFiles(L.Callback):
+    """Attaches the run's config, curves and exported epoch to its MLflow run at the end."""
+
+    def __init__(self, folder: Path, run):
+        self.folder, self.run = Path(folder), run
+
+    @rank_zero_only
+    def on_fit_end(self, trainer, pl_module):
+        self.run.log_artifact(Path(trainer.log_dir or self.folder) / "config.yaml")
+        self.run.log_artifact(self.folder / "curves.png")
+        self.run.log_artifact(self.folder / "checkpoints" / "network.json")
+
+
 class NRNSCLI(LightningCLI):
-    """LightningCLI whose logger, checkpoints and exports follow the run folder."""
+    """LightningCLI whose logger, checkpoints and exports follow the run folder; a fit is
+    an MLflow run too (`nrns.tracking`, ``--tracking.*``), its curves through Lightning's
+    `MLFlowLogger` beside the CSV logs."""
+
+    def __init__(self, argv: list[str], **kwargs):
+        self.argv = list(argv)  # as given, for the MLflow run's command line
+        super().__init__(args=argv, **kwargs)
+
+    def add_arguments_to_parser(self, parser) -> None:
+        parser.add_class_arguments(TrackingConfig, "tracking")
+
+    def _tracking_run(self, root: Path):
+        """The fit's MLflow run (a resume's: the folder's), or None."""
+        if self.subcommand != "fit":
+            return None
+        from nrns.config import plain
+        from nrns.tracking import flatten, open_run
+
+        config = plain(self.config[self.subcommand].as_dict())
+        config.pop("tracking", None)
+        data = flatten(config.get("data", {}))
+        inputs = {
+            key.split(".")[-1]: value
+            for key, value in data.items()
+            if key.endswith(("_graphs", "_dataset", "checkpoint")) and value not in ("None", "")
+        }
+        command = shlex.join(["nrns", "train", *self.argv])
+        return open_run(
+            self._get(self.config_init, "tracking"), root, f"train {root.name}", command, flatten(config), inputs
+        )
 
     def instantiate_trainer(self, **kwargs):
         trainer_config = self._get(self.config_init, "trainer", default={})
         root = Path(trainer_config.get("default_root_dir") or DEFAULT_ROOT)
+        extra = []
         if trainer_config.get("logger") in (None, True):
-            kwargs["logger"] = CSVLogger(save_dir=root, name="logs")
+            run = self._tracking_run(root)
+            kwargs["logger"] = [CSVLogger(save_dir=root, name="logs")]
+            if run is not None:
+                from lightning.pytorch.loggers import MLFlowLogger
+
+                kwargs["logger"].append(MLFlowLogger(tracking_uri=run.uri, run_id=run.run_id))
+                extra.append(TrackedFiles(root, run))
         monitor, mode = getattr(self.model, "monitor", (None, "min"))
         self.trainer_defaults["callbacks"] = [
             ModelCheckpoint(
@@ -125,6 +176,7 @@ class NRNSCLI(LightningCLI):
             ExportNetwork(root / "checkpoints", monitor, mode),
             RunInfo(),
             Curves(root),
+            *extra,
         ]
         return super().instantiate_trainer(**kwargs)
 
@@ -154,9 +206,9 @@ def main(argv: list[str]) -> int:
     # that DDP can relaunch it. Lightning warns about having both; that is intended here.
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended to run from within Python")
     NRNSCLI(
+        argv,
         subclass_mode_model=True,
         subclass_mode_data=True,
-        args=argv,
         parser_kwargs={"parser_mode": "omegaconf", "prog": "nrns train"},
         save_config_kwargs={"overwrite": False},
         trainer_defaults={"default_root_dir": str(DEFAULT_ROOT)},

@@ -11,6 +11,8 @@ atexit.register(shutil.rmtree, _HOME, ignore_errors=True)
 os.environ.setdefault("XDG_CONFIG_HOME", os.path.join(_HOME, "config"))
 os.environ.setdefault("XDG_DATA_HOME", os.path.join(_HOME, "data"))
 os.environ.setdefault("XDG_CACHE_HOME", os.path.join(_HOME, "cache"))
+# Commands track into MLflow by default: into a store of the test session, not runs/.
+os.environ["MLFLOW_TRACKING_URI"] = f"sqlite:///{os.path.join(_HOME, 'mlflow.db')}"
 
 from nrns.sim.config import BuildingConfig, WorldConfig  # noqa: E402
 

@@ -7,6 +7,18 @@ import json
 from nrns.cli import main as cli
 from nrns.pipeline import STAGES
 
+
+def tracked_study(uri: str):
+    """The study's MLflow run and the names of its children."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri)
+    runs = client.search_runs([e.experiment_id for e in client.search_experiments()])
+    (study,) = [r for r in runs if r.info.run_name.startswith("reproduce")]
+    children = {r.info.run_name for r in runs if r.data.tags.get("mlflow.parentRunId") == study.info.run_id}
+    return study, children
+
+
 TOY = [
     "--videos.frame_height=60",
     "--videos.frame_width=80",
@@ -31,7 +43,8 @@ TOY = [
 
 
 def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
-    assert cli(["reproduce", *TOY, f"--out={tmp_path}"]) == 0
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    assert cli(["reproduce", *TOY, f"--out={tmp_path}", f"--tracking.uri={uri}"]) == 0
     journal = (tmp_path / STAGES).read_text().splitlines()
     assert len(journal) == 11
     table = list(csv.DictReader((tmp_path / "results.csv").open()))
@@ -40,8 +53,12 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
     assert (tmp_path / "seed0" / "results.md").read_text() == (tmp_path / "results.md").read_text()
     exported = json.loads((tmp_path / "train" / "target" / "checkpoints" / "network.json").read_text())
     assert exported["monitor"] == "val/selection", "G_T's epoch is chosen by AUC among those meeting the FPR"
+    study, children = tracked_study(uri)
+    assert {"train encoder", "train target", "train distance", "train bc", "sweep sweep", "eval bc"} <= children
+    assert study.data.metrics["seconds/train target"] > 0
     capsys.readouterr()
-    assert cli(["reproduce", *TOY, f"--out={tmp_path}"]) == 0
+    assert cli(["reproduce", *TOY, f"--out={tmp_path}", f"--tracking.uri={uri}"]) == 0
+    assert tracked_study(uri)[1] == children, "the rerun continues the study's run and redoes no stage"
     printed = capsys.readouterr().out
     assert "[run]" not in printed and "[done] nrns sweep" in printed
     assert (tmp_path / STAGES).read_text().splitlines() == journal

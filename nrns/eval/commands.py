@@ -17,6 +17,7 @@ from nrns.eval.runner import EvalConfig, RecordMode, prepare_evaluation
 from nrns.eval.sweep import TABLE3_ROWS, Oracles, SweepRow, prepare_sweep
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
+from nrns.tracking import TrackingConfig
 
 
 def run(
@@ -26,9 +27,11 @@ def run(
     out: Path = Path("runs/eval/nrns"),
     workers: Optional[PositiveInt] = None,
     record: RecordMode = "failures",
+    tracking: TrackingConfig = TrackingConfig(),
 ) -> None:
     """Run an agent over an episode file (resumable: rerun to finish) and write
-    OUT/episodes.jsonl, OUT/results.md, OUT/results.csv and OUT/recordings/<episode>.rrd.
+    OUT/episodes.jsonl, OUT/results.md, OUT/results.csv, OUT/results.png and
+    OUT/recordings/<episode>.rrd.
 
     Args:
         world: the world (noise and sliding are stated above the results).
@@ -39,10 +42,11 @@ def run(
         workers: worker processes; None uses every core.
         record: which episodes become Rerun recordings (open with `rerun FILE.rrd`):
             all, failures (by the NRNS success rule) or none.
+        tracking: the MLflow run (store, experiment, recordings attached).
     """
     from nrns.eval.runner import run_evaluation
 
-    run_evaluation(world, agent, evaluation, out, workers=workers, record=record)
+    run_evaluation(world, agent, evaluation, out, workers=workers, record=record, tracking=tracking)
     print((Path(out) / "results.md").read_text())
 
 
@@ -62,6 +66,7 @@ def sweep(
     out: Path = Path("runs/sweep/ablation"),
     workers: Optional[PositiveInt] = None,
     record: RecordMode = "failures",
+    tracking: TrackingConfig = TrackingConfig(),
 ) -> None:
     """Evaluate a grid of agents (the paper's Table 3 by default) over all six settings
     and write one table, OUT/results.md and OUT/results.csv (resumable: rerun to finish).
@@ -76,10 +81,11 @@ def sweep(
         workers: worker processes; None uses every core.
         record: which episodes become Rerun recordings, in OUT/<row name>/recordings/:
             all, failures or none.
+        tracking: the MLflow runs: the sweep's, with one child per row.
     """
     from nrns.eval.sweep import run_sweep
 
-    run_sweep(world, agent, rows, evaluation, out, workers=workers, record=record, oracles=oracles)
+    run_sweep(world, agent, rows, evaluation, out, workers=workers, record=record, oracles=oracles, tracking=tracking)
     print((Path(out) / "results.md").read_text())
 
 

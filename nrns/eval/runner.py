@@ -43,6 +43,7 @@ from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings, check_settings
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
+from nrns.tracking import TrackingConfig, command_line, flatten, tracked
 
 RESULTS = "episodes.jsonl"
 SETTINGS = "evaluation.json"
@@ -314,15 +315,30 @@ def run_evaluation(
     workers: int | None = None,
     progress: bool = True,
     record: RecordMode = "none",
+    tracking: TrackingConfig | None = None,
 ) -> list[dict]:
     """Evaluate ``spec`` on the episodes of ``config`` into ``out`` (see the module), with
     `run_episode`'s ``record`` mode for recordings in ``out/recordings/``; recordings left
-    unfinished by a kill are removed (their episodes run again)."""
-    from tqdm import tqdm
-
+    unfinished by a kill are removed (their episodes run again). With ``tracking``, an
+    MLflow run (`nrns.tracking`) holds its settings, metrics and results."""
     out = Path(out)
     check_record(record, out / RECORDINGS)
     episodes = prepare_evaluation(world, spec, config, out)
+    params = {**flatten(evaluation_settings(world, spec, config)), "per_setting": str(config.per_setting)}
+    inputs = {"episodes": config.episodes, **{key: path for key, path in spec.checkpoints().items()}}
+    if spec.needs_features:
+        inputs["encoder"] = spec.encoder.checkpoint
+    with tracked(tracking, out, f"eval {out.name}", command_line(out), params=params, inputs=inputs) as run:
+        records = _evaluate(world, spec, config, out, episodes, workers, progress, record)
+        if run is not None:
+            log_evaluation(run, out, records, tracking.recordings)
+    return records
+
+
+def _evaluate(world, spec, config, out, episodes, workers, progress, record) -> list[dict]:
+    """The episodes not finished before, journaled as they finish; then the tables."""
+    from tqdm import tqdm
+
     for unfinished in (out / RECORDINGS).glob("*.rrd.part"):
         unfinished.unlink()
     journal = out / RESULTS
@@ -347,6 +363,29 @@ def run_evaluation(
     records = [done[e.episode_id] for e in episodes]
     write_tables(out, records, settings_lines(world, spec, config))
     return records
+
+
+def evaluation_metrics(records: list[dict]) -> dict[str, float]:
+    """Success and SPL under both rules, with their intervals, per setting
+    (``success/straight_easy``) and over all episodes (``success/all``)."""
+    metrics = {}
+    for (path_type, difficulty), entry in summarise(records).items():
+        for field in (*RATES, *INTERVAL_FIELDS, "episodes"):
+            metrics[f"{field}/{path_type}_{difficulty}"] = entry[field]
+    for metric in RATES:
+        metrics[f"{metric}/all"] = float(np.mean([r["metrics"][metric] for r in records])) if records else 0.0
+    return metrics
+
+
+def log_evaluation(run, out: Path, records: list[dict], recordings: int) -> None:
+    """An evaluation's metrics, its config and tables, and the recordings of its first
+    ``recordings`` failed episodes (NRNS rule), into its MLflow run."""
+    run.log_metrics(evaluation_metrics(records))
+    for name in ("config.yaml", "results.md", "results.csv", "results.png"):
+        run.log_artifact(out / name)
+    failed = [r["episode_id"] for r in records if r["metrics"]["success"] < 1.0]
+    for episode_id in failed[:recordings]:
+        run.log_artifact(out / RECORDINGS / f"{episode_id}.rrd", "recordings")
 
 
 def settings_lines(world: WorldConfig, spec: AgentSpec, config: EvalConfig) -> list[str]:

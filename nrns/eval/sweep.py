@@ -44,6 +44,7 @@ from nrns.eval.runner import (
 from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings
 from nrns.sim.config import WorldConfig
+from nrns.tracking import TrackingConfig, command_line, config_params, tracked
 
 Slot = Literal["explorable", "target", "distance"]
 
@@ -157,24 +158,43 @@ def run_sweep(
     progress: bool = True,
     record: RecordMode = "none",
     oracles: Oracles | None = None,
+    tracking: TrackingConfig | None = None,
 ) -> dict[str, list[dict]]:
     """Evaluate every row (resumable; recordings, per ``record``, in each row's folder),
-    then write the sweep's tables; returns each row's per-episode records."""
+    then write the sweep's tables; returns each row's per-episode records. With
+    ``tracking``, the sweep is an MLflow run and each row a child run of it."""
     out = Path(out)
     agents = prepare_sweep(world, base, rows, config, out, oracles)
-    records = {
-        row.name: run_evaluation(
-            world, agents[row.name], config, out / row.slug, workers=workers, progress=progress, record=record
-        )
-        for row in rows
-    }
+    params = config_params((out / "config.yaml").read_text()) if (out / "config.yaml").is_file() else {}
+    with tracked(tracking, out, f"sweep {out.name}", command_line(out), params=params) as run:
+        records = {
+            row.name: run_evaluation(
+                world,
+                agents[row.name],
+                config,
+                out / row.slug,
+                workers=workers,
+                progress=progress,
+                record=record,
+                tracking=tracking,
+            )
+            for row in rows
+        }
+        _write_sweep(world, rows, agents, config, out, records)
+        if run is not None:
+            for name in ("config.yaml", "results.md", "results.csv", "results.png"):
+                run.log_artifact(out / name)
+    return records
+
+
+def _write_sweep(world, rows, agents, config, out, records) -> None:
+    """The sweep's tables, each row described by its agent and checkpoints."""
     described = [
         f"{row.name}: {agents[row.name].label}; checkpoints {agents[row.name].checkpoint_text} (episodes in "
         f"{out / row.slug})"
         for row in rows
     ]
     write_sweep_tables(out, rows, records, world_lines(world, config) + described)
-    return records
 
 
 def write_sweep_tables(out: Path, rows: list[SweepRow], records: dict[str, list[dict]], settings: list[str]) -> None:
