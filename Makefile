@@ -52,6 +52,7 @@ bench: install
 	$(BIN)/python tools/bench_data.py
 	$(BIN)/python tools/bench_train.py
 	$(BIN)/python tools/bench_eval.py
+	$(BIN)/python tools/bench_tracking.py
 
 clean:
 	rm -rf $(VENV) runs

@@ -131,8 +131,9 @@ class NRNSCLI(LightningCLI):
         parser.add_class_arguments(TrackingConfig, "tracking")
 
     def _tracking_run(self, root: Path):
-        """The fit's MLflow run (a resume's: the folder's), or None."""
-        if self.subcommand != "fit":
+        """The fit's MLflow run (a resume's: the folder's), or None; opened by the first
+        process only (the others of a multi-process fit log nothing)."""
+        if self.subcommand != "fit" or rank_zero_only.rank != 0:
             return None
         from nrns.config import plain
         from nrns.tracking import flatten, open_run
