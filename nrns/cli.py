@@ -36,6 +36,7 @@ COMMANDS = {
     "eval": {
         "episodes": ("nrns.eval.commands", "episodes"),
         "run": ("nrns.eval.commands", "run"),
+        "merge": ("nrns.eval.commands", "merge"),
         "place-recognition": ("nrns.eval.commands", "place_recognition"),
     },
     "sweep": ("nrns.eval.commands", "sweep"),

@@ -134,9 +134,8 @@ def base_tags(command: str, inputs: dict[str, Path | str | None]) -> dict[str, s
     return tags
 
 
-def existing_run(folder: Path, uri: str, client) -> str | None:
-    """The run id ``folder/mlflow.json`` names, where it is of this store and still there."""
-    path = Path(folder) / RUN_FILE
+def existing_run(path: Path, uri: str, client) -> str | None:
+    """The run id the run file ``path`` names, where it is of this store and still there."""
     if not path.is_file():
         return None
     try:
@@ -154,9 +153,9 @@ def existing_run(folder: Path, uri: str, client) -> str | None:
     return recorded["run_id"]
 
 
-def remember_run(folder: Path, uri: str, run_id: str) -> None:
-    Path(folder).mkdir(parents=True, exist_ok=True)
-    atomic_write_text(Path(folder) / RUN_FILE, json.dumps({"uri": uri, "run_id": run_id}, indent=2) + "\n")
+def remember_run(path: Path, uri: str, run_id: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps({"uri": uri, "run_id": run_id}, indent=2) + "\n")
 
 
 class Run:
@@ -196,11 +195,13 @@ def open_run(
     command: str,
     params: dict[str, str] | None = None,
     inputs: dict[str, Path | str | None] | None = None,
+    run_file: str = RUN_FILE,
 ) -> Run | None:
     """The MLflow run of the command working in ``folder``, RUNNING: the one ``folder``
     names (a resume), or a new one. Inside another tracked command of this process it is
     that one's child, in its store and experiment (``config.uri`` aside), and off where that
     one's tracking is off. None when tracking is off."""
+    folder = Path(folder)
     enclosing = _ACTIVE[-1] if _ACTIVE else ()
     if config is None or not config.enabled or enclosing is None:
         return None
@@ -211,10 +212,10 @@ def open_run(
     tags = base_tags(command, inputs or {})
     if inside:
         tags[PARENT_TAG] = enclosing[2]
-    run_id = existing_run(folder, uri, client)
+    run_id = existing_run(folder / run_file, uri, client)
     if run_id is None:
         run_id = client.create_run(experiment, tags=tags, run_name=name).info.run_id
-        remember_run(folder, uri, run_id)
+        remember_run(folder / run_file, uri, run_id)
     else:
         client.update_run(run_id, status="RUNNING")
         for key, value in tags.items():

@@ -113,7 +113,10 @@ class TrackedFiles(L.Callback):
 
     @rank_zero_only
     def on_fit_end(self, trainer, pl_module):
-        self.run.log_artifact(Path(trainer.log_dir or self.folder) / "config.yaml")
+        logs = next(
+            logger for logger in trainer.loggers if isinstance(logger, CSVLogger)
+        )  # trainer.log_dir is a collective
+        self.run.log_artifact(Path(logs.log_dir) / "config.yaml")
         self.run.log_artifact(self.folder / "curves.png")
         self.run.log_artifact(self.folder / "checkpoints" / "network.json")
 

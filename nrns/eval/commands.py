@@ -12,6 +12,7 @@ from jsonargparse.typing import PositiveInt
 from nrns.agent.behavior import BCAgentSpec  # noqa: F401  (so that `--agent=BCAgentSpec` resolves)
 from nrns.agent.nrns_agent import NRNSAgentSpec
 from nrns.agent.spec import AgentSpec
+from nrns.errors import ConfigError
 from nrns.eval.episodes import EpisodeGenerationConfig
 from nrns.eval.runner import EvalConfig, RecordMode, prepare_evaluation
 from nrns.eval.sweep import TABLE3_ROWS, Oracles, SweepRow, prepare_sweep
@@ -28,6 +29,7 @@ def run(
     workers: Optional[PositiveInt] = None,
     record: RecordMode = "failures",
     tracking: TrackingConfig = TrackingConfig(),
+    shard: Optional[str] = None,
 ) -> None:
     """Run an agent over an episode file (resumable: rerun to finish) and write
     OUT/episodes.jsonl, OUT/results.md, OUT/results.csv, OUT/results.png and
@@ -43,14 +45,54 @@ def run(
         record: which episodes become Rerun recordings (open with `rerun FILE.rrd`):
             all, failures (by the NRNS success rule) or none.
         tracking: the MLflow run (store, experiment, recordings attached).
+        shard: ``K/N``: run only shard K of N (every N-th episode from the K-th on) into OUT,
+            where the other shards run too (other machines, shared storage); the last to
+            finish writes the tables (or `nrns eval merge OUT`).
     """
-    from nrns.eval.runner import run_evaluation
+    from nrns.eval.runner import Shard, run_evaluation
 
-    run_evaluation(world, agent, evaluation, out, workers=workers, record=record, tracking=tracking)
-    print((Path(out) / "results.md").read_text())
+    part = Shard.parse(shard)
+    run_evaluation(world, agent, evaluation, out, workers=workers, record=record, tracking=tracking, shard=part)
+    if (Path(out) / "results.md").is_file():
+        print((Path(out) / "results.md").read_text())
 
 
-run.prepare = lambda kwargs: prepare_evaluation(kwargs["world"], kwargs["agent"], kwargs["evaluation"], kwargs["out"])
+def _prepare_run(kwargs) -> None:
+    from nrns.eval.runner import Shard
+
+    Shard.parse(kwargs["shard"])
+    prepare_evaluation(kwargs["world"], kwargs["agent"], kwargs["evaluation"], kwargs["out"])
+
+
+run.prepare = _prepare_run
+
+
+def merge(path: Path = Path("runs/eval/nrns")) -> int:
+    """Write the tables of an evaluation run in shards (`nrns eval run --shard K/N`) from
+    the journals of its shards, once they hold every episode.
+
+    Args:
+        path: the evaluation's folder (its config.yaml names the episodes and the shards).
+    """
+    from nrns.config import parse_command
+    from nrns.eval.runner import Shard, merge_shards, select_episodes
+
+    config = Path(path) / "config.yaml"
+    if not config.is_file():
+        raise ConfigError(f"{config}: missing; expected the folder of an nrns eval run")
+    kwargs = parse_command("nrns eval run", run, ["--config", str(config)]).kwargs
+    shard = Shard.parse(kwargs["shard"], f"{config}: shard")
+    if shard is None:
+        raise ConfigError(f"{config}: shard is null; the evaluation did not run in shards")
+    episodes = select_episodes(kwargs["evaluation"])
+    records = merge_shards(kwargs["world"], kwargs["agent"], kwargs["evaluation"], path, episodes, shard.count)
+    if records is None:
+        return 1
+    print((Path(path) / "results.md").read_text())
+    return 0
+
+
+merge.positional = ("path",)
 
 
 # The default grid as a config holds it (jsonargparse writes dataclass defaults only as dicts).
@@ -67,6 +109,7 @@ def sweep(
     workers: Optional[PositiveInt] = None,
     record: RecordMode = "failures",
     tracking: TrackingConfig = TrackingConfig(),
+    shard: Optional[str] = None,
 ) -> None:
     """Evaluate a grid of agents (the paper's Table 3 by default) over all six settings
     and write one table, OUT/results.md and OUT/results.csv (resumable: rerun to finish).
@@ -82,16 +125,39 @@ def sweep(
         record: which episodes become Rerun recordings, in OUT/<row name>/recordings/:
             all, failures or none.
         tracking: the MLflow runs: the sweep's, with one child per row.
+        shard: ``K/N``: every row runs only shard K of N of its episodes (as `nrns eval
+            run --shard`); the last shard to finish writes the tables.
     """
+    from nrns.eval.runner import Shard
     from nrns.eval.sweep import run_sweep
 
-    run_sweep(world, agent, rows, evaluation, out, workers=workers, record=record, oracles=oracles, tracking=tracking)
-    print((Path(out) / "results.md").read_text())
+    part = Shard.parse(shard)
+    run_sweep(
+        world,
+        agent,
+        rows,
+        evaluation,
+        out,
+        workers=workers,
+        record=record,
+        oracles=oracles,
+        tracking=tracking,
+        shard=part,
+    )
+    if (Path(out) / "results.md").is_file():
+        print((Path(out) / "results.md").read_text())
 
 
-sweep.prepare = lambda kwargs: prepare_sweep(
-    kwargs["world"], kwargs["agent"], kwargs["rows"], kwargs["evaluation"], kwargs["out"], kwargs["oracles"]
-)
+def _prepare_sweep(kwargs) -> None:
+    from nrns.eval.runner import Shard
+
+    Shard.parse(kwargs["shard"])
+    prepare_sweep(
+        kwargs["world"], kwargs["agent"], kwargs["rows"], kwargs["evaluation"], kwargs["out"], kwargs["oracles"]
+    )
+
+
+sweep.prepare = _prepare_sweep
 
 
 def episodes(

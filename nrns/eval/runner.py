@@ -32,7 +32,7 @@ from nrns.agent.modules import GroundTruth
 from nrns.agent.spec import AgentSpec
 from nrns.config import plain
 from nrns.data.shards import sha256_file
-from nrns.errors import RunFolderError
+from nrns.errors import ConfigError, RunFolderError
 from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
 from nrns.eval.stats import interval
@@ -43,9 +43,10 @@ from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings, check_settings
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
-from nrns.tracking import TrackingConfig, command_line, flatten, tracked
+from nrns.tracking import RUN_FILE, TrackingConfig, command_line, flatten, tracked
 
 RESULTS = "episodes.jsonl"
+SHARDS = "shards"
 SETTINGS = "evaluation.json"
 
 
@@ -316,11 +317,14 @@ def run_evaluation(
     progress: bool = True,
     record: RecordMode = "none",
     tracking: TrackingConfig | None = None,
+    shard: Shard | None = None,
 ) -> list[dict]:
     """Evaluate ``spec`` on the episodes of ``config`` into ``out`` (see the module), with
     `run_episode`'s ``record`` mode for recordings in ``out/recordings/``; recordings left
     unfinished by a kill are removed (their episodes run again). With ``tracking``, an
-    MLflow run (`nrns.tracking`) holds its settings, metrics and results."""
+    MLflow run (`nrns.tracking`) holds its settings, metrics and results. With ``shard``,
+    only that shard's episodes run; the last shard to finish writes the tables (returns
+    every episode's records then, its own before)."""
     out = Path(out)
     check_record(record, out / RECORDINGS)
     episodes = prepare_evaluation(world, spec, config, out)
@@ -328,20 +332,80 @@ def run_evaluation(
     inputs = {"episodes": config.episodes, **{key: path for key, path in spec.checkpoints().items()}}
     if spec.needs_features:
         inputs["encoder"] = spec.encoder.checkpoint
-    with tracked(tracking, out, f"eval {out.name}", command_line(out), params=params, inputs=inputs) as run:
-        records = _evaluate(world, spec, config, out, episodes, workers, progress, record)
+    mine, journal, name = episodes, out / RESULTS, f"eval {out.name}"
+    if shard is not None:
+        mine, journal, name = shard.of(episodes), shard.journal(out), f"{name} shard {shard}"
+    run_file = RUN_FILE if shard is None else f"mlflow-shard-{shard.index}-of-{shard.count}.json"
+    with tracked(tracking, out, name, command_line(out), params=params, inputs=inputs, run_file=run_file) as run:
+        records = _evaluate(world, spec, config, out, mine, journal, workers, progress, record)
+        if shard is None:
+            write_tables(out, records, settings_lines(world, spec, config))
+        else:
+            records = merge_shards(world, spec, config, out, episodes, shard.count) or records
         if run is not None:
             log_evaluation(run, out, records, tracking.recordings)
     return records
 
 
-def _evaluate(world, spec, config, out, episodes, workers, progress, record) -> list[dict]:
-    """The episodes not finished before, journaled as they finish; then the tables."""
+@dataclass(frozen=True)
+class Shard:
+    """Shard ``index`` of ``count`` (1-based): every count-th episode of the evaluation from
+    the index-th on, journaled in ``OUT/shards/``, so that shards run apart (other machines
+    on shared storage) into one folder."""
+
+    index: int
+    count: int
+
+    @classmethod
+    def parse(cls, text: str | None, key: str = "shard") -> "Shard | None":
+        """``K/N`` (``--shard 2/4``), or None."""
+        if text is None:
+            return None
+        try:
+            index, count = (int(part) for part in str(text).split("/"))
+        except ValueError:
+            index = count = 0
+        if not 1 <= index <= count:
+            raise ConfigError(f"{key} is {text!r}, expected K/N with 1 <= K <= N (--{key} 2/4)")
+        return cls(index, count)
+
+    def __str__(self) -> str:
+        return f"{self.index}/{self.count}"
+
+    def of(self, items: list) -> list:
+        return items[self.index - 1 :: self.count]
+
+    def journal(self, out: Path) -> Path:
+        (Path(out) / SHARDS).mkdir(parents=True, exist_ok=True)
+        return Path(out) / SHARDS / f"episodes-{self.index}-of-{self.count}.jsonl"
+
+
+def merge_shards(
+    world: WorldConfig, spec: AgentSpec, config: EvalConfig, out: Path, episodes: list[Episode], count: int
+) -> list[dict] | None:
+    """Where the ``count`` shards' journals hold every episode: ``OUT/episodes.jsonl`` (in
+    episode order) and the tables, as an unsharded run writes them; returns the records.
+    None (and a line saying what is missing) before the last shard finishes."""
+    found = {}
+    for index in range(1, count + 1):
+        found.update(finished_records(Shard(index, count).journal(out)))
+    missing = [e.episode_id for e in episodes if e.episode_id not in found]
+    if missing:
+        print(f"{out}: {len(episodes) - len(missing)} of {len(episodes)} episodes finished over {count} shards; "
+              "the tables follow the last shard (or nrns eval merge)", file=sys.stderr)  # fmt: skip
+        return None
+    records = [found[e.episode_id] for e in episodes]
+    atomic_write_text(Path(out) / RESULTS, "".join(json.dumps(r, sort_keys=True) + "\n" for r in records))
+    write_tables(out, records, settings_lines(world, spec, config))
+    return records
+
+
+def _evaluate(world, spec, config, out, episodes, journal, workers, progress, record) -> list[dict]:
+    """The episodes not finished before in ``journal``, journaled as they finish."""
     from tqdm import tqdm
 
     for unfinished in (out / RECORDINGS).glob("*.rrd.part"):
         unfinished.unlink()
-    journal = out / RESULTS
     wanted = {e.episode_id for e in episodes}
     finished_before = finished_records(journal)
     atomic_write_text(
@@ -360,9 +424,7 @@ def _evaluate(world, spec, config, out, episodes, workers, progress, record) -> 
 
     run_journaled(journal, pending, _run, workers, _init_worker, (world, spec, config, record, out), finished)
     bar.close()
-    records = [done[e.episode_id] for e in episodes]
-    write_tables(out, records, settings_lines(world, spec, config))
-    return records
+    return [done[e.episode_id] for e in episodes]
 
 
 def evaluation_metrics(records: list[dict]) -> dict[str, float]:

@@ -33,9 +33,12 @@ from nrns.eval.runner import (
     SUCCESS_RULES,
     EvalConfig,
     RecordMode,
+    Shard,
     check_evaluation,
     csv_text,
+    merge_shards,
     run_evaluation,
+    select_episodes,
     summarise,
     table_head,
     table_row,
@@ -44,7 +47,7 @@ from nrns.eval.runner import (
 from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings
 from nrns.sim.config import WorldConfig
-from nrns.tracking import TrackingConfig, command_line, config_params, tracked
+from nrns.tracking import RUN_FILE, TrackingConfig, command_line, config_params, tracked
 
 Slot = Literal["explorable", "target", "distance"]
 
@@ -159,14 +162,20 @@ def run_sweep(
     record: RecordMode = "none",
     oracles: Oracles | None = None,
     tracking: TrackingConfig | None = None,
+    shard: Shard | None = None,
 ) -> dict[str, list[dict]]:
     """Evaluate every row (resumable; recordings, per ``record``, in each row's folder),
     then write the sweep's tables; returns each row's per-episode records. With
-    ``tracking``, the sweep is an MLflow run and each row a child run of it."""
+    ``tracking``, the sweep is an MLflow run and each row a child run of it. With
+    ``shard``, each row runs only that shard of its episodes (`run_evaluation`), and the
+    sweep's tables wait for the last shard."""
     out = Path(out)
     agents = prepare_sweep(world, base, rows, config, out, oracles)
     params = config_params((out / "config.yaml").read_text()) if (out / "config.yaml").is_file() else {}
-    with tracked(tracking, out, f"sweep {out.name}", command_line(out), params=params) as run:
+    name, run_file = f"sweep {out.name}", RUN_FILE
+    if shard is not None:
+        name, run_file = f"{name} shard {shard}", f"mlflow-shard-{shard.index}-of-{shard.count}.json"
+    with tracked(tracking, out, name, command_line(out), params=params, run_file=run_file) as run:
         records = {
             row.name: run_evaluation(
                 world,
@@ -177,9 +186,18 @@ def run_sweep(
                 progress=progress,
                 record=record,
                 tracking=tracking,
+                shard=shard,
             )
             for row in rows
         }
+        if shard is not None:  # every row's shards, wherever they ran, or the tables wait
+            episodes = select_episodes(config)
+            merged = {
+                r.name: merge_shards(world, agents[r.name], config, out / r.slug, episodes, shard.count) for r in rows
+            }
+            if any(m is None for m in merged.values()):
+                return records
+            records = merged
         _write_sweep(world, rows, agents, config, out, records)
         if run is not None:
             for name in ("config.yaml", "results.md", "results.csv", "results.png"):
