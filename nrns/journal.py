@@ -8,10 +8,50 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from nrns.errors import InputError, RunFolderError
+from nrns.errors import ConfigError, InputError, RunFolderError
+
+
+@dataclass(frozen=True)
+class Shard:
+    """Shard ``index`` of ``count`` (1-based) of a job's items (`--shard K/N`): every
+    count-th item from the index-th on, in the job's own order, so that shards run apart
+    (other processes or machines, on shared storage) into one folder, each journaled on its
+    own."""
+
+    index: int
+    count: int
+
+    @classmethod
+    def parse(cls, text: str | None, key: str = "shard") -> "Shard | None":
+        """``K/N`` (``--shard 2/4``), or None."""
+        if text is None:
+            return None
+        try:
+            index, count = (int(part) for part in str(text).split("/"))
+        except ValueError:
+            index = count = 0
+        if not 1 <= index <= count:
+            raise ConfigError(f"{key} is {text!r}, expected K/N with 1 <= K <= N (--{key} 2/4)")
+        return cls(index, count)
+
+    def __str__(self) -> str:
+        return f"{self.index}/{self.count}"
+
+    @property
+    def tag(self) -> str:
+        """``K-of-N``, for file names."""
+        return f"{self.index}-of-{self.count}"
+
+    def of(self, items: Sequence) -> list:
+        return list(items)[self.index - 1 :: self.count]
+
+    def siblings(self) -> list["Shard"]:
+        """Every shard of the job, this one included."""
+        return [Shard(index, self.count) for index in range(1, self.count + 1)]
 
 
 def read_journal(path: Path, parse: Callable[[Path, int, str], dict]) -> list[dict]:

@@ -102,6 +102,32 @@ def test_resume_after_kill_equals_uninterrupted_run(reference, tmp_path):
     assert folder_digest(root) == folder_digest(reference)
 
 
+def test_shards_in_separate_processes_make_the_unsharded_dataset(reference, tmp_path):
+    from nrns.data.graphs import GraphConfig, build_graphs
+    from nrns.journal import Shard
+    from nrns.models.encoder import EncoderConfig
+
+    root = tmp_path / "sharded"
+    args = [sys.executable, "-m", "nrns.cli", "data", "videos", "--workers=1", f"--out={root}",
+            "--world.camera.height=60", "--world.camera.width=80", "--videos.scenes=2", "--videos.videos_per_scene=2",
+            "--videos.points=[2, 3]", "--videos.seed=3"]  # fmt: skip
+    first = subprocess.run([*args, "--shard=2/3"], capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr
+    assert not (root / MANIFEST).exists() and "the manifest follows the last shard" in first.stderr
+    others = [subprocess.Popen([*args, f"--shard={k}/3"], stderr=subprocess.DEVNULL) for k in (1, 3)]
+    assert [p.wait() for p in others] == [0, 0]
+    assert folder_digest(root) == folder_digest(reference), "shards, manifest and settings byte for byte"
+    # Graphs by shard: the same graph files as one run over every video.
+    encoder = EncoderConfig(input_height=48, input_width=64)
+    for k in (1, 2):
+        build_graphs(root, encoder, GraphConfig(), progress=False, shard=Shard(k, 2))
+    import shutil
+
+    unsharded = shutil.copytree(reference, tmp_path / "unsharded")
+    whole = build_graphs(unsharded, encoder, GraphConfig(), progress=False)
+    assert folder_digest(root / whole.relative_to(unsharded)) == folder_digest(whole)
+
+
 def test_finished_videos_are_not_redone(reference, tmp_path):
     import shutil
 

@@ -21,6 +21,7 @@ def videos(
     videos: VideoGenerationConfig = VideoGenerationConfig(),
     out: Path = Path("runs/data/videos"),
     workers: Optional[PositiveInt] = None,
+    shard: Optional[str] = None,
 ) -> None:
     """Generate a passive video dataset (resumable: rerun the same command to finish it).
 
@@ -29,10 +30,13 @@ def videos(
         videos: how many videos, where, and with how many points.
         out: dataset folder.
         workers: worker processes; None uses every core.
+        shard: ``K/N``: make only shard K of N of the videos into OUT, where the other
+            shards run too; the last to finish writes the manifest.
     """
     from nrns.data.videos import generate_videos
+    from nrns.journal import Shard
 
-    entries = generate_videos(world, videos, out, workers=workers)
+    entries = generate_videos(world, videos, out, workers=workers, shard=Shard.parse(shard))
     frames = sum(e["frames"] for e in entries)
     print(f"{out}: {len(entries)} videos, {frames} frames")
 
@@ -40,6 +44,9 @@ def videos(
 def _check_generation(kwargs: dict) -> None:
     from nrns.data.builder import check_dataset_settings
     from nrns.data.videos import generation_settings
+    from nrns.journal import Shard
+
+    Shard.parse(kwargs["shard"])
 
     check_dataset_settings(kwargs["out"], generation_settings(kwargs["world"], kwargs["videos"]))
 
@@ -81,6 +88,7 @@ def graphs(
     dataset: Path = Path("runs/data/apartment_videos"),
     encoder: EncoderConfig = EncoderConfig(),
     graph: GraphConfig = GraphConfig(),
+    shard: Optional[str] = None,
 ) -> None:
     """Build a topological graph per video (features cached beside the dataset first) into
     DATASET/graphs/<encoder key>/; resumable.
@@ -89,10 +97,13 @@ def graphs(
         dataset: dataset folder.
         encoder: the image encoder whose features the graphs carry.
         graph: clustering, frontier and merging settings.
+        shard: ``K/N``: only shard K of N of the videos (features and graphs), beside the
+            other shards.
     """
     from nrns.data.graphs import build_graphs
+    from nrns.journal import Shard
 
-    folder = build_graphs(dataset, encoder, graph)
+    folder = build_graphs(dataset, encoder, graph, shard=Shard.parse(shard))
     print(f"graphs in {folder}")
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -91,8 +92,9 @@ class FeatureStore:
                 stale.append(video_id)
         return stale
 
-    def compute(self, progress: bool = True) -> "FeatureStore":
-        """Encode every video whose cache is missing or unusable."""
+    def compute(self, progress: bool = True, video_ids: Sequence[str] | None = None) -> "FeatureStore":
+        """Encode every video (of ``video_ids``, where given) whose cache is missing or
+        unusable."""
         if self.encoder is None:
             raise FeatureError(f"{self.folder}: features can only be read here, not computed (no encoder given)")
         import torch
@@ -100,7 +102,8 @@ class FeatureStore:
 
         description = {"encoder": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(self.encoder).items()}}
         atomic_write_text(self.folder / "encoder.json", json.dumps(description, indent=2, sort_keys=True) + "\n")
-        todo = self.stale()
+        wanted = None if video_ids is None else set(video_ids)
+        todo = [v for v in self.stale() if wanted is None or v in wanted]
         if not todo:
             return self
         encoder = build_encoder(self.encoder)

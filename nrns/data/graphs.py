@@ -37,6 +37,7 @@ from nrns.data.shards import MANIFEST, Video, VideoDataset
 from nrns.errors import GraphError, ShardError
 from nrns.explorable import FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions, frontier_spot
 from nrns.geometry import Pose2, relative_transform
+from nrns.journal import Shard
 from nrns.runinfo import check_or_write_settings
 
 RETRY_DAMPINGS = (0.95, 0.98)  # where affinity propagation oscillates at the configured damping
@@ -388,10 +389,13 @@ def _graph_problem(path: Path, dataset: VideoDataset, video_id: str) -> str | No
     return dataset.source_change(video_id, graph.source_sha256, path)
 
 
-def build_graphs(dataset_root: Path, encoder, config: GraphConfig, progress: bool = True) -> Path:
-    """Graphs of every video of a dataset, from cached features (computed when missing),
-    into ``DATASET/graphs/<encoder key>/``. On a rerun, sound graphs of unchanged shards are
-    kept; a damaged graph, or one made from a shard since replaced, is said and built again."""
+def build_graphs(
+    dataset_root: Path, encoder, config: GraphConfig, progress: bool = True, shard: Shard | None = None
+) -> Path:
+    """Graphs of every video of a dataset (of ``shard``'s videos, where given), from cached
+    features (computed when missing), into ``DATASET/graphs/<encoder key>/``. On a rerun,
+    sound graphs of unchanged shards are kept; a damaged graph, or one made from a shard
+    since replaced, is said and built again."""
     from tqdm import tqdm
 
     from nrns.data.builder import remove_temporaries
@@ -399,12 +403,13 @@ def build_graphs(dataset_root: Path, encoder, config: GraphConfig, progress: boo
     from nrns.models.encoder import encoder_key
 
     dataset = VideoDataset(dataset_root)
-    store = FeatureStore(dataset, encoder).compute(progress=progress)
+    video_ids = dataset.video_ids if shard is None else shard.of(dataset.video_ids)
+    store = FeatureStore(dataset, encoder).compute(progress=progress, video_ids=video_ids)
     folder = graphs_dir(dataset_root, encoder_key(encoder))
     check_graph_settings(dataset_root, encoder, config)
-    remove_temporaries(folder)
+    remove_temporaries(folder, None if shard is None else [folder / f"{v}.npz" for v in video_ids])
     todo = []
-    for video_id in dataset.video_ids:
+    for video_id in video_ids:
         path = folder / f"{video_id}.npz"
         problem = _graph_problem(path, dataset, video_id)
         if problem is not None and problem != "missing":

@@ -22,6 +22,7 @@ from jsonargparse.typing import NonNegativeInt, PositiveInt
 from nrns.data.builder import build_dataset
 from nrns.data.shards import Video, write_shard
 from nrns.geometry import Pose2
+from nrns.journal import Shard
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action, Simulator
 
@@ -162,8 +163,10 @@ def generate_videos(
     workers: int | None = None,
     make_simulator: Callable[[WorldConfig], Simulator] | None = None,
     progress: bool = True,
+    shard: Shard | None = None,
 ) -> list[dict]:
-    """Generate (or finish) the dataset in ``out``; returns the manifest entries."""
+    """Generate (or finish) the dataset in ``out`` (only ``shard``'s videos, where given:
+    `build_dataset`); returns the manifest entries."""
     from nrns.sim import make_simulator as default_factory
 
     make_simulator = make_simulator or default_factory
@@ -180,4 +183,5 @@ def generate_videos(
         initializer=_init_worker,
         initargs=(make_simulator, world, config, str(out)),
         progress=progress,
+        shard=shard,
     )

@@ -49,7 +49,8 @@ def run(
             where the other shards run too (other machines, shared storage); the last to
             finish writes the tables (or `nrns eval merge OUT`).
     """
-    from nrns.eval.runner import Shard, run_evaluation
+    from nrns.eval.runner import run_evaluation
+    from nrns.journal import Shard
 
     part = Shard.parse(shard)
     run_evaluation(world, agent, evaluation, out, workers=workers, record=record, tracking=tracking, shard=part)
@@ -58,7 +59,7 @@ def run(
 
 
 def _prepare_run(kwargs) -> None:
-    from nrns.eval.runner import Shard
+    from nrns.journal import Shard
 
     Shard.parse(kwargs["shard"])
     prepare_evaluation(kwargs["world"], kwargs["agent"], kwargs["evaluation"], kwargs["out"])
@@ -75,7 +76,8 @@ def merge(path: Path = Path("runs/eval/nrns")) -> int:
         path: the evaluation's folder (its config.yaml names the episodes and the shards).
     """
     from nrns.config import parse_command
-    from nrns.eval.runner import Shard, merge_shards, select_episodes
+    from nrns.eval.runner import merge_shards, select_episodes
+    from nrns.journal import Shard
 
     config = Path(path) / "config.yaml"
     if not config.is_file():
@@ -128,8 +130,8 @@ def sweep(
         shard: ``K/N``: every row runs only shard K of N of its episodes (as `nrns eval
             run --shard`); the last shard to finish writes the tables.
     """
-    from nrns.eval.runner import Shard
     from nrns.eval.sweep import run_sweep
+    from nrns.journal import Shard
 
     part = Shard.parse(shard)
     run_sweep(
@@ -149,7 +151,7 @@ def sweep(
 
 
 def _prepare_sweep(kwargs) -> None:
-    from nrns.eval.runner import Shard
+    from nrns.journal import Shard
 
     Shard.parse(kwargs["shard"])
     prepare_sweep(

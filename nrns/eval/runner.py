@@ -32,12 +32,12 @@ from nrns.agent.modules import GroundTruth
 from nrns.agent.spec import AgentSpec
 from nrns.config import plain
 from nrns.data.shards import sha256_file
-from nrns.errors import ConfigError, RunFolderError
+from nrns.errors import RunFolderError
 from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
 from nrns.eval.stats import interval
 from nrns.geometry import Pose2
-from nrns.journal import read_journal, run_journaled
+from nrns.journal import Shard, read_journal, run_journaled
 from nrns.models.checkpoints import file_version
 from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings, check_settings
@@ -334,8 +334,8 @@ def run_evaluation(
         inputs["encoder"] = spec.encoder.checkpoint
     mine, journal, name = episodes, out / RESULTS, f"eval {out.name}"
     if shard is not None:
-        mine, journal, name = shard.of(episodes), shard.journal(out), f"{name} shard {shard}"
-    run_file = RUN_FILE if shard is None else f"mlflow-shard-{shard.index}-of-{shard.count}.json"
+        mine, journal, name = shard.of(episodes), shard_journal(out, shard), f"{name} shard {shard}"
+    run_file = RUN_FILE if shard is None else f"mlflow-shard-{shard.tag}.json"
     with tracked(tracking, out, name, command_line(out), params=params, inputs=inputs, run_file=run_file) as run:
         records = _evaluate(world, spec, config, out, mine, journal, workers, progress, record)
         if shard is None:
@@ -347,37 +347,10 @@ def run_evaluation(
     return records
 
 
-@dataclass(frozen=True)
-class Shard:
-    """Shard ``index`` of ``count`` (1-based): every count-th episode of the evaluation from
-    the index-th on, journaled in ``OUT/shards/``, so that shards run apart (other machines
-    on shared storage) into one folder."""
-
-    index: int
-    count: int
-
-    @classmethod
-    def parse(cls, text: str | None, key: str = "shard") -> "Shard | None":
-        """``K/N`` (``--shard 2/4``), or None."""
-        if text is None:
-            return None
-        try:
-            index, count = (int(part) for part in str(text).split("/"))
-        except ValueError:
-            index = count = 0
-        if not 1 <= index <= count:
-            raise ConfigError(f"{key} is {text!r}, expected K/N with 1 <= K <= N (--{key} 2/4)")
-        return cls(index, count)
-
-    def __str__(self) -> str:
-        return f"{self.index}/{self.count}"
-
-    def of(self, items: list) -> list:
-        return items[self.index - 1 :: self.count]
-
-    def journal(self, out: Path) -> Path:
-        (Path(out) / SHARDS).mkdir(parents=True, exist_ok=True)
-        return Path(out) / SHARDS / f"episodes-{self.index}-of-{self.count}.jsonl"
+def shard_journal(out: Path, shard: Shard) -> Path:
+    """``OUT/shards/episodes-K-of-N.jsonl``: the journal of one shard of an evaluation."""
+    (Path(out) / SHARDS).mkdir(parents=True, exist_ok=True)
+    return Path(out) / SHARDS / f"episodes-{shard.tag}.jsonl"
 
 
 def merge_shards(
@@ -388,7 +361,7 @@ def merge_shards(
     None (and a line saying what is missing) before the last shard finishes."""
     found = {}
     for index in range(1, count + 1):
-        found.update(finished_records(Shard(index, count).journal(out)))
+        found.update(finished_records(shard_journal(out, Shard(index, count))))
     missing = [e.episode_id for e in episodes if e.episode_id not in found]
     if missing:
         print(f"{out}: {len(episodes) - len(missing)} of {len(episodes)} episodes finished over {count} shards; "

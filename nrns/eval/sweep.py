@@ -33,7 +33,6 @@ from nrns.eval.runner import (
     SUCCESS_RULES,
     EvalConfig,
     RecordMode,
-    Shard,
     check_evaluation,
     csv_text,
     merge_shards,
@@ -44,6 +43,7 @@ from nrns.eval.runner import (
     table_row,
     world_lines,
 )
+from nrns.journal import Shard
 from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings
 from nrns.sim.config import WorldConfig
@@ -174,7 +174,7 @@ def run_sweep(
     params = config_params((out / "config.yaml").read_text()) if (out / "config.yaml").is_file() else {}
     name, run_file = f"sweep {out.name}", RUN_FILE
     if shard is not None:
-        name, run_file = f"{name} shard {shard}", f"mlflow-shard-{shard.index}-of-{shard.count}.json"
+        name, run_file = f"{name} shard {shard}", f"mlflow-shard-{shard.tag}.json"
     with tracked(tracking, out, name, command_line(out), params=params, run_file=run_file) as run:
         records = {
             row.name: run_evaluation(
