@@ -84,14 +84,14 @@ class ExportNetwork(L.Callback):
 
 
 class Curves(L.Callback):
-    """Draws ``folder/curves.png`` (`nrns.plots.plot_curves`) after every training epoch,
-    from the CSV logs of every run of the folder (``logs/version_N``, a resume's too)."""
+    """Draws ``folder/curves.png`` (`nrns.plots.plot_curves`) at the end of a fit, from the
+    CSV logs of every run of the folder (``logs/version_N``, a resume's too)."""
 
     def __init__(self, folder: Path):
         self.folder = Path(folder)
 
     @rank_zero_only
-    def on_train_epoch_end(self, trainer, pl_module):
+    def on_fit_end(self, trainer, pl_module):
         import csv
 
         from nrns.plots import plot_curves
@@ -108,15 +108,14 @@ class Curves(L.Callback):
 class TrackedFiles(L.Callback):
     """Attaches the run's config, curves and exported epoch to its MLflow run at the end."""
 
-    def __init__(self, folder: Path, run):
-        self.folder, self.run = Path(folder), run
+    def __init__(self, folder: Path, run, logs: CSVLogger):
+        # The CSV logger's folder, not trainer.log_dir: that is a collective, and fast_dev_run
+        # swaps the trainer's loggers for a dummy.
+        self.folder, self.run, self.logs = Path(folder), run, logs
 
     @rank_zero_only
     def on_fit_end(self, trainer, pl_module):
-        logs = next(
-            logger for logger in trainer.loggers if isinstance(logger, CSVLogger)
-        )  # trainer.log_dir is a collective
-        self.run.log_artifact(Path(logs.log_dir) / "config.yaml")
+        self.run.log_artifact(Path(self.logs.log_dir) / "config.yaml")
         self.run.log_artifact(self.folder / "curves.png")
         self.run.log_artifact(self.folder / "checkpoints" / "network.json")
 
@@ -165,7 +164,7 @@ class NRNSCLI(LightningCLI):
                 from lightning.pytorch.loggers import MLFlowLogger
 
                 kwargs["logger"].append(MLFlowLogger(tracking_uri=run.uri, run_id=run.run_id))
-                extra.append(TrackedFiles(root, run))
+                extra.append(TrackedFiles(root, run, kwargs["logger"][0]))
         monitor, mode = getattr(self.model, "monitor", (None, "min"))
         self.trainer_defaults["callbacks"] = [
             ModelCheckpoint(

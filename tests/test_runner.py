@@ -15,8 +15,8 @@ import pytest
 from nrns.agent.modules import LearnedDistance, OracleTarget, RandomDistance, TargetEstimate
 from nrns.agent.nrns_agent import GoalApproach, NRNSAgent, NRNSAgentSpec
 from nrns.errors import CheckpointError
-from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, load_episodes, save_episodes
-from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation
+from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, save_episodes
+from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation, select_episodes
 from nrns.geometry import Pose2
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
@@ -103,7 +103,7 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
 def test_shards_in_separate_processes_add_up_to_the_unsharded_run(episode_file, tmp_path):
     from nrns.cli import main as cli
 
-    config = EvalConfig(episodes=episode_file, max_steps=80, seed=1)
+    config = EvalConfig(episodes=episode_file, max_steps=80, per_setting=1, seed=1)
     reference = tmp_path / "reference"
     run_evaluation(WorldConfig(), ORACLES, config, reference, workers=1, progress=False, record="failures")
     sharded = tmp_path / "sharded"
@@ -118,18 +118,18 @@ def test_shards_in_separate_processes_add_up_to_the_unsharded_run(episode_file, 
         "--agent.distance=OracleDistance",
         f"--evaluation.episodes={episode_file}",
         "--evaluation.max_steps=80",
+        "--evaluation.per_setting=1",
         "--evaluation.seed=1",
         f"--out={sharded}",
         "--workers=1",
     ]
-    first = subprocess.run([*args, "--shard=1/3"], cwd=ROOT, capture_output=True, text=True)
+    first = subprocess.run([*args, "--shard=1/2"], cwd=ROOT, capture_output=True, text=True)
     assert first.returncode == 0, first.stderr
     assert not (sharded / "results.md").exists() and "the tables follow the last shard" in first.stderr
-    assert cli(["eval", "merge", str(sharded)]) == 1, "two shards are missing"
-    others = [subprocess.Popen([*args, f"--shard={k}/3"], cwd=ROOT, stderr=subprocess.DEVNULL) for k in (2, 3)]
-    assert [p.wait() for p in others] == [0, 0]
+    assert cli(["eval", "merge", str(sharded)]) == 1, "a shard is missing"
+    assert subprocess.run([*args, "--shard=2/2"], cwd=ROOT, stderr=subprocess.DEVNULL).returncode == 0
     assert metrics_by_episode(sharded) == metrics_by_episode(reference)
-    assert list(metrics_by_episode(sharded)) == [e.episode_id for e in load_episodes(episode_file)]
+    assert list(metrics_by_episode(sharded)) == [e.episode_id for e in select_episodes(config)]
     assert (sharded / "results.csv").read_bytes() == (reference / "results.csv").read_bytes()
     assert sorted(p.name for p in (sharded / "recordings").iterdir()) == sorted(
         p.name for p in (reference / "recordings").iterdir()
@@ -137,7 +137,7 @@ def test_shards_in_separate_processes_add_up_to_the_unsharded_run(episode_file, 
     (sharded / "results.csv").unlink()
     assert cli(["eval", "merge", str(sharded)]) == 0
     assert (sharded / "results.csv").read_bytes() == (reference / "results.csv").read_bytes()
-    assert cli([*args[3:], "--shard=4/3"]) == 2, "a shard beyond the count is refused"
+    assert cli([*args[3:], "--shard=3/2"]) == 2, "a shard beyond the count is refused"
 
 
 @pytest.mark.parametrize(

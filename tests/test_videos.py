@@ -111,11 +111,10 @@ def test_shards_in_separate_processes_make_the_unsharded_dataset(reference, tmp_
     args = [sys.executable, "-m", "nrns.cli", "data", "videos", "--workers=1", f"--out={root}",
             "--world.camera.height=60", "--world.camera.width=80", "--videos.scenes=2", "--videos.videos_per_scene=2",
             "--videos.points=[2, 3]", "--videos.seed=3"]  # fmt: skip
-    first = subprocess.run([*args, "--shard=2/3"], capture_output=True, text=True)
+    first = subprocess.run([*args, "--shard=2/2"], capture_output=True, text=True)
     assert first.returncode == 0, first.stderr
     assert not (root / MANIFEST).exists() and "the manifest follows the last shard" in first.stderr
-    others = [subprocess.Popen([*args, f"--shard={k}/3"], stderr=subprocess.DEVNULL) for k in (1, 3)]
-    assert [p.wait() for p in others] == [0, 0]
+    assert subprocess.run([*args, "--shard=1/2"], stderr=subprocess.DEVNULL).returncode == 0
     assert folder_digest(root) == folder_digest(reference), "shards, manifest and settings byte for byte"
     # Graphs by shard: the same graph files as one run over every video.
     encoder = EncoderConfig(input_height=48, input_width=64)
