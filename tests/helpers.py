@@ -164,3 +164,15 @@ def write_clip(root, clip="a1b2c3", frames=12, as_video=False):
         for stamp, picture in zip(stamps, pictures):
             cv2.imwrite(str(images / clip / f"{stamp}.png"), picture[..., ::-1])
     return trajectory
+
+
+def training_args(tiny_graphs, root) -> list[str]:
+    """`nrns train fit` options for a short run on the tiny graphs into ``root``."""
+    return [
+        f"--data.init_args.train_graphs={tiny_graphs['train']}",
+        f"--data.init_args.val_graphs={tiny_graphs['val']}",
+        "--data.init_args.samples_per_scene=50",
+        f"--trainer.default_root_dir={root}",
+        "--trainer.accelerator=cpu",
+        "--trainer.enable_progress_bar=false",
+    ]

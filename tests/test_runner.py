@@ -23,6 +23,16 @@ from nrns.sim.protocol import Action
 from tests.helpers import ROOT, RoomSim, all_oracle_agent, goal_ahead, rerun_verify, room_with_a_block
 
 ORACLES = all_oracle_agent()
+ORACLE_EVAL = [  # `nrns eval run` of ORACLES, in a process of its own
+    sys.executable,
+    "-m",
+    "nrns.cli",
+    "eval",
+    "run",
+    "--agent.explorable=OracleExplorableArea",
+    "--agent.target=OracleTarget",
+    "--agent.distance=OracleDistance",
+]
 
 
 def test_oracle_agent_reaches_a_goal_behind_a_block(apartment_sim):
@@ -59,16 +69,9 @@ def test_resume_after_a_kill_gives_the_same_results(episode_file, tmp_path):
     run_evaluation(WorldConfig(), ORACLES, config, reference, workers=1, progress=False)
     killed = tmp_path / "killed"
     args = [
-        sys.executable,
-        "-m",
-        "nrns.cli",
-        "eval",
-        "run",
+        *ORACLE_EVAL,
         f"--out={killed}",
         "--workers=1",
-        "--agent.explorable=OracleExplorableArea",
-        "--agent.target=OracleTarget",
-        "--agent.distance=OracleDistance",
         f"--evaluation.episodes={episode_file}",
         "--evaluation.max_steps=120",
         "--evaluation.seed=1",
@@ -108,14 +111,7 @@ def test_shards_in_separate_processes_add_up_to_the_unsharded_run(episode_file, 
     run_evaluation(WorldConfig(), ORACLES, config, reference, workers=1, progress=False, record="failures")
     sharded = tmp_path / "sharded"
     args = [
-        sys.executable,
-        "-m",
-        "nrns.cli",
-        "eval",
-        "run",
-        "--agent.explorable=OracleExplorableArea",
-        "--agent.target=OracleTarget",
-        "--agent.distance=OracleDistance",
+        *ORACLE_EVAL,
         f"--evaluation.episodes={episode_file}",
         "--evaluation.max_steps=80",
         "--evaluation.per_setting=1",

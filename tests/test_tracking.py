@@ -1,10 +1,10 @@
-"""MLflow tracking, read back with the real `MlflowClient` from a SQLite store."""
+"""MLflow tracking, read back with the real `MlflowClient` from a SQLite store (a fit and its
+resume: `tests/test_training.py`; a reproduction's stages: `tests/test_pipeline.py`)."""
 
 from __future__ import annotations
 
 from nrns.cli import main as cli
 from nrns.tracking import RUN_FILE, TrackingConfig, flatten
-from tests.helpers import ROOT
 
 
 def runs_of(uri: str):
@@ -25,39 +25,6 @@ def test_a_config_flattens_to_dotted_params():
         "agent.init_args.rows": "[1, 2]",
         "out": "None",
     }
-
-
-def test_a_fit_is_one_mlflow_run_and_its_resume_continues_it(tiny_graphs, tmp_path):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    root = tmp_path / "distance"
-    args = [
-        "train",
-        "fit",
-        "--config",
-        str(ROOT / "conf/train/distance.yaml"),
-        f"--data.init_args.train_graphs={tiny_graphs['train']}",
-        f"--data.init_args.val_graphs={tiny_graphs['val']}",
-        "--data.init_args.samples_per_scene=50",
-        f"--trainer.default_root_dir={root}",
-        "--trainer.accelerator=cpu",
-        "--trainer.enable_progress_bar=false",
-        "--trainer.limit_train_batches=2",
-        f"--tracking.uri={uri}",
-    ]
-    assert cli(args + ["--trainer.max_epochs=1"]) == 0
-    assert cli(args + ["--trainer.max_epochs=2", "--ckpt_path=last"]) == 0
-    client, runs = runs_of(uri)
-    assert len(runs) == 1, "the resume continued the run of its folder"
-    run = runs[0]
-    assert run.info.status == "FINISHED" and run.info.run_name == "train distance"
-    assert run.data.params["model.class_path"] == "nrns.models.distance.DistanceModule"
-    assert run.data.params["trainer.max_epochs"] == "1", "params are kept as first logged"
-    assert run.data.tags["command"].startswith("nrns train fit --config")
-    assert run.data.tags["input.train_graphs"].startswith(f"{tiny_graphs['train']} sha256:")
-    assert len(run.data.tags["mlflow.source.git.commit"]) == 40
-    epochs = [m.step for m in client.get_metric_history(run.info.run_id, "val/rank_acc")]
-    assert len(epochs) == 2, "both epochs' validation, before and after the resume"
-    assert {"config.yaml", "curves.png", "network.json"} <= artifacts(client, run.info.run_id)
 
 
 def test_a_sweep_is_a_parent_run_with_a_child_per_row(tmp_path, apartment_sim):

@@ -14,6 +14,7 @@ from nrns.data.graphs import VideoGraph
 from nrns.data.samples import SightRule, distance_candidates, distance_sample, sample_per_scene, sight_pairs
 from nrns.models.distance import DistanceNetwork, distance_to_label, frontier_ranking, label_to_distance
 from nrns.models.target import TargetNetwork
+from tests.helpers import training_args as common
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -303,17 +304,6 @@ def cli(args):
     return main(args)
 
 
-def common(tiny_graphs, root):
-    return [
-        f"--data.init_args.train_graphs={tiny_graphs['train']}",
-        f"--data.init_args.val_graphs={tiny_graphs['val']}",
-        "--data.init_args.samples_per_scene=50",
-        f"--trainer.default_root_dir={root}",
-        "--trainer.accelerator=cpu",
-        "--trainer.enable_progress_bar=false",
-    ]
-
-
 @pytest.mark.parametrize("model", ["distance", "target"])
 def test_fast_dev_run_through_the_cli(tiny_graphs, tmp_path, model):
     assert (
@@ -402,6 +392,7 @@ def test_a_distance_network_of_another_size_and_cap_gives_its_distances_in_the_a
 
 
 def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     args = [
         "train",
         "fit",
@@ -409,6 +400,7 @@ def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):
         str(ROOT / "conf/train/distance.yaml"),
         *common(tiny_graphs, tmp_path),
         "--trainer.limit_train_batches=2",
+        f"--tracking.uri={uri}",
     ]
     assert cli(args + ["--trainer.max_epochs=1"]) == 0
     assert (tmp_path / "checkpoints" / "last.ckpt").is_file()
@@ -425,9 +417,27 @@ def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):
     assert {"val/rank_acc", "val/rank_chance", "val/distance_error_m", "val/rank_acc_spots_other_goal"} <= set(rows[0])
     assert torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 4
     assert (tmp_path / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", "curves of both runs"
+    check_one_mlflow_run(uri, tiny_graphs)
     rest = [a for a in args[2:] if not a.startswith("--trainer.limit_train_batches")]
     for subcommand in ("validate", "test", "predict"):
         assert cli(["train", subcommand, *rest, f"--ckpt_path={tmp_path / 'checkpoints' / 'last.ckpt'}"]) == 0
+
+
+def check_one_mlflow_run(uri: str, tiny_graphs) -> None:
+    """The fit and its resume are one MLflow run: params, tags, both epochs, files."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri)
+    (run,) = client.search_runs([e.experiment_id for e in client.search_experiments()])
+    assert run.info.status == "FINISHED" and run.info.run_name.startswith("train ")
+    assert run.data.params["model.class_path"] == "nrns.models.distance.DistanceModule"
+    assert run.data.params["trainer.max_epochs"] == "1", "params are kept as first logged"
+    assert run.data.tags["command"].startswith("nrns train fit --config")
+    assert run.data.tags["input.train_graphs"].startswith(f"{tiny_graphs['train']} sha256:")
+    assert len(run.data.tags["mlflow.source.git.commit"]) == 40
+    assert len(client.get_metric_history(run.info.run_id, "val/rank_acc")) == 2, "both epochs, across the resume"
+    files = {a.path for a in client.list_artifacts(run.info.run_id)}
+    assert {"config.yaml", "curves.png", "network.json"} <= files
 
 
 def test_one_epoch_with_ddp_over_two_cpu_processes(tiny_graphs, tmp_path):
