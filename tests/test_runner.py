@@ -23,7 +23,7 @@ from nrns.sim.protocol import Action
 from tests.helpers import ROOT, RoomSim, all_oracle_agent, goal_ahead, rerun_verify, room_with_a_block
 
 ORACLES = all_oracle_agent()
-ORACLE_EVAL = [  # `nrns eval run` of ORACLES, in a process of its own
+ORACLE_EVAL = [  # `nrns eval run` of ORACLES, in a process of its own (untracked: MLflow's start costs seconds)
     sys.executable,
     "-m",
     "nrns.cli",
@@ -32,6 +32,7 @@ ORACLE_EVAL = [  # `nrns eval run` of ORACLES, in a process of its own
     "--agent.explorable=OracleExplorableArea",
     "--agent.target=OracleTarget",
     "--agent.distance=OracleDistance",
+    "--tracking.enabled=false",
 ]
 
 

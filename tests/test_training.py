@@ -455,6 +455,7 @@ def test_one_epoch_with_ddp_over_two_cpu_processes(tiny_graphs, tmp_path):
         "--trainer.max_epochs=1",
         "--trainer.limit_train_batches=2",
         "--trainer.limit_val_batches=1",
+        "--tracking.enabled=false",
     ]
     result = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
