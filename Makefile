@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PIP) install -c constraints.txt -e ".[test]"
 	touch $(STAMP)
 
-# The main job, small enough for a laptop (about two minutes here): preview the world,
+# The main job, small enough for a laptop (about five minutes here): preview the world,
 # generate passive videos, build their graphs, train G_D and G_T briefly, make test
 # episodes, evaluate the all-oracle and the learned agent with recordings. Rerunning
 # resumes the data and evaluation steps and trains again.
