@@ -103,19 +103,18 @@ def config_params(config_yaml: str) -> dict[str, str]:
 def fingerprint(path: Path | str) -> str:
     """A short content hash: a file's SHA-256, a dataset folder's manifest's, or another
     folder's listing (names and sizes); ``missing`` where there is nothing."""
+    from nrns.data.shards import MANIFEST, sha256_file
+
     path = Path(path)
-    digest = hashlib.sha256()
     if path.is_file():
-        with path.open("rb") as handle:
-            for block in iter(lambda: handle.read(1 << 20), b""):
-                digest.update(block)
-    elif (path / "manifest.jsonl").is_file():
-        digest.update((path / "manifest.jsonl").read_bytes())
-    elif path.is_dir():
-        for item in sorted(p for p in path.rglob("*") if p.is_file()):
-            digest.update(f"{item.relative_to(path)} {item.stat().st_size}\n".encode())
-    else:
+        return sha256_file(path)[:16]
+    if (path / MANIFEST).is_file():
+        return sha256_file(path / MANIFEST)[:16]
+    if not path.is_dir():
         return "missing"
+    digest = hashlib.sha256()
+    for item in sorted(p for p in path.rglob("*") if p.is_file()):
+        digest.update(f"{item.relative_to(path)} {item.stat().st_size}\n".encode())
     return digest.hexdigest()[:16]
 
 
