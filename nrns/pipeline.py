@@ -2,12 +2,13 @@
 
 Each stage is the `nrns` command a user would run by hand (printed before it runs): passive
 videos of train and val scenes, encoder pretraining, graphs, G_T, G_D and the BC baseline,
-test episodes, the Table 3 sweep with the last-mile and random-frontier rows, and the BC
-evaluation. ``OUT/stages.jsonl`` journals every finished stage with its command line; a
-rerun skips those whose command line is the same, and a stage whose command changed runs
-again (the folders it writes refuse settings other than their own, so nothing finished is
-overwritten silently). At the end ``OUT/results.md`` and ``OUT/results.csv`` hold every
-row, in the layout of `nrns sweep`'s.
+test episodes, a sweep (Table 3's, with the last-mile and random-frontier rows, or Tables
+1/2's), the BC evaluation, and the learned agent of other studies on this study's episodes
+(Table 4: train on one world family, test on another). ``OUT/stages.jsonl`` journals every
+finished stage with its command line; a rerun skips those whose command line is the same, and
+a stage whose command changed runs again (the folders it writes refuse settings other than
+their own, so nothing finished is overwritten silently). At the end ``OUT/results.md`` and
+``OUT/results.csv`` hold every row, in the layout of `nrns sweep`'s.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ def _conf(*parts: str) -> str:
 
 
 STAGES = "stages.jsonl"
+MODULES = ("encoder", "target", "distance")  # the learned agent's trained networks
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,8 @@ class StudyVideos:
         videos_per_scene: videos per training scene.
         val_scenes: held-out validation scenes.
         val_videos_per_scene: videos per validation scene.
+        noise: actuation and pose-sensor noise (conf/sim/noisy.yaml) in the videos and in
+            every evaluation: the paper's "w/ noise".
     """
 
     family: str = "apartment"
@@ -58,6 +62,13 @@ class StudyVideos:
     videos_per_scene: int = 10
     val_scenes: int = 5
     val_videos_per_scene: int = 8
+    noise: bool = False
+
+    def world_args(self) -> list[str]:
+        """The world options of every stage: the family's config, noise, camera size."""
+        noise = ["--config", _conf("sim", "noisy.yaml")] if self.noise else []
+        size = ["--world.camera.height", str(self.frame_height), "--world.camera.width", str(self.frame_width)]
+        return ["--config", _conf("sim", f"{self.family}.yaml"), *noise, *size]
 
 
 @dataclass(frozen=True)
@@ -113,19 +124,29 @@ class StudyEvaluation:
         max_steps: the episode step limit (the paper's 500).
         workers: worker processes; None uses every core.
         record: which episodes become Rerun recordings: all, failures or none.
+        rows: the sweep's rows: None for Table 3's (conf/sweep/ablation.yaml), or a config
+            under conf/sweep/ whose rows replace them (``table1``: Tables 1/2's learned agent
+            and random frontier).
+        transfer: folders of other studies whose learned agent (encoder, G_T, G_D, with this
+            study's encoder input size) also runs on this study's episodes, one row each
+            (Table 4).
     """
 
     max_steps: int = 500
     workers: int | None = None
     record: str = "failures"
+    rows: str | None = None
+    transfer: tuple[Path, ...] = ()
 
 
 @dataclass
 class Stage:
-    """One `nrns` command of the study."""
+    """One `nrns` command of the study; ``needs`` are files from outside the study (another
+    study's checkpoints): until they exist the stage waits, and the rest runs without it."""
 
     name: str
     argv: list[str] = field(default_factory=list)
+    needs: tuple[Path, ...] = ()
 
     @property
     def command(self) -> str:
@@ -153,13 +174,13 @@ def study_stages(
     seed N go to ``OUT/seed<N>/``."""
     out = Path(out)
     data, train, tested = out / "data", out / "train", out / f"seed{episodes.seed}"
-    family = ["--world.building.family", videos.family, "--world.camera.height", str(videos.frame_height)]
-    family += ["--world.camera.width", str(videos.frame_width)]
+    family = videos.world_args()
     videos_config = _conf("data", "apartment_videos.yaml")
     size = ["--encoder.input_height", str(encoder.input_height), "--encoder.input_width", str(encoder.input_width)]
     checkpoint = ["--encoder.checkpoint", str(train / "encoder" / "checkpoints" / "network.pt"), *size]
     graphs = {split: data / split / "graphs" / encoder_key for split in ("train", "val")}
     quiet = ["--trainer.enable_progress_bar", "false"]
+    rows = ["--config", _conf("sweep", f"{evaluation.rows}.yaml")] if evaluation.rows else []
 
     def fit(model: str, settings: StudyTraining, data_args: list[str]) -> Stage:
         return Stage(
@@ -185,13 +206,14 @@ def study_stages(
         str(graphs["val"]),
     ]
     episode_file = tested / "episodes" / "episodes.json.gz"
-    agent_args = [
-        "--agent.target.checkpoint",
-        str(train / "target" / "checkpoints" / "network.pt"),
-        "--agent.distance.checkpoint",
-        str(train / "distance" / "checkpoints" / "network.pt"),
-        *_under("agent", checkpoint),
-    ]
+
+    def agent_args(study: Path) -> list[str]:
+        """The learned agent of ``study``: its encoder, G_T and G_D."""
+        modules = [
+            (f"--agent.{m}.checkpoint", str(study / "train" / m / "checkpoints" / "network.pt")) for m in MODULES
+        ]
+        return [*(part for pair in modules for part in pair), *_under("agent", size)]
+
     run_args = [
         "--evaluation.episodes",
         str(episode_file),
@@ -256,7 +278,7 @@ def study_stages(
         ),
         Stage(
             "sweep",
-            ["sweep", "--config", _conf("sweep", "ablation.yaml"), *family, *agent_args, *run_args]
+            ["sweep", "--config", _conf("sweep", "ablation.yaml"), *rows, *family, *agent_args(out), *run_args]
             + ["--out", str(tested / "sweep")],
         ),
         Stage(
@@ -266,7 +288,21 @@ def study_stages(
             + _under("agent", checkpoint)
             + [*run_args, "--out", str(tested / "bc")],
         ),
+        *(
+            Stage(
+                f"transfer {Path(other).name}",
+                ["eval", "run", "--config", _conf("eval", "nrns.yaml"), *family, *agent_args(Path(other))]
+                + [*run_args, "--out", str(tested / "transfer" / Path(other).name)],
+                needs=tuple(Path(other) / "train" / m / "checkpoints" / "network.pt" for m in MODULES),
+            )
+            for other in evaluation.transfer
+        ),
     ]
+
+
+def transfer_row(other: Path) -> str:
+    """The table's name of the learned agent of study ``other``."""
+    return f"all learned, modules of {Path(other).name}"
 
 
 def _parse_stage(path: Path, number: int, line: str) -> dict:
@@ -290,6 +326,12 @@ def run_stages(stages: list[Stage], journal: Path, run) -> list[dict]:
         if stage not in pending:
             print(f"[done] {stage.command}", flush=True)
 
+    def waits(stage: Stage) -> bool:
+        missing = [str(path) for path in stage.needs if not path.is_file()]
+        if missing:
+            print(f"[wait] {stage.command}: needs {', '.join(missing)}; rerun once they exist", flush=True)
+        return bool(missing)
+
     def work(stage: Stage) -> dict:
         print(f"[run] {stage.command}", flush=True)
         start = time.time()
@@ -300,7 +342,9 @@ def run_stages(stages: list[Stage], journal: Path, run) -> list[dict]:
             )
         return {"stage": stage.name, "command": stage.command, "seconds": round(time.time() - start, 1)}
 
-    run_journaled(journal, pending, work, workers=1)
+    for stage in pending:
+        if not waits(stage):
+            run_journaled(journal, [stage], work, workers=1)
     return read_journal(journal, _parse_stage)
 
 
@@ -325,6 +369,11 @@ def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) 
     records = {row.name: list(finished_records(tested / "sweep" / row.slug / RESULTS).values()) for row in rows}
     records[BC_ROW] = list(finished_records(tested / "bc" / RESULTS).values())
     rows.append(SweepRow(BC_ROW))
+    for stage in (stage for stage in stages if stage.name.startswith("transfer ")):
+        folder = Path(stage.argv[stage.argv.index("--out") + 1])  # named as the other study
+        if (folder / RESULTS).is_file():
+            records[transfer_row(folder)] = list(finished_records(folder / RESULTS).values())
+            rows.append(SweepRow(transfer_row(folder)))
     settings = [f"{stage.name}: `{stage.command}`" for stage in stages]
     for folder in (tested, Path(out)):
         write_sweep_tables(folder, rows, records, settings)

@@ -30,4 +30,5 @@ evaluation:
   max_steps: 500
   workers: null        # every core
   record: failures
+  transfer: [runs/reproduce/cpu_home]   # Table 4: the home study's agent on these episodes (once trained)
 out: runs/reproduce/cpu
