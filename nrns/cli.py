@@ -25,7 +25,7 @@ from nrns.errors import ConfigError, InputError
 from nrns.runinfo import write_run_info
 
 COMMANDS = {
-    "sim": {"preview": ("nrns.sim.commands", "preview")},
+    "sim": {"preview": ("nrns.sim.commands", "preview"), "check": ("nrns.sim.commands", "check")},
     "data": {
         "videos": ("nrns.data.commands", "videos"),
         "import-realestate": ("nrns.data.commands", "import_realestate"),
@@ -37,6 +37,7 @@ COMMANDS = {
         "episodes": ("nrns.eval.commands", "episodes"),
         "run": ("nrns.eval.commands", "run"),
         "merge": ("nrns.eval.commands", "merge"),
+        "export": ("nrns.eval.commands", "export"),
         "place-recognition": ("nrns.eval.commands", "place_recognition"),
     },
     "sweep": ("nrns.eval.commands", "sweep"),

@@ -134,3 +134,15 @@ def habitat_rotation_to_heading(rotation) -> float:
     forward_x = -2.0 * (x * z + w * y)
     forward_z = -(1.0 - 2.0 * (x * x + y * y))
     return wrap_angle(math.atan2(-forward_z, forward_x))
+
+
+def habitat_topdown_to_grid(
+    navigable: np.ndarray, lower_bound, meters_per_pixel: float
+) -> tuple[np.ndarray, tuple[float, float]]:
+    """Our navigable grid and its origin (`nrns.sim.navmap`'s convention: rows along +y)
+    from habitat-sim's ``pathfinder.get_topdown_view``, whose rows run along +z and columns
+    along +x from the navmesh bounds' minimum (habitat-sim ``src/esp/nav/PathFinder.cpp``,
+    ``getTopDownView``). Our y is Habitat's -z, so the rows flip."""
+    navigable = np.asarray(navigable, dtype=bool)
+    top_z = float(lower_bound[2]) + navigable.shape[0] * meters_per_pixel
+    return np.flipud(navigable).copy(), (float(lower_bound[0]), -top_z)

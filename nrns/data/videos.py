@@ -23,7 +23,7 @@ from nrns.data.builder import build_dataset
 from nrns.data.shards import Video, write_shard
 from nrns.geometry import Pose2
 from nrns.journal import Shard
-from nrns.sim.config import WorldConfig
+from nrns.sim.config import WorldConfig, world_settings
 from nrns.sim.protocol import Action, Simulator
 
 MIN_SEGMENT = 1.0  # metres of geodesic between consecutive points
@@ -153,7 +153,7 @@ def _make_video(vid: str) -> dict:
 
 def generation_settings(world: WorldConfig, config: VideoGenerationConfig) -> dict:
     """What a generated dataset's ``dataset.json`` remembers."""
-    return {"world": dataclasses.asdict(world), "videos": dataclasses.asdict(config)}
+    return {"world": world_settings(world), "videos": dataclasses.asdict(config)}
 
 
 def generate_videos(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 from jsonargparse import lazy_instance
 from jsonargparse.typing import PositiveInt
@@ -188,6 +188,43 @@ def episodes(
     print(f"{Path(out) / 'episodes.json.gz'}: {len(made)} episodes in {len({e.scene_id for e in made})} scenes")
     for (path_type, difficulty), count in sorted(counts.items()):
         print(f"  {path_type:>8} {difficulty:<6} {count}")
+
+
+def export(
+    episodes: Path,
+    layout: Literal["nrns", "pointnav"],
+    out: Path,
+    scene_path: str = "gibson/{scene}.glb",
+    height: float = 0.0,
+) -> None:
+    """Write episodes (a file or folder in any layout `nrns eval run` reads) in another code
+    base's layout: the NRNS authors' six test files into the folder OUT, or one Habitat
+    PointNav/ImageNav dataset file OUT.
+
+    Args:
+        episodes: the episodes to write.
+        layout: ``nrns`` (``{straight,curved}_{easy,medium,hard}.json.gz``) or ``pointnav``.
+        out: the NRNS folder, or the PointNav file (``.json.gz``).
+        scene_path: each episode's ``scene_id`` in the files, ``{scene}`` standing for its id
+            (Matterport3D: ``mp3d/{scene}/{scene}.glb``).
+        height: Habitat's y of the positions written (nrns's episodes are planar).
+    """
+    from nrns.eval.episode_formats import save_nrns_episodes, save_pointnav_episodes
+    from nrns.eval.episodes import load_episodes
+
+    if "{scene}" not in scene_path:
+        raise ConfigError(f"scene_path must contain {{scene}}, got {scene_path!r}")
+    loaded = load_episodes(episodes)
+    if layout == "nrns":
+        for path in save_nrns_episodes(Path(out), loaded, scene_path, height):
+            print(f"wrote {path}")
+    else:
+        save_pointnav_episodes(Path(out), loaded, scene_path, height)
+        print(f"wrote {out}: {len(loaded)} episodes")
+
+
+export.positional = ("episodes",)
+export.output_folder = lambda kwargs: None  # files in other code's layouts, no run.json among them
 
 
 def place_recognition(

@@ -108,36 +108,45 @@ class Episode:
             raise EpisodeError(
                 f"{where}: field {error} is missing or malformed (expected the Habitat episode layout)"
             ) from error
+        return episode.checked(where)
+
+    def checked(self, where: str) -> "Episode":
+        """This episode, or `EpisodeError` naming ``where`` and a field that is not finite or
+        a setting that is not the paper's."""
         numbers = {
-            "start": episode.start.as_array(),
-            "goal": episode.goal.as_array(),
-            "info.geodesic_distance": episode.geodesic_distance,
-            "info.euclidean_distance": episode.euclidean_distance,
+            "start": self.start.as_array(),
+            "goal": self.goal.as_array(),
+            "geodesic_distance": self.geodesic_distance,
+            "euclidean_distance": self.euclidean_distance,
         }
         for name, value in numbers.items():
             if not np.isfinite(value).all():
                 raise EpisodeError(f"{where}: field {name} is not finite")
-        if episode.path_type not in PATH_TYPES or episode.difficulty not in DIFFICULTIES:
+        if self.path_type not in PATH_TYPES or self.difficulty not in DIFFICULTIES:
             raise EpisodeError(
-                f"{where}: path_type {episode.path_type!r} / difficulty {episode.difficulty!r} not one of "
+                f"{where}: path_type {self.path_type!r} / difficulty {self.difficulty!r} not one of "
                 f"{PATH_TYPES} / {tuple(DIFFICULTIES)}"
             )
-        return episode
+        return self
 
 
-def save_episodes(path: Path, episodes: list[Episode]) -> None:
+def save_json_gz(path: Path, data: dict) -> None:
     """Deterministic gzipped JSON (no timestamp in the gzip header), written atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps({"episodes": [e.to_habitat() for e in episodes]}, indent=1, sort_keys=True)
     buffer = io.BytesIO()
     with gzip.GzipFile(fileobj=buffer, mode="wb", mtime=0) as handle:
-        handle.write(text.encode())
+        handle.write(json.dumps(data, indent=1, sort_keys=True).encode())
     atomic_write_bytes(path, buffer.getvalue())
 
 
-def load_episodes(path: Path) -> list[Episode]:
-    """Every episode of a file, checked; `EpisodeError` names the file, episode and field."""
+def save_episodes(path: Path, episodes: list[Episode]) -> None:
+    """nrns's own episode file (the Habitat layout with the setting beside each episode)."""
+    save_json_gz(path, {"episodes": [e.to_habitat() for e in episodes]})
+
+
+def read_episode_records(path: Path) -> list:
+    """The ``episodes`` list of a gzipped JSON episode file; `EpisodeError` names the file."""
     path = Path(path)
     if not path.is_file():
         raise EpisodeError(f"{path}: episode file does not exist")
@@ -147,7 +156,17 @@ def load_episodes(path: Path) -> list[Episode]:
         raise EpisodeError(f"{path}: not a gzipped JSON episode file ({error})") from error
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise EpisodeError(f"{path}: field episodes is missing (expected {{'episodes': [...]}})")
-    episodes = [Episode.from_habitat(record, f"{path}: episode {i}") for i, record in enumerate(data["episodes"])]
+    return data["episodes"]
+
+
+def load_episodes(path: Path) -> list[Episode]:
+    """Every episode of a file or folder in a layout nrns reads (its own; the NRNS authors'
+    test files, one file or their folder; a Habitat PointNav/ImageNav dataset), checked;
+    `EpisodeError` names the file, episode and field."""
+    from nrns.eval.episode_formats import read_any_layout
+
+    path = Path(path)
+    episodes = read_any_layout(path)
     seen = set()
     for i, episode in enumerate(episodes):
         if episode.episode_id in seen:

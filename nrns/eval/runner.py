@@ -14,6 +14,7 @@ difficulty in the layout of the paper's tables, with the settings above.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -30,7 +31,6 @@ from jsonargparse.typing import NonNegativeInt, PositiveInt
 
 from nrns.agent.modules import GroundTruth
 from nrns.agent.spec import AgentSpec
-from nrns.config import plain
 from nrns.data.shards import sha256_file
 from nrns.errors import RunFolderError
 from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
@@ -41,7 +41,7 @@ from nrns.journal import Shard, read_journal, run_journaled
 from nrns.models.checkpoints import file_version
 from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings, check_settings
-from nrns.sim.config import WorldConfig
+from nrns.sim.config import WorldConfig, world_settings
 from nrns.sim.protocol import Action
 from nrns.tracking import RUN_FILE, TrackingConfig, command_line, flatten, tracked
 
@@ -256,9 +256,9 @@ def evaluation_settings(world: WorldConfig, spec: AgentSpec, config: EvalConfig)
     if spec.needs_features and spec.encoder.checkpoint is not None:
         files.append(spec.encoder.checkpoint)
     return {
-        "world": plain(world),
+        "world": world_settings(world),
         "agent": by_checksum(agent, {str(path): f"sha256:{checksum(path)}" for path in files}),
-        "episodes_sha256": checksum(config.episodes),
+        "episodes_sha256": episodes_checksum(config.episodes),
         "max_steps": config.max_steps,
         "seed": config.seed,
     }
@@ -268,6 +268,16 @@ def checksum(path: Path) -> str:
     """The file's SHA-256, computed once per version of the file in this process: the CLI's
     check, the run's own and each sweep row's ask for the same checkpoints."""
     return _checksum(*file_version(path))
+
+
+def episodes_checksum(path: Path) -> str:
+    """The SHA-256 of an episode file, or of the files it reads its episodes from: a folder
+    of NRNS test files, a PointNav split file with its ``content/`` folder."""
+    path = Path(path)
+    files = sorted(path.glob("*.json.gz")) if path.is_dir() else [path, *sorted(path.parent.glob("content/*.json.gz"))]
+    if len(files) == 1 and files[0] == path:
+        return checksum(path)
+    return hashlib.sha256("".join(f"{f.name} {checksum(f)}\n" for f in files).encode()).hexdigest()
 
 
 @lru_cache(maxsize=256)

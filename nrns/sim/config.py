@@ -7,6 +7,7 @@ names the offending key, and the ``__post_init__`` checks below cover what types
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal, Optional, Tuple
 
 from jsonargparse.typing import (
@@ -168,8 +169,40 @@ class SplitConfig:
 
 
 @dataclass
+class HabitatConfig:
+    """habitat-sim's scenes (Gibson, Matterport3D) in place of the embedded world; needs
+    habitat-sim 0.3.x (README, "Habitat"). The world's camera, agent, noise and cell size
+    apply as to the embedded world; its building and splits do not.
+
+    Args:
+        scene_root: the scene datasets' folder (habitat-lab's ``data/scene_datasets``).
+        scene_path: a scene's file under ``scene_root``, ``{scene}`` standing for its id
+            (Gibson ``gibson/{scene}.glb``, Matterport3D ``mp3d/{scene}/{scene}.glb``).
+        scene_dataset_config: the dataset's ``*.scene_dataset_config.json`` under
+            ``scene_root``; None uses habitat-sim's ``default``.
+        scenes: the scene ids of each split: ``nrns:gibson`` or ``nrns:mp3d`` (the NRNS
+            authors' lists, shipped with nrns), or a JSON or YAML file
+            ``{train: [...], val: [...], test: [...]}``.
+        floor_height: Habitat's y of the floor the agent moves on (poses here are planar);
+            None takes the floor of the scene's largest navigable island.
+        gpu_device_id: the CUDA device habitat-sim renders on.
+    """
+
+    scene_root: Path = Path("data/scene_datasets")
+    scene_path: str = "gibson/{scene}.glb"
+    scene_dataset_config: Optional[str] = None
+    scenes: str = "nrns:gibson"
+    floor_height: Optional[float] = None
+    gpu_device_id: NonNegativeInt = 0
+
+    def __post_init__(self) -> None:
+        if "{scene}" not in self.scene_path:
+            raise ValueError(f"habitat.scene_path must contain {{scene}}, got {self.scene_path!r}")
+
+
+@dataclass
 class WorldConfig:
-    """Everything that defines the embedded world.
+    """Everything that defines the world: the embedded one, or Habitat's scenes.
 
     Args:
         building: procedural building generation.
@@ -178,6 +211,7 @@ class WorldConfig:
         noise: actuation and pose-sensor noise.
         splits: train/val/test seed ranges.
         cell_size: metres per cell of the navigation map.
+        habitat: habitat-sim scenes instead of procedural buildings (conf/sim/habitat_*.yaml).
     """
 
     building: BuildingConfig = field(default_factory=BuildingConfig)
@@ -186,7 +220,19 @@ class WorldConfig:
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     splits: SplitConfig = field(default_factory=SplitConfig)
     cell_size: PositiveFloat = 0.05
+    habitat: Optional[HabitatConfig] = None
 
     def __post_init__(self) -> None:
         if self.cell_size > self.agent.radius:
             raise ValueError(f"cell_size ({self.cell_size}) must not exceed agent.radius ({self.agent.radius})")
+
+
+def world_settings(world: WorldConfig) -> dict:
+    """The world as run folders remember it; without a ``habitat`` key for the embedded
+    world, as before the Habitat backend, so that folders made then still resume."""
+    from nrns.config import plain
+
+    settings = plain(world)
+    if world.habitat is None:
+        del settings["habitat"]
+    return settings
