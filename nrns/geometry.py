@@ -98,6 +98,14 @@ def body_to_world(pose: Pose2, points: np.ndarray) -> np.ndarray:
     return points @ np.array([[c, s], [-s, c]]) + pose.xy
 
 
+def world_to_body(pose: Pose2, points: np.ndarray) -> np.ndarray:
+    """Points (N, 2) of the world frame, expressed in the body frame of ``pose`` (the
+    inverse of `body_to_world`)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    c, s = math.cos(pose.heading), math.sin(pose.heading)
+    return (points - pose.xy) @ np.array([[c, -s], [s, c]])
+
+
 def polar_to_body(rho: float, phi: float) -> np.ndarray:
     """Body-frame point at distance ``rho`` and bearing ``phi`` (left positive)."""
     return np.array([rho * math.cos(phi), rho * math.sin(phi)])
@@ -141,8 +149,11 @@ def habitat_topdown_to_grid(
 ) -> tuple[np.ndarray, tuple[float, float]]:
     """Our navigable grid and its origin (`nrns.sim.navmap`'s convention: rows along +y)
     from habitat-sim's ``pathfinder.get_topdown_view``, whose rows run along +z and columns
-    along +x from the navmesh bounds' minimum (habitat-sim ``src/esp/nav/PathFinder.cpp``,
-    ``getTopDownView``). Our y is Habitat's -z, so the rows flip."""
+    along +x from the navmesh bounds' minimum, each cell tested at its corner
+    ``(min_x + col * mpp, min_z + row * mpp)`` (habitat-sim ``src/esp/nav/PathFinder.cpp``,
+    ``getTopDownView``). Our y is Habitat's -z, so the rows flip; the origin puts each tested
+    point at the centre of its cell."""
     navigable = np.asarray(navigable, dtype=bool)
-    top_z = float(lower_bound[2]) + navigable.shape[0] * meters_per_pixel
-    return np.flipud(navigable).copy(), (float(lower_bound[0]), -top_z)
+    half = meters_per_pixel / 2.0
+    top_z = float(lower_bound[2]) + (navigable.shape[0] - 1) * meters_per_pixel + half
+    return np.flipud(navigable).copy(), (float(lower_bound[0]) - half, -top_z)

@@ -1,14 +1,15 @@
 """`nrns reproduce`: the whole study in one resumable command.
 
 Each stage is the `nrns` command a user would run by hand (printed before it runs): passive
-videos of train and val scenes, encoder pretraining, graphs, G_T, G_D and the BC baseline,
-test episodes, a sweep (Table 3's, with the last-mile and random-frontier rows, or Tables
-1/2's), the BC evaluation, and the learned agent of other studies on this study's episodes
-(Table 4: train on one world family, test on another). ``OUT/stages.jsonl`` journals every
-finished stage with its command line; a rerun skips those whose command line is the same, and
-a stage whose command changed runs again (the folders it writes refuse settings other than
-their own, so nothing finished is overwritten silently). At the end ``OUT/results.md`` and
-``OUT/results.csv`` hold every row, in the layout of `nrns sweep`'s.
+videos of train and val scenes, encoder pretraining, graphs, G_T, G_D and the two BC
+baselines (ResNet + GRU, ResNet + Metric Map), test episodes, a sweep (Table 3's, with the
+last-mile and random-frontier rows, or Tables 1/2's), the BC evaluations, and the learned
+agent of other studies on this study's episodes (Table 4: train on one world family, test on
+another). ``OUT/stages.jsonl`` journals every finished stage with its command line; a rerun
+skips those whose command line is the same, and a stage whose command changed runs again
+(the folders it writes refuse settings other than their own, so nothing finished is
+overwritten silently). At the end ``OUT/results.md`` and ``OUT/results.csv`` hold every row,
+in the layout of `nrns sweep`'s.
 """
 
 from __future__ import annotations
@@ -199,6 +200,15 @@ def study_stages(
             ],
         )
 
+    behaviour_data = [
+        "--data.init_args.train_dataset",
+        str(data / "train"),
+        "--data.init_args.val_dataset",
+        str(data / "val"),
+        "--data.init_args.sequences_per_video",
+        str(bc.samples_per_scene),
+        *_under("data.init_args", checkpoint),
+    ]
     graph_data = [
         "--data.init_args.train_graphs",
         str(graphs["train"]),
@@ -257,19 +267,7 @@ def study_stages(
         Stage("graphs val", ["data", "graphs", "--dataset", str(data / "val"), *checkpoint]),
         fit("target", target, [*graph_data, "--data.init_args.samples_per_scene", str(target.samples_per_scene)]),
         fit("distance", distance, [*graph_data, "--data.init_args.samples_per_scene", str(distance.samples_per_scene)]),
-        fit(
-            "bc",
-            bc,
-            [
-                "--data.init_args.train_dataset",
-                str(data / "train"),
-                "--data.init_args.val_dataset",
-                str(data / "val"),
-                "--data.init_args.sequences_per_video",
-                str(bc.samples_per_scene),
-                *_under("data.init_args", checkpoint),
-            ],
-        ),
+        *(fit(model, bc, behaviour_data) for model in BC_MODELS),
         Stage(
             "episodes",
             ["eval", "episodes", "--config", _conf("eval", "apartment_episodes.yaml"), *family]
@@ -281,12 +279,15 @@ def study_stages(
             ["sweep", "--config", _conf("sweep", "ablation.yaml"), *rows, *family, *agent_args(out), *run_args]
             + ["--out", str(tested / "sweep")],
         ),
-        Stage(
-            "bc evaluation",
-            ["eval", "run", "--config", _conf("eval", "bc.yaml"), *family]
-            + ["--agent.checkpoint", str(train / "bc" / "checkpoints" / "network.pt")]
-            + _under("agent", checkpoint)
-            + [*run_args, "--out", str(tested / "bc")],
+        *(
+            Stage(
+                f"{model} evaluation",
+                ["eval", "run", "--config", _conf("eval", f"{model}.yaml"), *family]
+                + ["--agent.checkpoint", str(train / model / "checkpoints" / "network.pt")]
+                + _under("agent", checkpoint)
+                + [*run_args, "--out", str(tested / model)],
+            )
+            for model in BC_MODELS
         ),
         *(
             Stage(
@@ -352,7 +353,7 @@ class StageError(InputError):
     """A stage's command failed; the stages before it stay done."""
 
 
-BC_ROW = "BC w/ ResNet + GRU"
+BC_MODELS = {"bc": "BC w/ ResNet + GRU", "bc_map": "BC w/ ResNet + Metric Map"}  # configs and table rows
 
 
 def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) -> None:
@@ -367,8 +368,9 @@ def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) 
     rows = list(parse_command("nrns sweep", sweep, sweep_argv[1:]).kwargs["rows"])
     tested = Path(out) / f"seed{episodes.seed}"
     records = {row.name: list(finished_records(tested / "sweep" / row.slug / RESULTS).values()) for row in rows}
-    records[BC_ROW] = list(finished_records(tested / "bc" / RESULTS).values())
-    rows.append(SweepRow(BC_ROW))
+    for model, row in BC_MODELS.items():
+        records[row] = list(finished_records(tested / model / RESULTS).values())
+        rows.append(SweepRow(row))
     for stage in (stage for stage in stages if stage.name.startswith("transfer ")):
         folder = Path(stage.argv[stage.argv.index("--out") + 1])  # named as the other study
         if (folder / RESULTS).is_file():
@@ -390,8 +392,8 @@ def reproduce(
     out: Path = Path("runs/reproduce"),
     tracking: TrackingConfig = TrackingConfig(),
 ) -> None:
-    """Run the whole study (videos, encoder, graphs, G_T, G_D, BC, episodes, the Table 3
-    sweep with the last-mile and random-frontier rows, BC) and write OUT/results.md and
+    """Run the whole study (videos, encoder, graphs, G_T, G_D, the BC baselines, episodes,
+    the sweep, the BC evaluations, other studies' agents) and write OUT/results.md and
     OUT/results.csv (resumable: rerun to finish; finished stages are not redone).
 
     Args:
@@ -399,7 +401,7 @@ def reproduce(
         encoder: the encoder's pretraining.
         target: G_T's training (samples: pairs per scene).
         distance: G_D's training (samples: sub-graphs per scene).
-        bc: the BC baseline's training (samples: segments per video).
+        bc: the BC baselines' training, each (samples: segments per video).
         episodes: test episodes (another seed: other starts and goals, in OUT/seed<N>/).
         evaluation: step limit, workers and recordings of every evaluation.
         out: the study's folder.

@@ -3,12 +3,14 @@ the random-frontier agent; and ablation sweeps."""
 
 import csv
 import json
+import math
 
 import numpy as np
 import pytest
 import torch
 
-from nrns.agent.behavior import BCAgentSpec
+from nrns.agent.behavior import BCAgentSpec, BCMapAgentSpec
+from nrns.agent.metric_map import MetricMapConfig, RecentMap
 from nrns.agent.modules import RandomDistance
 from nrns.agent.nrns_agent import NRNSAgentSpec
 from nrns.cli import main as cli
@@ -17,6 +19,7 @@ from nrns.errors import CheckpointError, ConfigError
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import RESULTS, EvalConfig, run_evaluation
 from nrns.eval.sweep import SweepRow, run_sweep
+from nrns.geometry import Pose2
 from nrns.models.behavior import BehaviorCloningNetwork
 from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
@@ -89,6 +92,50 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
     assert len(rows["/camera/rgb"]) >= records[0]["metrics"]["steps"] and not any(
         e.startswith("/world/graph") for e in rows
     )
+
+
+def test_metric_map_places_what_depth_shows_around_the_agent():
+    config = MetricMapConfig(size=32, cell_size=0.2, window=2)
+    recent = RecentMap(config, hfov_deg=120.0, sensor_height=1.25)
+    start = Pose2(0.0, 0.0, 0.0)
+    recent.add(start, np.full((120, 160), 2.0, np.float32))  # a wall 2 m ahead
+    grid = recent.grid(start)
+    assert set(np.nonzero(grid[0].any(axis=1))[0]) == {26}, "rows run forward from the centre: 16 + 2 m / 0.2 m"
+    turned = recent.grid(Pose2(0.0, 0.0, math.pi / 2))
+    assert set(np.nonzero(turned[0].any(axis=0))[0]) == {6}, "turned left, the wall is 2 m to the right"
+    for _ in range(2):
+        recent.add(start, np.full((120, 160), 1.0, np.float32))
+    assert set(np.nonzero(recent.grid(start)[0].any(axis=1))[0]) == {21}, "the map holds the last 2 frames"
+
+
+def test_bc_with_a_metric_map_trains_and_runs_in_the_evaluator(tiny_graphs, tmp_path, apartment_sim, capsys):
+    folders = datasets(tiny_graphs)
+    fit = [
+        "train",
+        "fit",
+        "--config",
+        str(ROOT / "conf/train/bc_map.yaml"),
+        "--trainer.fast_dev_run=true",
+        f"--data.init_args.train_dataset={folders['train']}",
+        f"--data.init_args.val_dataset={folders['val']}",
+        "--data.init_args.encoder.input_height=48",
+        "--data.init_args.encoder.input_width=64",
+        f"--trainer.default_root_dir={tmp_path}",
+        "--trainer.accelerator=cpu",
+        "--trainer.enable_progress_bar=false",
+    ]
+    mismatch = [f"--trainer.default_root_dir={tmp_path / 'mismatch'}", "--data.init_args.metric_map.size=16"]
+    assert cli([*fit, *mismatch]) == 2
+    assert "must be the network's metric_map" in capsys.readouterr().err
+    assert cli(fit) == 0
+    episodes = tmp_path / "episodes.json.gz"
+    save_episodes(
+        episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:1]
+    )
+    spec = BCMapAgentSpec(checkpoint=tmp_path / "checkpoints" / "network.pt", encoder=ENCODER)
+    (record,) = evaluate(spec, episodes, tmp_path / "eval", 10)
+    assert 0 < record["metrics"]["steps"] <= 10
+    assert "BC w/ ResNet + Metric Map" in (tmp_path / "eval" / "results.md").read_text()
 
 
 def test_bc_agent_needs_a_checkpoint():

@@ -87,13 +87,15 @@ def test_habitat_topdown_view_to_our_grid():
     from nrns.geometry import habitat_topdown_to_grid, to_habitat_position
     from nrns.sim.navmap import grid_cells
 
-    # A 3 x 4 top-down view at 0.5 m from bounds (x, z) = (1, -2): one free cell at row 0
-    # (z in [-2, -1.5)) and column 3 (x in [2.5, 3)).
+    # A 3 x 4 top-down view at 0.5 m from bounds (x, z) = (1, -2), each cell tested at its
+    # corner: one free cell at row 0 and column 3, tested at (x, z) = (2.5, -2).
     view = np.zeros((3, 4), dtype=bool)
     view[0, 3] = True
     grid, origin = habitat_topdown_to_grid(view, (1.0, 0.0, -2.0), 0.5)
-    assert origin == (1.0, 0.5) and grid.shape == (3, 4)
-    centre = np.array([2.75, 1.75])  # our (x, y) of that cell's centre: Habitat z = -1.75
-    assert to_habitat_position(*centre)[2] == -1.75
-    ((row, col),) = grid_cells(centre[None], origin, 0.5)
+    assert origin == (0.75, 0.75) and grid.shape == (3, 4)
+    tested = np.array([2.5, 2.0])  # our (x, y) of that point: Habitat z = -2
+    assert to_habitat_position(*tested)[2] == -2.0
+    ((row, col),) = grid_cells(tested[None], origin, 0.5)
     assert grid[row, col] and grid.sum() == 1
+    centre = np.array([origin[0] + (col + 0.5) * 0.5, origin[1] + (row + 0.5) * 0.5])
+    np.testing.assert_allclose(centre, tested)

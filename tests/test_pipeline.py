@@ -39,6 +39,7 @@ TOY = [
     "--evaluation.max_steps=30",
     "--evaluation.workers=1",
     "--evaluation.record=none",
+    "--evaluation.rows=table1",
 ]
 
 
@@ -53,16 +54,18 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
     assert cli(["reproduce", *args]) == 0
     assert "[wait] nrns eval run" in capsys.readouterr().out, "a study not yet trained waits, the rest runs"
     journal = (tmp_path / STAGES).read_text().splitlines()
-    assert len(journal) == 12
+    assert len(journal) == 14
     table = list(csv.DictReader((tmp_path / "results.csv").open()))
     agents = {row["agent"] for row in table}
-    assert {"all oracle", "all learned", "all learned + last mile", "random frontier", "BC w/ ResNet + GRU"} <= agents
+    bc = {"BC w/ ResNet + GRU", "BC w/ ResNet + Metric Map"}
+    assert agents >= {"all learned", "random frontier", *bc} and "all oracle" not in agents, "Tables 1/2's rows"
     assert f"all learned, modules of {tmp_path.name}" in agents, "a study's agent on this study's episodes (Table 4)"
     assert (tmp_path / "seed0" / "results.md").read_text() == (tmp_path / "results.md").read_text()
     exported = json.loads((tmp_path / "train" / "target" / "checkpoints" / "network.json").read_text())
     assert exported["monitor"] == "val/selection", "G_T's epoch is chosen by AUC among those meeting the FPR"
     study, children = tracked_study(uri)
-    assert {"train encoder", "train target", "train distance", "train bc", "sweep sweep", "eval bc"} <= children
+    assert {"train encoder", "train target", "train distance", "train bc", "train bc_map", "sweep sweep"} <= children
+    assert {"eval bc", "eval bc_map", f"eval {tmp_path.name}"} <= children
     assert study.data.metrics["seconds/train target"] > 0
     assert cli(["reproduce", *args]) == 0
     assert tracked_study(uri)[1] == children, "the rerun continues the study's run and redoes no stage"

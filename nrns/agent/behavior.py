@@ -1,6 +1,7 @@
-"""The BC w/ ResNet + GRU baseline agent: a behaviour-cloning network trained on passive
-videos (`nrns.models.behavior`, `conf/train/bc.yaml`) acting from the current and the goal
-image alone, with no map. It stops when the network says STOP."""
+"""The behaviour-cloning baseline agents: a network trained on passive videos
+(`nrns.models.behavior`, `conf/train/bc.yaml`, `conf/train/bc_map.yaml`) acting from the
+current and the goal image, and, for BC w/ ResNet + Metric Map, the metric map of its depth
+images; no topological map. It stops when the network says STOP."""
 
 from __future__ import annotations
 
@@ -10,10 +11,11 @@ from typing import Optional
 import numpy as np
 import torch
 
+from nrns.agent.metric_map import RecentMap
 from nrns.agent.modules import GroundTruth
 from nrns.agent.spec import AgentSpec
 from nrns.agent.trace import StepTrace
-from nrns.models.behavior import BehaviorCloningNetwork
+from nrns.models.behavior import BehaviorCloningNetwork, MetricMapBCNetwork
 from nrns.models.checkpoints import load_network
 from nrns.models.encoder import EncoderConfig, encode_frame
 from nrns.sim.config import AgentConfig, CameraConfig
@@ -28,19 +30,22 @@ class BCAgentSpec(AgentSpec):
         encoder: the image encoder it was trained with.
     """
 
+    network_class = BehaviorCloningNetwork
+    name = "BC w/ ResNet + GRU"
+
     def __init__(self, checkpoint: Optional[Path] = None, encoder: EncoderConfig = EncoderConfig()):
         self.checkpoint = checkpoint
         self.encoder = encoder
 
     @property
     def label(self) -> str:
-        return f"BC w/ ResNet + GRU ({self.checkpoint})"
+        return f"{self.name} ({self.checkpoint})"
 
     def checkpoints(self) -> dict[str, Path | None]:
         return {"checkpoint": self.checkpoint}
 
-    def network(self, key: str = "agent.checkpoint") -> BehaviorCloningNetwork:
-        return load_network(BehaviorCloningNetwork, self.checkpoint, key)
+    def network(self, key: str = "agent.checkpoint") -> torch.nn.Module:
+        return load_network(self.network_class, self.checkpoint, key)
 
     def check(self, key: str = "agent", module_keys: dict[str, str] | None = None) -> None:
         self.network(f"{key}.checkpoint")
@@ -54,24 +59,47 @@ class BCAgentSpec(AgentSpec):
         seed: int = 0,
         max_steps: int | None = None,
     ) -> "BehaviorCloningAgent":
-        return BehaviorCloningAgent(self.network(), self.encoder)
+        network = self.network()
+        recent = (
+            None if network.map_config is None else RecentMap(network.map_config, camera.hfov_deg, camera.sensor_height)
+        )
+        return BehaviorCloningAgent(network, self.encoder, recent)
+
+
+class BCMapAgentSpec(BCAgentSpec):
+    """The BC w/ ResNet + Metric Map baseline.
+
+    Args:
+        checkpoint: network.pt of a trained BC network with a metric map (conf/train/bc_map.yaml).
+        encoder: the image encoder it was trained with.
+    """
+
+    network_class = MetricMapBCNetwork
+    name = "BC w/ ResNet + Metric Map"
 
 
 class BehaviorCloningAgent:
-    def __init__(self, network: BehaviorCloningNetwork, encoder: EncoderConfig):
+    def __init__(self, network: torch.nn.Module, encoder: EncoderConfig, recent: RecentMap | None = None):
         self.network = network
         self.encoder = encoder
+        self.recent = recent
         self.goal = None
         self.hidden = None
 
     def reset(self, goal_image: np.ndarray) -> None:
         self.goal = encode_frame(self.encoder, goal_image)
         self.hidden = None
+        if self.recent is not None:
+            self.recent.frames.clear()
 
     def act(self, observation: Observation) -> StepTrace:
+        maps = None
+        if self.recent is not None:
+            self.recent.add(observation.odometry, observation.depth)
+            maps = torch.from_numpy(self.recent.grid(observation.odometry))[None, None]
         with torch.inference_mode():
             logits, self.hidden = self.network(
-                encode_frame(self.encoder, observation.rgb)[:, None], self.goal, self.hidden
+                encode_frame(self.encoder, observation.rgb)[:, None], self.goal, maps, self.hidden
             )
         action = Action(int(logits[0, -1].argmax()))
         lines = (

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from nrns.agent.metric_map import MetricMapConfig
 from nrns.data.graphs import VideoGraph, load_graphs
 from nrns.data.samples import (
     FRONTIERS,
@@ -478,17 +479,19 @@ class FramePairData(_DatasetFolderData):
 
 class _ActionSequences(Dataset):
     """Segments of passive videos with known actions: features of frames ``start..end``,
-    the goal (frame ``end``'s feature), the video's actions, and STOP at ``end``."""
+    the goal (frame ``end``'s feature), the video's actions, and STOP at ``end``; with a
+    ``metric_map``, each frame's map too (`nrns.agent.metric_map.video_maps`)."""
 
-    def __init__(self, root: Path, encoder, sequences_per_video: int, max_length: int, seed: int):
+    def __init__(self, root: Path, encoder, sequences_per_video: int, max_length: int, seed: int, metric_map=None):
         from nrns.data.features import FeatureStore
         from nrns.data.shards import VideoDataset
 
         dataset = VideoDataset(root)
         store = FeatureStore(dataset, encoder).compute(progress=False)
+        camera = _map_camera(root) if metric_map is not None else None
         rng = np.random.default_rng(seed)
         self.max_length = max_length
-        self.features, self.actions, self.segments = [], [], []
+        self.features, self.actions, self.maps, self.segments = [], [], [], []
         for video_id in dataset.video_ids:
             actions = dataset.motion(video_id)["action"]
             if len(actions) < 2 or (actions < 0).any():
@@ -496,6 +499,8 @@ class _ActionSequences(Dataset):
             index = len(self.features)
             self.features.append(torch.from_numpy(store.get(video_id)))
             self.actions.append(torch.from_numpy(actions.astype(np.int64)))
+            if camera is not None:
+                self.maps.append(torch.from_numpy(_video_maps(dataset, video_id, metric_map, camera)))
             for _ in range(sequences_per_video):
                 end = int(rng.integers(1, len(actions)))
                 start = max(0, end - int(rng.integers(1, max_length)))
@@ -513,7 +518,30 @@ class _ActionSequences(Dataset):
         action[: length - 1] = self.actions[video][start:end]
         mask = torch.zeros(self.max_length, dtype=torch.bool)
         mask[:length] = True
-        return {"current": current, "goal": self.features[video][end], "action": action, "mask": mask}
+        item = {"current": current, "goal": self.features[video][end], "action": action, "mask": mask}
+        if self.maps:
+            item["map"] = torch.zeros((self.max_length, *self.maps[video].shape[1:]), dtype=torch.uint8)
+            item["map"][:length] = self.maps[video][start : end + 1]
+        return item
+
+
+def _map_camera(root: Path):
+    """The camera a generated dataset was recorded with; metric maps need its depth."""
+    from nrns.viz.video import dataset_world
+
+    world = dataset_world(root)
+    if world is None:
+        raise ConfigError(f"{root}: data.init_args.metric_map needs depth and a camera; this dataset has none")
+    return world.camera
+
+
+def _video_maps(dataset, video_id: str, config, camera) -> np.ndarray:
+    from nrns.agent.metric_map import video_maps
+
+    video = dataset.load(video_id)
+    if video.depth is None:
+        raise ConfigError(f"{dataset.root}: video {video_id} has no depth for data.init_args.metric_map")
+    return video_maps(config, video.depth, video.odometry, camera.hfov_deg, camera.sensor_height)
 
 
 class BehaviorData(_DatasetFolderData):
@@ -529,6 +557,8 @@ class BehaviorData(_DatasetFolderData):
         batch_size: segments per batch.
         num_workers: DataLoader workers.
         seed: seed of the segment sampling.
+        metric_map: the metric map of each frame, for BC w/ ResNet + Metric Map (the
+            network's own); None for BC w/ ResNet + GRU.
     """
 
     empty_message = "no video with recorded actions to clone"
@@ -543,11 +573,13 @@ class BehaviorData(_DatasetFolderData):
         batch_size: int = 32,
         num_workers: int = 0,
         seed: int = 0,
+        metric_map: Optional[MetricMapConfig] = None,
     ):
         super().__init__()
         self.save_hyperparameters()
         self.encoder = encoder  # hparams hold it as a plain dict
+        self.metric_map = MetricMapConfig(**metric_map) if isinstance(metric_map, dict) else metric_map
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         h = self.hparams
-        return _ActionSequences(folder, self.encoder, h.sequences_per_video, h.max_length, seed)
+        return _ActionSequences(folder, self.encoder, h.sequences_per_video, h.max_length, seed, self.metric_map)

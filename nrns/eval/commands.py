@@ -9,7 +9,7 @@ from typing import Literal, Optional
 from jsonargparse import lazy_instance
 from jsonargparse.typing import PositiveInt
 
-from nrns.agent.behavior import BCAgentSpec  # noqa: F401  (so that `--agent=BCAgentSpec` resolves)
+from nrns.agent.behavior import BCAgentSpec, BCMapAgentSpec  # noqa: F401  (so that `--agent=BCAgentSpec` resolves)
 from nrns.agent.nrns_agent import NRNSAgentSpec
 from nrns.agent.spec import AgentSpec
 from nrns.errors import ConfigError

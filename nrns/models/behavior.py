@@ -1,25 +1,38 @@
-"""The BC w/ ResNet + GRU baseline of the paper: behaviour cloning of the passive videos'
-own actions, conditioned on a goal image.
+"""The paper's behaviour-cloning baselines: cloning the passive videos' own actions,
+conditioned on a goal image.
 
-Per step the (frozen) ResNet18 feature of the current frame and that of the goal frame are
-joined by a 1024-512 ReLU layer, a GRU (hidden 512) carries the history, and a linear head
-gives logits over the four actions (STOP, FORWARD, TURN_LEFT, TURN_RIGHT). Cross-entropy on
-every valid step of a sequence; the sequence's last step is STOP (the goal is its frame).
+- BC w/ ResNet + GRU: per step the (frozen) ResNet18 feature of the current frame and that
+  of the goal frame are joined by a 1024-512 ReLU layer, a GRU (hidden 512) carries the
+  history, and a linear head gives logits over the four actions (STOP, FORWARD, TURN_LEFT,
+  TURN_RIGHT).
+- BC w/ ResNet + Metric Map: no recurrence; the metric map built from depth
+  (`nrns.agent.metric_map`) is encoded by a linear layer, joined with the two features and
+  passed through an MLP to the same logits.
+
+Both are trained with cross-entropy on every valid step of a sequence; the sequence's last
+step is STOP (the goal is its frame). Both networks take ``(current (B, T, F), goal (B, F),
+maps (B, T, 2, S, S) or None, hidden)`` and return ``(logits (B, T, 4), hidden)``.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import torch
 from torch import nn
 from torch.nn import functional as F
 
+from nrns.agent.metric_map import CHANNELS, MetricMapConfig
+from nrns.errors import ConfigError
 from nrns.models.staged import StagedModule
 
 ACTIONS = 4
 
 
 class BehaviorCloningNetwork(nn.Module):
-    """``forward(current (B, T, F), goal (B, F), hidden)`` -> logits (B, T, 4), hidden."""
+    """BC w/ ResNet + GRU (no map: ``maps`` must be None)."""
+
+    map_config = None
 
     def __init__(self, feature_dim: int = 512, hidden_dim: int = 512):
         super().__init__()
@@ -29,31 +42,85 @@ class BehaviorCloningNetwork(nn.Module):
         self.head = nn.Linear(hidden_dim, ACTIONS)
 
     def forward(
-        self, current: torch.Tensor, goal: torch.Tensor, hidden: torch.Tensor | None = None
+        self,
+        current: torch.Tensor,
+        goal: torch.Tensor,
+        maps: torch.Tensor | None = None,
+        hidden: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         goal = goal[:, None, :].expand(-1, current.shape[1], -1)
         out, hidden = self.gru(self.joint(torch.cat([current, goal], dim=-1)), hidden)
         return self.head(out), hidden
 
 
+def plain_numbers(values: dict) -> dict:
+    """Python's own int and float for jsonargparse's restricted ones (PositiveInt), which
+    ``torch.load(weights_only=True)`` refuses to read back."""
+    return {key: int(value) if isinstance(value, int) else float(value) for key, value in values.items()}
+
+
+class MetricMapBCNetwork(nn.Module):
+    """BC w/ ResNet + Metric Map: the map's linear encoding (``map_dim``, ReLU) joined with
+    the current and goal features, then an MLP (``hidden_dim``, ReLU) to the logits. The map
+    it was trained on is part of its init arguments, so the agent builds the same one."""
+
+    def __init__(
+        self,
+        feature_dim: int = 512,
+        hidden_dim: int = 512,
+        map_dim: int = 256,
+        metric_map: MetricMapConfig | dict = MetricMapConfig(),
+    ):
+        super().__init__()
+        self.map_config = metric_map if isinstance(metric_map, MetricMapConfig) else MetricMapConfig(**metric_map)
+        self.init_args = {
+            "feature_dim": feature_dim,
+            "hidden_dim": hidden_dim,
+            "map_dim": map_dim,
+            "metric_map": plain_numbers(dataclasses.asdict(self.map_config)),
+        }
+        cells = CHANNELS * self.map_config.size**2
+        self.map_encoder = nn.Sequential(nn.Flatten(-3), nn.Linear(cells, map_dim), nn.ReLU())
+        self.mlp = nn.Sequential(
+            nn.Linear(2 * feature_dim + map_dim, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, ACTIONS)
+        )
+
+    def forward(
+        self, current: torch.Tensor, goal: torch.Tensor, maps: torch.Tensor, hidden: None = None
+    ) -> tuple[torch.Tensor, None]:
+        goal = goal[:, None, :].expand(-1, current.shape[1], -1)
+        return self.mlp(torch.cat([current, goal, self.map_encoder(maps.float())], dim=-1)), None
+
+
 class BehaviorCloningModule(StagedModule):
-    """Trains a `BehaviorCloningNetwork` on sequences from `BehaviorData`.
+    """Trains a BC network on sequences from `BehaviorData` (with its ``metric_map`` set
+    to the network's for `MetricMapBCNetwork`).
 
     Args:
-        network: the plain network (default: ResNet18 features, GRU 512).
+        network: the plain network: `BehaviorCloningNetwork` (the default: ResNet18
+            features, GRU 512) or `MetricMapBCNetwork`.
         lr: Adam learning rate.
     """
 
     monitor = ("val/accuracy", "max")
 
-    def __init__(self, network: BehaviorCloningNetwork | None = None, lr: float = 1e-4):
+    def __init__(self, network: nn.Module | None = None, lr: float = 1e-4):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
         self.network = network if network is not None else BehaviorCloningNetwork()
         self.lr = lr
 
+    def on_fit_start(self) -> None:
+        data = getattr(self.trainer.datamodule, "metric_map", None)
+        if data != self.network.map_config:
+            raise ConfigError(
+                f"data.init_args.metric_map ({data}) must be the network's metric_map ({self.network.map_config}): "
+                "the maps it trains on are the maps the agent builds"
+            )
+        super().on_fit_start()
+
     def _step(self, batch, stage: str):
-        logits, _ = self.network(batch["current"], batch["goal"])
+        logits, _ = self.network(batch["current"], batch["goal"], batch.get("map"))
         valid = batch["mask"]
         loss = F.cross_entropy(logits[valid], batch["action"][valid])
         size = int(valid.sum())
@@ -78,5 +145,5 @@ class BehaviorCloningModule(StagedModule):
         return loss
 
     def predict_step(self, batch, batch_idx):
-        logits, _ = self.network(batch["current"], batch["goal"])
+        logits, _ = self.network(batch["current"], batch["goal"], batch.get("map"))
         return {"action": logits.argmax(-1), "mask": batch["mask"]}

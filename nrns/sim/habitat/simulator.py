@@ -11,7 +11,9 @@ runs the backend conformance suite on a user's machine. Source lines relied on:
   the move through ``Simulator.step_filter`` (``habitat_sim/simulator.py``), which is
   ``pathfinder.try_step`` with ``allow_sliding`` and ``try_step_no_sliding`` without; the
   move collided when the filter shortened it (``ObjectControls.action`` in
-  ``habitat_sim/agent/controls/object_controls.py``: moved + 1e-5 < wanted). This backend
+  ``habitat_sim/agent/controls/object_controls.py``: squared lengths, moved + 1e-5 < wanted;
+  with sliding off, 0.3.4's Recast moves the agent up to the wall where 0.3.3 leaves it in
+  place: here a blocked move does not move, as in the embedded world). This backend
   applies the same filter to the nominal motion plus nrns's actuation noise
   (`nrns.sim.motion`), so that noise is the same model in both worlds; habitat-lab's
   ``VelocityAction`` (``habitat/tasks/nav/nav.py``) moves its agent the same way.
@@ -24,7 +26,9 @@ runs the backend conformance suite on a user's machine. Source lines relied on:
   a noisy agent closed loop, and returns ``stop_key`` within ``goal_radius``
   (``habitat_sim/nav/greedy_geodesic_follower.py``, ``src/esp/nav/GreedyFollower.cpp``).
 - A scene whose navmesh was baked for another agent is rebuilt for this one when
-  ``SimulatorConfiguration.navmesh_settings`` differ (``src/esp/sim/Simulator.cpp``).
+  ``SimulatorConfiguration.navmesh_settings`` differ (``src/esp/sim/Simulator.cpp``), so a
+  published navmesh is rebuilt for nrns's agent (radius 0.18 m, rounded up to the navmesh's
+  0.05 m cells): geodesic distances can differ slightly from those of published episodes.
 
 Poses here are planar: every position is on one floor of the scene (``habitat.floor_height``,
 or that of its largest navigable island).
@@ -54,7 +58,7 @@ from nrns.sim.navmap import NavMap
 from nrns.sim.protocol import Action, Observation
 
 ODOMETRY_START = Pose2(0.0, 0.0, 0.0)
-COLLISION_EPS = 1e-5  # habitat-sim's ObjectControls: a move shortened by more collided
+COLLISION_EPS = 1e-5  # habitat-sim's ObjectControls: a move whose squared length the filter shortened by more
 GOAL_RADIUS = 0.25  # the embedded world's follower stops this close (nrns.sim.follower)
 HABITAT_ACTIONS = {Action.FORWARD: "move_forward", Action.TURN_LEFT: "turn_left", Action.TURN_RIGHT: "turn_right"}
 INSTALL = "conda install habitat-sim=0.3.3 withbullet headless -c conda-forge -c aihabitat (README, Habitat)"
@@ -163,7 +167,10 @@ class HabitatSimulator:
         pathfinder = self._sim.pathfinder
         largest = max(range(pathfinder.num_islands), key=pathfinder.island_area)
         pathfinder.seed(0)
-        return float(np.asarray(pathfinder.get_random_navigable_point(island_index=largest))[1])
+        point = np.asarray(pathfinder.get_random_navigable_point(max_tries=1000, island_index=largest))
+        if not np.isfinite(point).all():  # NaN after max_tries failures (PathFinder.cpp)
+            raise ConfigError(f"scene {self._scene!r}: no navigable point found; set world.habitat.floor_height")
+        return float(point[1])
 
     # ----------------------------------------------------------------- frames
     def _lifted(self, point) -> np.ndarray:
@@ -171,9 +178,14 @@ class HabitatSimulator:
         return np.array(to_habitat_position(point[0], point[1], self._floor), dtype=np.float32)
 
     def _standing(self, point) -> np.ndarray:
-        """The point on the navmesh under a planar point (the floor's height when none)."""
-        snapped = np.asarray(self._sim.pathfinder.snap_point(self._lifted(point)), dtype=np.float32)
-        return snapped if np.isfinite(snapped).all() else self._lifted(point)
+        """The position of a planar point at the navmesh's height there (the floor's where
+        the navmesh is not under it: ``snap_point`` returns the nearest point within a 2 m
+        box, PathFinder.cpp ``polyPickExt``, whose x and z must not replace ours)."""
+        lifted = self._lifted(point)
+        snapped = np.asarray(self._sim.pathfinder.snap_point(lifted), dtype=np.float32)
+        if np.isfinite(snapped).all() and np.hypot(*(snapped - lifted)[[0, 2]]) < 0.01:
+            lifted[1] = snapped[1]
+        return lifted
 
     def _agent(self):
         return self._sim.get_agent(0)
@@ -198,6 +210,8 @@ class HabitatSimulator:
         self._place(self._standing(pose.xy), pose.heading)
         self._placed = True
         self._odometry = ODOMETRY_START
+        if self._follower is not None:
+            self._follower.reset()  # its thrashing memory is kept while the goal stays the same
         return self._observe(False)
 
     def step(self, action: Action | int | str) -> Observation:
@@ -213,7 +227,9 @@ class HabitatSimulator:
         pathfinder = self._sim.pathfinder
         filtered = pathfinder.try_step if agent.allow_sliding else pathfinder.try_step_no_sliding
         reached = np.asarray(filtered(start, wanted), dtype=np.float32)
-        collided = bool(np.linalg.norm(reached - start) + COLLISION_EPS < np.linalg.norm(wanted - start))
+        collided = bool(np.sum((reached - start) ** 2) + COLLISION_EPS < np.sum((wanted - start) ** 2))
+        if collided and not agent.allow_sliding:
+            reached = start  # the protocol's step without sliding: a blocked move does not move
         self._place(reached, target.heading)
         measured = add_motions(relative_pose(previous, self.true_pose), sensor_noise(self.world.noise, self._rng))
         if action != Action.STOP:
@@ -280,8 +296,9 @@ class HabitatSimulator:
         raise RuntimeError(f"no navigable point of {self._scene} found on the floor at y = {self._floor}")
 
     def shortest_path_next_action(self, goal: np.ndarray) -> Action:
-        """habitat-sim's greedy geodesic follower; ``stop`` near ``goal`` and where no path
-        leads to it."""
+        """habitat-sim's greedy geodesic follower; ``stop`` near ``goal``, and where it finds
+        no move (no path to the goal, or none that beats its collision cost:
+        ``GreedyFollowerError``)."""
         if self._follower is None:
             self._follower = self._hs.nav.GreedyGeodesicFollower(
                 self._sim.pathfinder,
