@@ -23,6 +23,21 @@ ROOT = Path(__file__).resolve().parent.parent
 RERUN = Path(sys.executable).with_name("rerun")
 
 
+def fast_fit_args(model: str, data_args: list[str], root: Path) -> list[str]:
+    """`nrns train fit` of conf/train/MODEL.yaml for one batch on the CPU, into ``root``."""
+    return [
+        "train",
+        "fit",
+        "--config",
+        str(ROOT / f"conf/train/{model}.yaml"),
+        "--trainer.fast_dev_run=true",
+        *data_args,
+        f"--trainer.default_root_dir={root}",
+        "--trainer.accelerator=cpu",
+        "--trainer.enable_progress_bar=false",
+    ]
+
+
 def rerun_verify(paths: list[Path]) -> None:
     command = str(RERUN) if RERUN.exists() else shutil.which("rerun")
     assert command, "the rerun CLI (rerun-sdk) is not installed"

@@ -25,13 +25,21 @@ from nrns.models.encoder import EncoderConfig
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
 from nrns.viz.readback import recording_rows
-from tests.helpers import ROOT, all_oracle_agent, evaluate, rerun_verify
+from tests.helpers import all_oracle_agent, evaluate, fast_fit_args, rerun_verify
 
 ENCODER = EncoderConfig(input_height=48, input_width=64)
 
 
 def datasets(tiny_graphs):
     return {split: folder.parent.parent for split, folder in tiny_graphs.items()}
+
+
+def bc_fit(model: str, tiny_graphs, out) -> list[str]:
+    """`nrns train fit` of a BC baseline (conf/train/MODEL.yaml) for one batch on the tiny videos."""
+    folders = datasets(tiny_graphs)
+    data = [f"--data.init_args.train_dataset={folders['train']}", f"--data.init_args.val_dataset={folders['val']}"]
+    encoder = ["--data.init_args.encoder.input_height=48", "--data.init_args.encoder.input_width=64"]
+    return fast_fit_args(model, [*data, *encoder], out)
 
 
 def test_behavior_sequences_end_with_stop_at_the_goal_frame(tiny_graphs):
@@ -56,24 +64,7 @@ def test_behavior_sequences_end_with_stop_at_the_goal_frame(tiny_graphs):
 
 
 def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tiny_graphs, tmp_path, apartment_sim):
-    folders = datasets(tiny_graphs)
-    status = cli(
-        [
-            "train",
-            "fit",
-            "--config",
-            str(ROOT / "conf/train/bc.yaml"),
-            "--trainer.fast_dev_run=true",
-            f"--data.init_args.train_dataset={folders['train']}",
-            f"--data.init_args.val_dataset={folders['val']}",
-            "--data.init_args.encoder.input_height=48",
-            "--data.init_args.encoder.input_width=64",
-            f"--trainer.default_root_dir={tmp_path}",
-            "--trainer.accelerator=cpu",
-            "--trainer.enable_progress_bar=false",
-        ]
-    )
-    assert status == 0
+    assert cli(bc_fit("bc", tiny_graphs, tmp_path)) == 0
     checkpoint = tmp_path / "checkpoints" / "network.pt"
     BehaviorCloningNetwork().load_state_dict(torch.load(checkpoint, weights_only=True)["state_dict"])
     episodes = tmp_path / "episodes.json.gz"
@@ -109,21 +100,7 @@ def test_metric_map_places_what_depth_shows_around_the_agent():
 
 
 def test_bc_with_a_metric_map_trains_and_runs_in_the_evaluator(tiny_graphs, tmp_path, apartment_sim, capsys):
-    folders = datasets(tiny_graphs)
-    fit = [
-        "train",
-        "fit",
-        "--config",
-        str(ROOT / "conf/train/bc_map.yaml"),
-        "--trainer.fast_dev_run=true",
-        f"--data.init_args.train_dataset={folders['train']}",
-        f"--data.init_args.val_dataset={folders['val']}",
-        "--data.init_args.encoder.input_height=48",
-        "--data.init_args.encoder.input_width=64",
-        f"--trainer.default_root_dir={tmp_path}",
-        "--trainer.accelerator=cpu",
-        "--trainer.enable_progress_bar=false",
-    ]
+    fit = bc_fit("bc_map", tiny_graphs, tmp_path)
     mismatch = [f"--trainer.default_root_dir={tmp_path / 'mismatch'}", "--data.init_args.metric_map.size=16"]
     assert cli([*fit, *mismatch]) == 2
     assert "must be the network's metric_map" in capsys.readouterr().err

@@ -21,7 +21,7 @@ from nrns.errors import GraphError
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.models.distance import DistanceNetwork
 from nrns.models.target import TargetNetwork
-from tests.helpers import ROOT, make_dataset, tiny_video
+from tests.helpers import ROOT, fast_fit_args, make_dataset, tiny_video
 
 ENCODER = ["--encoder.input_height=32", "--encoder.input_width=32"]
 
@@ -54,19 +54,8 @@ def toy_dataset(tmp_path):
 
 
 def train_args(graphs: Path, val: Path, root: Path, model: str = "distance") -> list[str]:
-    return [
-        "train",
-        "fit",
-        "--config",
-        str(ROOT / f"conf/train/{model}.yaml"),
-        "--trainer.fast_dev_run=true",
-        f"--data.init_args.train_graphs={graphs}",
-        f"--data.init_args.val_graphs={val}",
-        "--data.init_args.samples_per_scene=20",
-        f"--trainer.default_root_dir={root}",
-        "--trainer.accelerator=cpu",
-        "--trainer.enable_progress_bar=false",
-    ]
+    data = [f"--data.init_args.train_graphs={graphs}", f"--data.init_args.val_graphs={val}"]
+    return fast_fit_args(model, [*data, "--data.init_args.samples_per_scene=20"], root)
 
 
 # 1. A corrupted graph file
