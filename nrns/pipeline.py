@@ -139,6 +139,14 @@ class StudyEvaluation:
     rows: str | None = None
     transfer: tuple[Path, ...] = ()
 
+    def __post_init__(self) -> None:
+        if self.rows is not None and not (CONF / "sweep" / f"{self.rows}.yaml").is_file():
+            names = sorted(p.stem for p in (CONF / "sweep").glob("*.yaml"))
+            raise ValueError(f"evaluation.rows {self.rows!r} is not a config of conf/sweep/: expected one of {names}")
+        names = [Path(other).name for other in self.transfer]
+        if len(set(names)) < len(names):
+            raise ValueError(f"evaluation.transfer {list(map(str, self.transfer))}: two studies of one folder name")
+
 
 @dataclass
 class Stage:
@@ -358,7 +366,7 @@ BC_MODELS = {"bc": "BC w/ ResNet + GRU", "bc_map": "BC w/ ResNet + Metric Map"} 
 
 def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) -> None:
     """``OUT/results.md`` and ``OUT/results.csv`` (and the same in ``OUT/seed<N>/``): every
-    sweep row and the BC baseline, from their per-episode records."""
+    sweep row, the BC baselines and the finished transfer rows, from their per-episode records."""
     from nrns.config import parse_command
     from nrns.eval.commands import sweep
     from nrns.eval.runner import RESULTS, finished_records

@@ -193,6 +193,8 @@ class NRNSCLI(LightningCLI):
         config = self.config[self.subcommand].as_dict()
         data = plain(config["data"])
         data.get("init_args", {}).pop("num_workers", None)
+        if data.get("init_args", {}).get("metric_map", "") is None:  # BC's option since: folders before it resume
+            del data["init_args"]["metric_map"]
         settings = {
             "model": plain(config["model"]),
             "data": data,

@@ -48,7 +48,7 @@ def test_nrns_test_files_are_read_by_their_setting(tmp_path):
         load_episodes(tmp_path / "bad")
 
 
-def test_pointnav_datasets_with_per_scene_content(tmp_path):
+def test_pointnav_datasets_with_per_scene_content(tmp_path, capsys):
     record = {
         "episode_id": "7",
         "scene_id": "data/scene_datasets/gibson/Cantwell.glb",
@@ -57,9 +57,12 @@ def test_pointnav_datasets_with_per_scene_content(tmp_path):
         "goals": [{"position": [1.0, 0.2, -4.0], "radius": 0.2}],
         "info": {"geodesic_distance": 2.0},
     }
+    far = {**record, "episode_id": "8", "goals": [{"position": [21.0, 0.2, -2.0], "radius": 0.2}]}
+    far["info"] = {"geodesic_distance": 20.0}
     write(tmp_path / "val" / "val.json.gz", {"episodes": []})
-    write(tmp_path / "val" / "content" / "Cantwell.json.gz", {"episodes": [record]})
+    write(tmp_path / "val" / "content" / "Cantwell.json.gz", {"episodes": [record, far]})
     (episode,) = load_episodes(tmp_path / "val" / "val.json.gz")
+    assert "1 episodes outside the paper's 1.5-10 m" in capsys.readouterr().err
     assert episode.scene_id == "Cantwell"
     assert episode.goal.heading == pytest.approx(math.pi / 2), "no goal rotation: facing along start to goal"
     assert episode.setting == ("straight", "easy"), "the paper's rule labels a file without settings"

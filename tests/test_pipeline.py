@@ -4,6 +4,8 @@ and a rerun redoes nothing."""
 import csv
 import json
 
+import pytest
+
 from nrns.cli import main as cli
 from nrns.pipeline import STAGES
 
@@ -49,8 +51,10 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
         *TOY,
         f"--out={tmp_path}",
         f"--tracking.uri={uri}",
-        f"--evaluation.transfer=[{tmp_path}, {tmp_path / 'untrained'}]",
+        f"--evaluation.transfer=[{tmp_path / 'other'}, {tmp_path / 'untrained'}]",
     ]
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "train").symlink_to(tmp_path / "train")  # another study, trained as this one is
     assert cli(["reproduce", *args]) == 0
     assert "[wait] nrns eval run" in capsys.readouterr().out, "a study not yet trained waits, the rest runs"
     journal = (tmp_path / STAGES).read_text().splitlines()
@@ -59,16 +63,36 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
     agents = {row["agent"] for row in table}
     bc = {"BC w/ ResNet + GRU", "BC w/ ResNet + Metric Map"}
     assert agents >= {"all learned", "random frontier", *bc} and "all oracle" not in agents, "Tables 1/2's rows"
-    assert f"all learned, modules of {tmp_path.name}" in agents, "a study's agent on this study's episodes (Table 4)"
+    assert "all learned, modules of other" in agents, "a study's agent on this study's episodes (Table 4)"
+    transfer = (tmp_path / "seed0" / "transfer" / "other" / "config.yaml").read_text()
+    assert str(tmp_path / "other" / "train" / "distance" / "checkpoints" / "network.pt") in transfer
     assert (tmp_path / "seed0" / "results.md").read_text() == (tmp_path / "results.md").read_text()
     exported = json.loads((tmp_path / "train" / "target" / "checkpoints" / "network.json").read_text())
     assert exported["monitor"] == "val/selection", "G_T's epoch is chosen by AUC among those meeting the FPR"
     study, children = tracked_study(uri)
     assert {"train encoder", "train target", "train distance", "train bc", "train bc_map", "sweep sweep"} <= children
-    assert {"eval bc", "eval bc_map", f"eval {tmp_path.name}"} <= children
+    assert {"eval bc", "eval bc_map", "eval other"} <= children
     assert study.data.metrics["seconds/train target"] > 0
     assert cli(["reproduce", *args]) == 0
     assert tracked_study(uri)[1] == children, "the rerun continues the study's run and redoes no stage"
     printed = capsys.readouterr().out
     assert "[run]" not in printed and "[done] nrns sweep" in printed
     assert (tmp_path / STAGES).read_text().splitlines() == journal
+
+
+def test_study_commands_of_the_other_tables(tmp_path):
+    from nrns.pipeline import StudyEncoder, StudyEpisodes, StudyEvaluation, StudyTraining, StudyVideos, study_stages
+
+    def commands(videos: StudyVideos, evaluation: StudyEvaluation) -> dict[str, str]:
+        parts = (StudyEncoder(), StudyTraining(), StudyTraining(), StudyTraining(), StudyEpisodes(), evaluation)
+        return {s.name: s.command for s in study_stages(videos, *parts, out=tmp_path, encoder_key="k")}
+
+    table3 = commands(StudyVideos(), StudyEvaluation())
+    assert "conf/sweep/ablation.yaml" in table3["sweep"] and "table1" not in table3["sweep"]
+    assert all("conf/sim/apartment.yaml" in table3[s] for s in ("videos train", "episodes", "sweep", "bc evaluation"))
+    noisy_home = commands(StudyVideos(family="home", noise=True), StudyEvaluation(rows="table1"))
+    for stage in ("videos train", "videos val", "episodes", "sweep", "bc evaluation", "bc_map evaluation"):
+        assert "conf/sim/home.yaml --config conf/sim/noisy.yaml" in noisy_home[stage], stage
+    assert "conf/sweep/ablation.yaml --config conf/sweep/table1.yaml" in noisy_home["sweep"]
+    with pytest.raises(ValueError, match=r"evaluation.rows 'tabel1' is not a config of conf/sweep/"):
+        StudyEvaluation(rows="tabel1")

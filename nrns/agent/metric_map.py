@@ -3,11 +3,13 @@ last few steps showed, around the agent, in its own frame.
 
 The paper's baseline "keeps a metric map built from the depth images", encoded by a linear
 layer. Here the map holds the depth points of the last ``window`` frames, placed with the
-odometry and cut out as a square of ``size`` x ``size`` cells centred on the agent, its
-heading up (rows along the agent's forward axis, columns along its left): one channel for
-obstacles (points between ``min_height`` and ``max_height`` above the floor), one for floor
-seen. The window bounds the cost and makes the map the same thing in training (segments of
-passive video) and at test time (episodes of any length).
+odometry and cut out as a square of ``size`` x ``size`` cells centred on the agent, in its
+frame (rows run along its forward axis, columns along its left): one channel for obstacles
+(points between ``min_height`` and ``max_height`` above the floor), one for floor seen. The
+window bounds the cost and the map's size in episodes of any length. Training builds each
+video frame's map from its own window (`video_maps`), so a segment's first maps also hold
+frames from before the segment; an agent's map at an episode's first steps holds only the
+steps so far.
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ PointNav/ImageNav datasets.
   habitat-lab builds ``NavigationEpisode(**record)`` and ``NavigationGoal(**goal)``, so what
   nrns adds (the setting, the goal's rotation) goes under ``info``. A file without a goal
   rotation gets the heading of the straight line from start to goal, and its setting from
-  the paper's rule (`classify`).
+  the paper's rule (`classify`); episodes outside the paper's 1.5-10 m are left out, and
+  their number printed.
 
 Positions are in Habitat's frame (y up); a scene id is the scan's name (``Allensville``), its
 path in the file comes from a template (``gibson/{scene}.glb``). Episodes are planar here:
@@ -23,6 +24,7 @@ heights read are dropped, and written as ``height`` (the floor the scene is used
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from typing import Callable
 
@@ -55,7 +57,7 @@ def scene_name(scene_id: str) -> str:
     return Path(str(scene_id)).name.split(".")[0]
 
 
-def _checked(where: str, build: Callable[[], Episode]) -> Episode:
+def _checked(where: str, build: Callable[[], Episode | None]) -> Episode | None:
     try:
         return build()
     except (KeyError, IndexError, TypeError, ValueError, OverflowError) as error:
@@ -87,10 +89,10 @@ def nrns_episode(record: dict, path_type: str, difficulty: str, where: str) -> E
     return _checked(where, build)
 
 
-def pointnav_episode(record: dict, where: str) -> Episode:
-    """An episode of a Habitat PointNav/ImageNav dataset."""
+def pointnav_episode(record: dict, where: str) -> Episode | None:
+    """An episode of a Habitat PointNav/ImageNav dataset; None outside the paper's settings."""
 
-    def build() -> Episode:
+    def build() -> Episode | None:
         start, goal = _planar(record["start_position"]), _planar(record["goals"][0]["position"])
         info = record["info"]
         start_heading = habitat_rotation_to_heading(record["start_rotation"])
@@ -99,6 +101,8 @@ def pointnav_episode(record: dict, where: str) -> Episode:
         geodesic = float(info["geodesic_distance"])
         euclidean = float(np.linalg.norm(goal - start))
         path_type, difficulty = classify(geodesic, euclidean, goal_heading - start_heading)
+        if info.get("difficulty", difficulty) is None:
+            return None
         return Episode(
             episode_id=str(record["episode_id"]),
             scene_id=scene_name(record["scene_id"]),
@@ -177,13 +181,27 @@ def save_pointnav_episodes(
     save_json_gz(Path(path), {"episodes": records})
 
 
-def _episodes_of_file(path: Path) -> list[Episode]:
-    records = read_episode_records(path)
+def episode_files(path: Path) -> list[Path]:
+    """The files the episodes of ``path`` are read from: a folder's NRNS test files (those of
+    its six that exist, in the settings' order), or the file, with the ``content/`` files of a
+    PointNav split file that has no episodes of its own."""
+    path = Path(path)
+    if path.is_dir():
+        files = [path / NRNS_FILE.format(path_type=p, difficulty=d) for p, d in SETTINGS]
+        if not any(f.is_file() for f in files):
+            names = ", ".join(f.name for f in files)
+            raise EpisodeError(f"{path}: folder holds none of the NRNS episode files ({names})")
+        return [f for f in files if f.is_file()]
     content = path.parent / "content"
-    if not records and content.is_dir():  # a PointNav split file: its episodes are per scene
-        return [e for scene in sorted(content.glob("*.json.gz")) for e in _episodes_of_file(scene)]
-    episodes = []
-    for i, record in enumerate(records):
+    if content.is_dir() and path.is_file() and not read_episode_records(path):
+        return sorted(content.glob("*.json.gz"))
+    return [path]
+
+
+def _episodes_of_file(path: Path) -> tuple[list[Episode], int]:
+    """The file's episodes, and how many PointNav ones lie outside the paper's settings."""
+    episodes, outside = [], 0
+    for i, record in enumerate(read_episode_records(path)):
         where = f"{path}: episode {i}"
         if not isinstance(record, dict):
             raise EpisodeError(f"{where}: not an episode record (a JSON object)")
@@ -191,18 +209,20 @@ def _episodes_of_file(path: Path) -> list[Episode]:
             episodes.append(nrns_episode(record, *nrns_file_setting(path), where).checked(where))
         elif "path_type" in record:
             episodes.append(Episode.from_habitat(record, where))
+        elif (episode := pointnav_episode(record, where)) is None:
+            outside += 1
         else:
-            episodes.append(pointnav_episode(record, where).checked(where))
-    return episodes
+            episodes.append(episode.checked(where))
+    return episodes, outside
 
 
 def read_any_layout(path: Path) -> list[Episode]:
-    """The episodes of an episode file in any layout above, or of a folder of NRNS test files
-    (those of its six that exist, in the settings' order)."""
-    path = Path(path)
-    if not path.is_dir():
-        return _episodes_of_file(path)
-    files = [path / NRNS_FILE.format(path_type=p, difficulty=d) for p, d in SETTINGS]
-    if not any(f.is_file() for f in files):
-        raise EpisodeError(f"{path}: folder holds none of the NRNS episode files ({', '.join(f.name for f in files)})")
-    return [e for f in files if f.is_file() for e in _episodes_of_file(f)]
+    """The episodes of an episode file in any layout above, or of a folder of NRNS test files."""
+    episodes, outside = [], 0
+    for file in episode_files(path):
+        read, left_out = _episodes_of_file(file)
+        episodes += read
+        outside += left_out
+    if outside:
+        print(f"{path}: {outside} episodes outside the paper's 1.5-10 m geodesic distances left out", file=sys.stderr)
+    return episodes

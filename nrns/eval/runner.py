@@ -55,7 +55,8 @@ class EvalConfig:
     """What to evaluate on.
 
     Args:
-        episodes: an episode file from `nrns eval episodes` (episodes.json.gz).
+        episodes: an episode file from `nrns eval episodes` (episodes.json.gz), the NRNS
+            authors' test files (one, or their folder) or a Habitat PointNav/ImageNav file.
         max_steps: steps per episode (paper: 500).
         per_setting: evaluate only the first this many episodes of each setting; None: all.
         seed: run seed; each episode's seed derives from it and the episode id.
@@ -183,6 +184,8 @@ def _init_worker(
         torch.set_num_threads(1)
 
     settings = settings_lines(world, spec, config)
+    if _worker.get("sim") is not None:
+        _worker["sim"].close()  # one simulator per process: habitat-sim allows no second
     _worker.update(
         sim=make_simulator(world),
         world=world,
@@ -273,9 +276,10 @@ def checksum(path: Path) -> str:
 def episodes_checksum(path: Path) -> str:
     """The SHA-256 of an episode file, or of the files it reads its episodes from: a folder
     of NRNS test files, a PointNav split file with its ``content/`` folder."""
-    path = Path(path)
-    files = sorted(path.glob("*.json.gz")) if path.is_dir() else [path, *sorted(path.parent.glob("content/*.json.gz"))]
-    if len(files) == 1 and files[0] == path:
+    from nrns.eval.episode_formats import episode_files
+
+    files = episode_files(path)
+    if files == [Path(path)]:
         return checksum(path)
     return hashlib.sha256("".join(f"{f.name} {checksum(f)}\n" for f in files).encode()).hexdigest()
 

@@ -53,12 +53,6 @@ class BehaviorCloningNetwork(nn.Module):
         return self.head(out), hidden
 
 
-def plain_numbers(values: dict) -> dict:
-    """Python's own int and float for jsonargparse's restricted ones (PositiveInt), which
-    ``torch.load(weights_only=True)`` refuses to read back."""
-    return {key: int(value) if isinstance(value, int) else float(value) for key, value in values.items()}
-
-
 class MetricMapBCNetwork(nn.Module):
     """BC w/ ResNet + Metric Map: the map's linear encoding (``map_dim``, ReLU) joined with
     the current and goal features, then an MLP (``hidden_dim``, ReLU) to the logits. The map
@@ -77,7 +71,7 @@ class MetricMapBCNetwork(nn.Module):
             "feature_dim": feature_dim,
             "hidden_dim": hidden_dim,
             "map_dim": map_dim,
-            "metric_map": plain_numbers(dataclasses.asdict(self.map_config)),
+            "metric_map": dataclasses.asdict(self.map_config),
         }
         cells = CHANNELS * self.map_config.size**2
         self.map_encoder = nn.Sequential(nn.Flatten(-3), nn.Linear(cells, map_dim), nn.ReLU())

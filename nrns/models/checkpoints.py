@@ -38,13 +38,27 @@ def class_path(cls: type) -> str:
     return f"{cls.__module__}.{cls.__qualname__}"
 
 
+def plain_values(value):
+    """Python's own int, float, str, list and dict for the values of init arguments
+    (jsonargparse's restricted numbers such as PositiveInt are subclasses, which
+    ``torch.load(weights_only=True)`` refuses to read back)."""
+    if isinstance(value, dict):
+        return {key: plain_values(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain_values(item) for item in value]
+    for kind in (bool, int, float, str):
+        if isinstance(value, kind):
+            return kind(value)
+    return value
+
+
 def save_network(network: nn.Module, path: Path) -> None:
-    """``network.pt``: ``class_path``, ``init_args`` (the network's ``init_args``: plain
-    numbers and strings) and ``state_dict``; loadable with ``torch.load(weights_only=True)``."""
+    """``network.pt``: ``class_path``, ``init_args`` (the network's ``init_args``: numbers,
+    strings and dicts of them) and ``state_dict``; loadable with ``torch.load(weights_only=True)``."""
     _write(
         {
             "class_path": class_path(type(network)),
-            "init_args": dict(network.init_args),
+            "init_args": plain_values(dict(network.init_args)),
             "state_dict": _cpu_state(network),
         },
         path,

@@ -17,7 +17,7 @@ import numpy as np
 
 from nrns.errors import ConfigError
 from nrns.geometry import Pose2, wrap_angle
-from nrns.sim.config import NoiseConfig, WorldConfig
+from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action, Simulator
 
 POSITION_TOLERANCE = 0.01  # metres
@@ -43,36 +43,41 @@ class CheckResult:
 
 @dataclass
 class Suite:
-    """The simulators of one run: exact (noise off), without sliding, noisy; each made on
-    first use from the world config."""
+    """The simulator of the check at hand: exact (noise off), without sliding, or noisy (the
+    world's noise models, on), made from the world config; one at a time, as habitat-sim
+    allows one per process, so the checks run grouped by variant."""
 
     make: Callable[[WorldConfig], Simulator]
     world: WorldConfig
     scene: str
     seed: int
-    made: dict = dataclasses.field(default_factory=dict)
+    variant: str | None = None
+    current: Simulator | None = None
 
     def sim(self, variant: str = "exact") -> Simulator:
-        if variant not in self.made:
+        if variant != self.variant:
+            self.close()
             quiet = dataclasses.replace(self.world.noise, actuation=False, sensor=False)
             worlds = {
                 "exact": dataclasses.replace(self.world, noise=quiet),
                 "no sliding": dataclasses.replace(
                     self.world, noise=quiet, agent=dataclasses.replace(self.world.agent, allow_sliding=False)
                 ),
-                "noisy": dataclasses.replace(self.world, noise=NoiseConfig(actuation=True, sensor=True)),
+                "noisy": dataclasses.replace(
+                    self.world, noise=dataclasses.replace(self.world.noise, actuation=True, sensor=True)
+                ),
             }
-            self.made[variant] = self.make(worlds[variant])
-            self.made[variant].load(self.scene)
-        return self.made[variant]
+            self.current, self.variant = self.make(worlds[variant]), variant
+            self.current.load(self.scene)
+        return self.current
 
     def rng(self, check: str) -> np.random.Generator:
         return np.random.default_rng([self.seed, sum(map(ord, check))])
 
     def close(self) -> None:
-        for sim in self.made.values():
-            sim.close()
-        self.made.clear()
+        if self.current is not None:
+            self.current.close()
+        self.current, self.variant = None, None
 
 
 def expect(condition: bool, detail: str) -> None:
@@ -246,16 +251,16 @@ def check_render(suite: Suite) -> str:
     return "identical RGB and depth; the agent stays where it was"
 
 
-CHECKS: dict[str, Callable[[Suite], str]] = {
+CHECKS: dict[str, Callable[[Suite], str]] = {  # grouped by the simulator variant they use
     "reset at a pose": check_reset_pose,
     "forward step": check_forward,
-    "wall collision": check_wall,
     "turns": check_turns,
     "metric depth": check_depth,
     "geodesic distance": check_geodesic,
     "shortest path": check_shortest_path,
-    "seeded noise": check_seeded_noise,
     "render at a pose": check_render,
+    "wall collision": check_wall,
+    "seeded noise": check_seeded_noise,
 }
 
 
