@@ -1,6 +1,5 @@
 # Two commands for a fresh machine: `make quickstart` and `make test`.
-# Both create .venv when it is missing and install the project into it (without byte-compiling
-# every installed file, about two minutes here: Python compiles what it imports).
+# Both create .venv when it is missing and install the project into it.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -13,8 +12,8 @@ install: $(STAMP)
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(PIP) install --no-compile -c constraints.txt torch==2.14.1 torchvision==0.29.1
-	$(PIP) install --no-compile -c constraints.txt -e ".[test]"
+	$(PIP) install -c constraints.txt torch==2.14.1 torchvision==0.29.1
+	$(PIP) install -c constraints.txt -e ".[test]"
 	touch $(STAMP)
 
 # The main job, small enough for a laptop (about five minutes here): preview the world,
