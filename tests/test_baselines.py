@@ -60,7 +60,9 @@ def test_behavior_sequences_end_with_stop_at_the_goal_frame(tiny_graphs):
         assert length == end - start + 1 <= 12
         assert item["action"][length - 1] == Action.STOP, "the goal frame's action is STOP"
         torch.testing.assert_close(item["goal"], item["current"][length - 1])
-        torch.testing.assert_close(item["action"][: length - 1], sequences.actions[video][start:end])
+        torch.testing.assert_close(
+            item["action"][: length - 1], torch.from_numpy(sequences.actions[video][start:end]).long()
+        )
 
 
 def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tiny_graphs, tmp_path, apartment_sim):

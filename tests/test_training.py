@@ -130,8 +130,9 @@ def test_target_pairs_of_frames_and_of_nodes(tiny_graphs):
         )
         data.setup("fit")
         train = data.datasets["train"]
-        assert len(train) > 0 and train.tensors["switch"].mean() == 0.5
-        assert train.tensors["current"].shape[1] == 512 and train.tensors["in_view"].dtype == torch.bool
+        assert len(train) > 0 and train.index["switch"].mean() == 0.5
+        item = train[0]
+        assert item["current"].shape == (512,) and item["in_view"].dtype == torch.bool
     frames, nodes = (
         TargetData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=10**6, views=views)
         for views in ("frames", "nodes")
@@ -140,7 +141,7 @@ def test_target_pairs_of_frames_and_of_nodes(tiny_graphs):
     assert len(frames.datasets["train"]) > 5 * len(nodes.datasets["train"]), "single frames give many more pairs"
     fewer = TargetData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=200)  # the default: a quarter
     fewer.setup("fit")
-    assert fewer.datasets["train"].tensors["switch"].mean() == pytest.approx(0.25, abs=0.02)
+    assert fewer.datasets["train"].index["switch"].mean() == pytest.approx(0.25, abs=0.02)
 
 
 def test_frontier_ranking_on_known_predictions():

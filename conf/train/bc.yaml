@@ -26,5 +26,4 @@ data:
     sequences_per_video: 50
     max_length: 40
     batch_size: 32
-    num_workers: 0
     seed: 0

@@ -34,6 +34,5 @@ data:
     sequences_per_video: 50
     max_length: 40
     batch_size: 32
-    num_workers: 0
     seed: 0
     metric_map: *metric_map

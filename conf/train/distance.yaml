@@ -30,5 +30,4 @@ data:
     val_graphs: runs/data/apartment_videos_val/graphs/random-0-96x128
     samples_per_scene: 1000
     batch_size: 32
-    num_workers: 0
     seed: 0

@@ -33,5 +33,4 @@ data:
     max_heading_deg: 20.0
     batches: mixed      # across scenes; scene draws each batch within one scene (not measured yet)
     batch_size: 64
-    num_workers: 0
     seed: 0

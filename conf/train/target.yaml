@@ -33,5 +33,4 @@ data:
       hfov_deg: 120.0
     positive_fraction: 0.25  # share of pairs with the goal in sight (fewer false alarms than 0.5)
     batch_size: 256
-    num_workers: 0
     seed: 0

@@ -10,6 +10,7 @@ without replacement, from a seeded generator.
 from __future__ import annotations
 
 import math
+import os
 from collections import defaultdict
 from pathlib import Path
 from typing import Optional
@@ -20,7 +21,8 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from nrns.agent.metric_map import MetricMapConfig
-from nrns.data.graphs import VideoGraph, load_graphs
+from nrns.data.graphs import VideoGraph, graphs_by_scene
+from nrns.data.npz import stored_array
 from nrns.data.samples import (
     FRONTIERS,
     GOALS,
@@ -28,61 +30,65 @@ from nrns.data.samples import (
     along_video,
     distance_candidates,
     distance_sample,
+    observed_nodes,
     sample_per_scene,
     sight_pairs,
 )
-from nrns.errors import ConfigError
+from nrns.errors import ConfigError, GraphError
 from nrns.geometry import pairwise_polar
-from nrns.models.encoder import FEATURE_DIM, EncoderConfig
-
-
-def _exemplar_features(store, graph: VideoGraph) -> np.ndarray:
-    """The graph's node features with each explored node's row its exemplar frame's own
-    feature (one frame, as the agent encodes; from ``store``, the graphs' `FeatureStore`),
-    not the cluster's mean."""
-    frames = store.get(graph.video_id)
-    features = graph.feature.copy()
-    features[graph.explored] = frames[graph.frame[graph.explored]]
-    return features
+from nrns.models.encoder import EncoderConfig
 
 
 class _DistanceSamples(Dataset):
-    def __init__(self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str, goals: str):
-        from torch_geometric.data import Data
+    """G_D samples, each made when asked for (in the DataLoader's workers) from its graph
+    file and, with ``exemplar`` features, the rows of its exemplar frames in the feature
+    cache: what is held is (graph, start, t, goal) per sample and where files lie."""
 
+    def __init__(self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str, goals: str):
         from nrns.data.features import FeatureStore
 
-        graphs = load_graphs(folder)
         store = FeatureStore.of_graphs(folder) if node_features == "exemplar" else None
-        by_scene: dict[str, list] = defaultdict(list)
-        for index, graph in enumerate(graphs):
-            by_scene[graph.scene] += [(index, *cut) for cut in distance_candidates(graph, goals)]
-        chosen = sample_per_scene(by_scene, per_scene, np.random.default_rng(seed))
-        features = {}
-        self.items = []
-        for index, start, t, goal in chosen:
-            if node_features == "exemplar" and index not in features:
-                features[index] = _exemplar_features(store, graphs[index])
-            sample = distance_sample(graphs[index], t, goal, frontier, features.get(index), start)
-            if sample is None:
-                continue
-            self.items.append(
-                Data(
-                    x=torch.from_numpy(sample.x),
-                    edge_index=torch.from_numpy(sample.edge_index),
-                    edge_attr=torch.from_numpy(sample.edge_attr),
-                    goal=torch.from_numpy(sample.goal)[None],
-                    frontier=torch.from_numpy(sample.frontier),
-                    spot=torch.from_numpy(sample.spot),
-                    distance=torch.from_numpy(sample.distance),
-                )
-            )
+        rng = np.random.default_rng(seed)
+        self.frontier, self.paths, self.exemplars, chosen = frontier, [], [], []
+        for scene, paths in sorted(graphs_by_scene(folder).items()):
+            graphs = [VideoGraph.load(path) for path in paths]  # one scene's graphs at a time
+            candidates = [(i, *cut) for i, graph in enumerate(graphs) for cut in distance_candidates(graph, goals)]
+            for i, start, t, goal in sample_per_scene({scene: candidates}, per_scene, rng):
+                if observed_nodes(graphs[i], start, t, frontier)[2].any():
+                    chosen.append((len(self.paths) + i, start, t, goal))
+            self.paths += paths
+            if store is not None:
+                self.exemplars += [store.stored(graph.video_id) for graph in graphs]
+        self.items = np.array(chosen, dtype=np.int64).reshape(-1, 4)
 
     def __len__(self):
         return len(self.items)
 
     def __getitem__(self, index):
-        return self.items[index]
+        from torch_geometric.data import Data
+
+        number, start, t, goal = (int(v) for v in self.items[index])
+        graph = VideoGraph.load(self.paths[number])
+        features = None
+        if self.exemplars:  # each explored node's exemplar frame, one frame as the agent encodes
+            features = graph.feature.copy()
+            features[graph.explored] = self.exemplars[number].rows(graph.frame[graph.explored])
+        sample = distance_sample(graph, t, goal, self.frontier, features, start)
+        return Data(
+            x=torch.from_numpy(sample.x),
+            edge_index=torch.from_numpy(sample.edge_index),
+            edge_attr=torch.from_numpy(sample.edge_attr),
+            goal=torch.from_numpy(sample.goal)[None],
+            frontier=torch.from_numpy(sample.frontier),
+            spot=torch.from_numpy(sample.spot),
+            distance=torch.from_numpy(sample.distance),
+        )
+
+
+def default_workers() -> int:
+    """DataLoader workers when none are given: one per core beyond the one that trains, at
+    least one and at most four (items are read from disk and decoded in them)."""
+    return min(4, max(1, len(os.sched_getaffinity(0)) - 1))
 
 
 class _SplitData(L.LightningDataModule):
@@ -106,12 +112,14 @@ class _SplitData(L.LightningDataModule):
 
     def _loader(self, dataset: Dataset, shuffle: bool):
         return DataLoader(
-            dataset,
-            batch_size=self.hparams.batch_size,
-            shuffle=shuffle,
-            drop_last=self.drop_last,
-            num_workers=self.hparams.num_workers,
+            dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, drop_last=self.drop_last, **self._workers()
         )
+
+    def _workers(self) -> dict:
+        """DataLoader worker settings: ``num_workers`` (None: `default_workers`), kept alive
+        across epochs."""
+        workers = default_workers() if self.hparams.num_workers is None else self.hparams.num_workers
+        return {"num_workers": workers, "persistent_workers": workers > 0}
 
     def setup(self, stage: str) -> None:
         wanted = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("predict",)}[stage]
@@ -176,7 +184,7 @@ class DistanceData(_GraphFolderData):
             goal (the authors'), or ``unseen``, a stretch of the walk and a goal outside it,
             before or after (`nrns.data.samples.distance_candidates`).
         batch_size: graphs per batch.
-        num_workers: DataLoader workers.
+        num_workers: DataLoader workers, which read and decode the items; None: `default_workers`.
         seed: seed of the sampling.
     """
 
@@ -190,7 +198,7 @@ class DistanceData(_GraphFolderData):
         node_features: str = "exemplar",
         goals: str = "any",
         batch_size: int = 32,
-        num_workers: int = 0,
+        num_workers: Optional[int] = None,
         seed: int = 0,
     ):
         super().__init__()
@@ -206,9 +214,7 @@ class DistanceData(_GraphFolderData):
     def _loader(self, dataset: Dataset, shuffle: bool):
         from torch_geometric.loader import DataLoader as GraphLoader
 
-        return GraphLoader(
-            dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, num_workers=self.hparams.num_workers
-        )
+        return GraphLoader(dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, **self._workers())
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
@@ -230,25 +236,34 @@ def _balanced(switch: np.ndarray, count: int, rng: np.random.Generator, positive
 TARGET_VIEWS = ("frames", "nodes")
 
 
-def _target_views(folder: Path, graphs: list[VideoGraph], views: str, stride: int):
-    """Per graph: the features, planar poses and metres along the video of the views G_T
-    pairs are made of: every ``stride``-th frame (its own feature and odometry), or the
-    explored nodes (cluster means and poses)."""
+def _target_views(folder: Path, paths: list[Path], views: str, stride: int):
+    """Per graph file: where the features of the views G_T pairs are made of lie (a
+    `StoredArray` and each view's row in it), their planar poses and metres along the video
+    between them: every ``stride``-th frame (its own feature and odometry), or the explored
+    nodes (cluster means and poses)."""
     if views == "nodes":
-        for graph in graphs:
-            explored = graph.explored
-            yield graph.feature[explored], graph.pose[explored], graph.distance[np.ix_(explored, explored)]
+        for path in paths:
+            graph = VideoGraph.load(path)
+            explored = np.nonzero(graph.explored)[0]
+            pose, along = graph.pose[explored], graph.distance[np.ix_(explored, explored)]
+            yield stored_array(path, "feature", GraphError), explored, pose, along
         return
     from nrns.data.features import FeatureStore
 
     store = FeatureStore.of_graphs(folder)
-    for graph in graphs:
-        odometry = store.dataset.motion(graph.video_id)["odometry"]
+    for path in paths:  # a dataset's graph files are named by video id (`iter_graphs`)
+        odometry = store.dataset.motion(path.stem)["odometry"]
         frames = np.arange(0, len(odometry), stride)
-        yield store.get(graph.video_id)[frames], odometry[frames], along_video(odometry, frames)
+        yield store.stored(path.stem), frames, odometry[frames], along_video(odometry, frames)
+
+
+_PAIR_LABELS = ("switch", "distance", "bearing", "in_view")
 
 
 class _TargetPairs(Dataset):
+    """G_T pairs; the two views' features are read from their files when an item is asked
+    for: what is held is the labels, the file and the two rows of each pair."""
+
     def __init__(
         self,
         folder: Path,
@@ -259,39 +274,34 @@ class _TargetPairs(Dataset):
         rule: SightRule,
         positive_fraction: float,
     ):
-        graphs = load_graphs(folder)
-        by_scene: dict[str, list] = defaultdict(list)
-        for graph, (features, poses, along) in zip(graphs, _target_views(folder, graphs, views, stride)):
-            by_scene[graph.scene].append((features, sight_pairs(poses, along, rule)))
         rng = np.random.default_rng(seed)
-        columns: dict[str, list] = defaultdict(list)
-        for scene in sorted(by_scene):
-            videos = by_scene[scene]
-            video = np.concatenate([np.full(len(pairs.switch), i) for i, (_, pairs) in enumerate(videos)])
-            merged = {name: np.concatenate([getattr(p, name) for _, p in videos]) for name in vars(videos[0][1])}
-            for i in _balanced(merged["switch"], per_scene, rng, positive_fraction):
-                features = videos[video[i]][0]
-                columns["current"].append(features[merged["current"][i]])
-                columns["goal"].append(features[merged["goal"][i]])
-                for name in ("switch", "distance", "bearing", "in_view"):
-                    columns[name].append(merged[name][i])
-        empty = {
-            "current": np.zeros((0, FEATURE_DIM)),
-            "goal": np.zeros((0, FEATURE_DIM)),
-            "in_view": np.zeros(0, bool),
-        }
-        self.tensors = {
-            name: torch.as_tensor(np.stack(columns[name]) if columns[name] else empty.get(name, np.zeros(0)))
-            for name in ("current", "goal", "switch", "distance", "bearing", "in_view")
-        }
-        for name in ("current", "goal", "switch", "distance", "bearing"):
-            self.tensors[name] = self.tensors[name].float()
+        self.sources, columns = [], defaultdict(list)
+        for _, paths in sorted(graphs_by_scene(folder).items()):  # one scene's pairs at a time
+            videos = list(_target_views(folder, paths, views, stride))
+            pairs = [sight_pairs(poses, along, rule) for _, _, poses, along in videos]
+            merged = {
+                "source": np.concatenate([np.full(len(p.switch), len(self.sources) + i) for i, p in enumerate(pairs)]),
+                "current": np.concatenate([rows[p.current] for (_, rows, _, _), p in zip(videos, pairs)]),
+                "goal": np.concatenate([rows[p.goal] for (_, rows, _, _), p in zip(videos, pairs)]),
+                **{name: np.concatenate([getattr(p, name) for p in pairs]) for name in _PAIR_LABELS},
+            }
+            chosen = _balanced(merged["switch"], per_scene, rng, positive_fraction)
+            for name, values in merged.items():
+                columns[name].append(values[chosen])
+            self.sources += [source for source, _, _, _ in videos]
+        self.index = {name: np.concatenate(values) for name, values in columns.items()}
 
     def __len__(self):
-        return len(self.tensors["switch"])
+        return len(self.index.get("switch", ()))
 
     def __getitem__(self, index):
-        return {name: tensor[index] for name, tensor in self.tensors.items()}
+        source = self.sources[self.index["source"][index]]
+        current, goal = source.rows(np.array([self.index["current"][index], self.index["goal"][index]]))
+        return {
+            "current": torch.from_numpy(current.astype(np.float32)),
+            "goal": torch.from_numpy(goal.astype(np.float32)),
+            **{name: torch.as_tensor(self.index[name][index]) for name in _PAIR_LABELS},
+        }
 
 
 class TargetData(_GraphFolderData):
@@ -311,7 +321,7 @@ class TargetData(_GraphFolderData):
         positive_fraction: share of pairs with the goal in sight (the agent asks G_T far
             more often out of sight than in: fewer positives, fewer false alarms).
         batch_size: pairs per batch.
-        num_workers: DataLoader workers.
+        num_workers: DataLoader workers, which read and decode the items; None: `default_workers`.
         seed: seed of the sampling.
     """
 
@@ -326,7 +336,7 @@ class TargetData(_GraphFolderData):
         sight: SightRule = SightRule(),
         positive_fraction: float = 0.25,
         batch_size: int = 256,
-        num_workers: int = 0,
+        num_workers: Optional[int] = None,
         seed: int = 0,
     ):
         super().__init__()
@@ -358,35 +368,37 @@ def pose_positive_pairs(
 class _FramePairs(Dataset):
     """Positive frame pairs; each item also gives where its first frame was: (video number,
     odometry x, y, heading), so that the loss can tell which other pairs of a batch are
-    truly elsewhere."""
+    truly elsewhere. Frames are read from the shards when an item is asked for (in the
+    DataLoader's workers): what is held is the pairs and where each video's frames lie."""
 
     def __init__(self, root: Path, pairs_per_video: int, max_distance: float, max_heading_deg: float, seed: int):
         from nrns.data.shards import VideoDataset
 
         dataset = VideoDataset(root)
         rng = np.random.default_rng(seed)
-        self.frames, self.pairs, places, scenes = [], [], [], []
-        offset = 0
-        for number, video in enumerate(dataset):
-            pairs = pose_positive_pairs(video.odometry, max_distance, max_heading_deg)
-            if len(pairs):
-                picks = pairs[rng.choice(len(pairs), size=min(pairs_per_video, len(pairs)), replace=False)]
-                self.pairs.append(picks + offset)
-                places.append(np.column_stack([np.full(len(picks), number), video.odometry[picks[:, 0]]]))
-                scenes += [video.scene] * len(picks)
-            self.frames.append(torch.from_numpy(video.rgb))
-            offset += video.frames
-        self.frames = torch.cat(self.frames)
-        self.pairs = torch.from_numpy(np.concatenate(self.pairs)) if self.pairs else torch.zeros(0, 2, dtype=torch.long)
+        self.videos, pairs, places, self.scenes = [], [], [], []
+        for number, video_id in enumerate(dataset.video_ids):
+            motion, frames = dataset.stored(video_id)
+            odometry = motion["odometry"]
+            candidates = pose_positive_pairs(odometry, max_distance, max_heading_deg)
+            if len(candidates):
+                picks = candidates[
+                    rng.choice(len(candidates), size=min(pairs_per_video, len(candidates)), replace=False)
+                ]
+                pairs.append(np.column_stack([np.full(len(picks), len(self.videos)), picks]))
+                places.append(np.column_stack([np.full(len(picks), number), odometry[picks[:, 0]]]))
+                self.scenes += [dataset.entry(video_id)["scene"]] * len(picks)
+                self.videos.append(frames)
+        self.pairs = np.concatenate(pairs) if pairs else np.zeros((0, 3), dtype=np.int64)
         self.places = torch.from_numpy(np.concatenate(places)).float() if places else torch.zeros(0, 4)
-        self.scenes = scenes
 
     def __len__(self):
         return len(self.pairs)
 
     def __getitem__(self, index):
-        a, b = self.pairs[index]
-        return self.frames[a], self.frames[b], self.places[index]
+        video, a, b = self.pairs[index]
+        frames = self.videos[video]
+        return torch.from_numpy(frames.frame(a)), torch.from_numpy(frames.frame(b)), self.places[index]
 
 
 class SceneBatches(torch.utils.data.Sampler):
@@ -426,7 +438,7 @@ BATCHES = ("scene", "mixed")
 
 
 class FramePairData(_DatasetFolderData):
-    """Positive frame pairs from passive videos (frames held in memory as uint8).
+    """Positive frame pairs from passive videos (frames read from the shards as needed).
 
     Args:
         train_dataset: dataset folder of training scenes.
@@ -438,7 +450,7 @@ class FramePairData(_DatasetFolderData):
             ``mixed``, across scenes (easy negatives: which scene a frame is from tells
             them apart); validation batches are mixed.
         batch_size: pairs per batch (the other pairs are the negatives).
-        num_workers: DataLoader workers.
+        num_workers: DataLoader workers, which read and decode the items; None: `default_workers`.
         seed: seed of the pair sampling.
     """
 
@@ -454,7 +466,7 @@ class FramePairData(_DatasetFolderData):
         max_heading_deg: float = 20.0,
         batches: str = "mixed",
         batch_size: int = 64,
-        num_workers: int = 0,
+        num_workers: Optional[int] = None,
         seed: int = 0,
     ):
         super().__init__()
@@ -474,54 +486,63 @@ class FramePairData(_DatasetFolderData):
                 "data.init_args.batches: scene trains on one process; use batches: mixed with several processes"
             )
         sampler = SceneBatches(self.datasets["train"].scenes, h.batch_size, h.seed)
-        return DataLoader(self.datasets["train"], batch_sampler=sampler, num_workers=h.num_workers)
+        return DataLoader(self.datasets["train"], batch_sampler=sampler, **self._workers())
 
 
 class _ActionSequences(Dataset):
     """Segments of passive videos with known actions: features of frames ``start..end``,
     the goal (frame ``end``'s feature), the video's actions, and STOP at ``end``; with a
-    ``metric_map``, each frame's map too (`nrns.agent.metric_map.video_maps`)."""
+    ``metric_map``, each frame's map too (cached, `nrns.data.features.MapStore`). Features
+    and maps are read from their caches when an item is asked for; what is held is the
+    segments, the actions and where the caches lie."""
 
     def __init__(self, root: Path, encoder, sequences_per_video: int, max_length: int, seed: int, metric_map=None):
-        from nrns.data.features import FeatureStore
+        from nrns.data.features import FeatureStore, MapStore
         from nrns.data.shards import VideoDataset
 
         dataset = VideoDataset(root)
         store = FeatureStore(dataset, encoder).compute(progress=False)
-        camera = _map_camera(root) if metric_map is not None else None
+        actions = {}
+        for video_id in dataset.video_ids:
+            action = dataset.motion(video_id)["action"]
+            if len(action) >= 2 and (action >= 0).all():  # else no actions recorded (real-world video)
+                actions[video_id] = action
+        maps = None
+        if metric_map is not None:
+            maps = MapStore(dataset, metric_map, _map_camera(root)).compute(progress=False, video_ids=list(actions))
         rng = np.random.default_rng(seed)
         self.max_length = max_length
-        self.features, self.actions, self.maps, self.segments = [], [], [], []
-        for video_id in dataset.video_ids:
-            actions = dataset.motion(video_id)["action"]
-            if len(actions) < 2 or (actions < 0).any():
-                continue  # no actions recorded (real-world video): nothing to clone
+        self.features, self.actions, self.maps, segments = [], [], [], []
+        for video_id, action in actions.items():
             index = len(self.features)
-            self.features.append(torch.from_numpy(store.get(video_id)))
-            self.actions.append(torch.from_numpy(actions.astype(np.int64)))
-            if camera is not None:
-                self.maps.append(torch.from_numpy(_video_maps(dataset, video_id, metric_map, camera)))
+            self.features.append(store.stored(video_id))
+            self.actions.append(action)
+            if maps is not None:
+                self.maps.append(maps.stored(video_id))
             for _ in range(sequences_per_video):
-                end = int(rng.integers(1, len(actions)))
+                end = int(rng.integers(1, len(action)))
                 start = max(0, end - int(rng.integers(1, max_length)))
-                self.segments.append((index, start, end))
+                segments.append((index, start, end))
+        self.segments = np.array(segments, dtype=np.int64).reshape(-1, 3)
 
     def __len__(self):
         return len(self.segments)
 
     def __getitem__(self, index):
-        video, start, end = self.segments[index]
+        video, start, end = (int(v) for v in self.segments[index])
         length = end - start + 1
-        current = torch.zeros(self.max_length, self.features[video].shape[1])
-        current[:length] = self.features[video][start : end + 1]
+        features = torch.from_numpy(self.features[video].read(start, end + 1).copy())
+        current = torch.zeros(self.max_length, features.shape[1])
+        current[:length] = features
         action = torch.zeros(self.max_length, dtype=torch.long)
-        action[: length - 1] = self.actions[video][start:end]
+        action[: length - 1] = torch.from_numpy(self.actions[video][start:end].astype(np.int64))
         mask = torch.zeros(self.max_length, dtype=torch.bool)
         mask[:length] = True
-        item = {"current": current, "goal": self.features[video][end], "action": action, "mask": mask}
+        item = {"current": current, "goal": features[-1], "action": action, "mask": mask}
         if self.maps:
-            item["map"] = torch.zeros((self.max_length, *self.maps[video].shape[1:]), dtype=torch.uint8)
-            item["map"][:length] = self.maps[video][start : end + 1]
+            maps = torch.from_numpy(self.maps[video].read(start, end + 1).copy())
+            item["map"] = torch.zeros((self.max_length, *maps.shape[1:]), dtype=torch.uint8)
+            item["map"][:length] = maps
         return item
 
 
@@ -535,18 +556,10 @@ def _map_camera(root: Path):
     return world.camera
 
 
-def _video_maps(dataset, video_id: str, config, camera) -> np.ndarray:
-    from nrns.agent.metric_map import video_maps
-
-    video = dataset.load(video_id)
-    if video.depth is None:
-        raise ConfigError(f"{dataset.root}: video {video_id} has no depth for data.init_args.metric_map")
-    return video_maps(config, video.depth, video.odometry, camera.hfov_deg, camera.sensor_height)
-
-
 class BehaviorData(_DatasetFolderData):
     """Action sequences from passive videos for the behaviour-cloning baseline (frame
-    features cached per dataset and encoder, as graph building does).
+    features cached per dataset and encoder, as graph building does, and metric maps per
+    dataset and map settings).
 
     Args:
         train_dataset: dataset folder of training scenes.
@@ -555,7 +568,7 @@ class BehaviorData(_DatasetFolderData):
         sequences_per_video: segments drawn per video.
         max_length: frames per segment at most (the last one is the goal).
         batch_size: segments per batch.
-        num_workers: DataLoader workers.
+        num_workers: DataLoader workers, which read and decode the items; None: `default_workers`.
         seed: seed of the segment sampling.
         metric_map: the metric map of each frame, for BC w/ ResNet + Metric Map (the
             network's own); None for BC w/ ResNet + GRU.
@@ -571,7 +584,7 @@ class BehaviorData(_DatasetFolderData):
         sequences_per_video: int = 50,
         max_length: int = 40,
         batch_size: int = 32,
-        num_workers: int = 0,
+        num_workers: Optional[int] = None,
         seed: int = 0,
         metric_map: Optional[MetricMapConfig] = None,
     ):

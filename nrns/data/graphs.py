@@ -29,6 +29,7 @@ import sys
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -427,32 +428,48 @@ def build_graphs(
     return folder
 
 
-def load_graphs(folder: Path) -> list[VideoGraph]:
-    """Every graph of a graph folder, each checked (`VideoGraph.load`). When the folder is
-    a dataset's (``DATASET/graphs/<key>/``), every video of the dataset must have its graph,
-    made from the shard the dataset holds now."""
+def iter_graphs(folder: Path) -> Iterator[tuple[Path, VideoGraph]]:
+    """Every graph file of a graph folder and its graph, one at a time, each checked
+    (`VideoGraph.load`). When the folder is a dataset's (``DATASET/graphs/<key>/``), every
+    video of the dataset must have its graph, named by its video id and made from the shard
+    the dataset holds now."""
     folder = Path(folder)
     paths = sorted(folder.glob("*.npz"))
     if not paths:
         raise GraphError(f"{folder}: no graphs (*.npz); run `nrns data graphs` first")
-    graphs = [VideoGraph.load(p) for p in paths]
     root = folder.parent.parent
-    if not (root / MANIFEST).is_file():
-        return graphs
-    dataset = VideoDataset(root)
-    listed = set(dataset.video_ids)
-    missing = sorted(listed - {g.video_id for g in graphs})
-    if missing:
-        raise GraphError(
-            f"{folder}: {len(missing)} videos of {root} have no graph ({', '.join(missing[:3])}...); run `nrns "
-            f"data graphs --dataset {root}` to finish"
-        )
-    for path, graph in zip(paths, graphs):
-        problem = (
-            dataset.source_change(graph.video_id, graph.source_sha256, path)
-            if graph.video_id in listed
-            else "its video is not in the dataset"
-        )
-        if problem is not None:
-            raise GraphError(f"{path}: {problem}; run `nrns data graphs --dataset {root}` to rebuild it")
-    return graphs
+    dataset = VideoDataset(root) if (root / MANIFEST).is_file() else None
+    if dataset is not None:
+        listed = set(dataset.video_ids)
+        missing = sorted(listed - {p.stem for p in paths})
+        if missing:
+            raise GraphError(
+                f"{folder}: {len(missing)} videos of {root} have no graph ({', '.join(missing[:3])}...); run "
+                f"`nrns data graphs --dataset {root}` to finish"
+            )
+    for path in paths:
+        graph = VideoGraph.load(path)
+        if dataset is not None:
+            if graph.video_id not in listed:
+                problem = "its video is not in the dataset"
+            elif graph.video_id != path.stem:
+                problem = f"holds the graph of video {graph.video_id}, not of the video its name says"
+            else:
+                problem = dataset.source_change(graph.video_id, graph.source_sha256, path)
+            if problem is not None:
+                raise GraphError(f"{path}: {problem}; run `nrns data graphs --dataset {root}` to rebuild it")
+        yield path, graph
+
+
+def load_graphs(folder: Path) -> list[VideoGraph]:
+    """Every graph of a graph folder, checked as `iter_graphs` checks them."""
+    return [graph for _, graph in iter_graphs(folder)]
+
+
+def graphs_by_scene(folder: Path) -> dict[str, list[Path]]:
+    """The graph files of a folder by scene, in file order, each checked once
+    (`iter_graphs`): training datasets then read one scene's graphs at a time."""
+    by_scene: dict[str, list[Path]] = {}
+    for path, graph in iter_graphs(folder):
+        by_scene.setdefault(graph.scene, []).append(path)
+    return by_scene

@@ -67,6 +67,21 @@ def distance_candidates(graph: VideoGraph, goals: str = "any") -> list[tuple[int
 FRONTIERS = ("spots", "all")
 
 
+def observed_nodes(graph: VideoGraph, start: int, t: int, frontier: str = "spots"):
+    """Masks over the graph's nodes of what the walk from frame ``start`` to ``t`` has seen:
+    (visited explored nodes, spots added from them, the frontier)."""
+    visited = np.zeros(graph.nodes, dtype=bool)
+    visited[graph.cluster_of_frame[start : t + 1]] = True
+    src, dst = graph.edge_index
+    spots = ~graph.explored & np.isin(graph.parent, np.nonzero(visited)[0])
+    on_frontier = spots.copy()
+    if frontier == "all" or graph.explored.all():  # a video without depth: its spots merged
+        touches = np.zeros(graph.nodes, dtype=bool)
+        touches[dst[visited[src]]] = True
+        on_frontier |= graph.explored & ~visited & touches
+    return visited, spots, on_frontier
+
+
 def distance_sample(
     graph: VideoGraph,
     t: int,
@@ -78,17 +93,10 @@ def distance_sample(
     """The sub-graph observed from frame ``start`` to frame ``t`` with goal node ``goal``;
     None without frontier. ``features`` replaces the graph's node features (explored nodes'
     rows)."""
-    visited = np.zeros(graph.nodes, dtype=bool)
-    visited[graph.cluster_of_frame[start : t + 1]] = True
-    src, dst = graph.edge_index
-    spots = ~graph.explored & np.isin(graph.parent, np.nonzero(visited)[0])
-    on_frontier = spots.copy()
-    if frontier == "all" or graph.explored.all():  # a video without depth: its spots merged
-        touches = np.zeros(graph.nodes, dtype=bool)
-        touches[dst[visited[src]]] = True
-        on_frontier |= graph.explored & ~visited & touches
+    visited, spots, on_frontier = observed_nodes(graph, start, t, frontier)
     if not on_frontier.any():
         return None
+    src, dst = graph.edge_index
     keep = visited | on_frontier
     local = -np.ones(graph.nodes, dtype=np.int64)
     local[keep] = np.arange(keep.sum())

@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from nrns.data.npz import read_npz, scalar_text, write_npz
+from nrns.data.npz import StoredArray, read_npz, scalar_text, stored_array, write_npz
 from nrns.errors import ShardError
 
 FORMAT_VERSION = 1
@@ -159,35 +159,61 @@ _DTYPES = {
 }
 
 
+def _check_offsets(path: Path, field: str, blob_length: int, offsets: np.ndarray, frames: int) -> None:
+    """``{field}_offsets`` cuts a blob of ``blob_length`` bytes into ``frames`` non-empty frames."""
+    if offsets.shape != (frames + 1,) or offsets[0] != 0 or offsets[-1] != blob_length or np.any(np.diff(offsets) <= 0):
+        raise ShardError(f"{path}: field {field}_offsets does not describe {frames} frames in {field}_png")
+
+
+def _decode_frame(path: Path, field: str, t: int, data: np.ndarray, shape: tuple[int, ...], dtype, flags: int):
+    """Frame ``t`` of ``{field}_png`` from its PNG bytes, checked to be of ``shape`` and ``dtype``."""
+    try:
+        image = cv2.imdecode(data, flags)
+    except cv2.error:
+        image = None
+    if image is None:
+        raise ShardError(f"{path}: field {field}_png: frame {t} is not a valid PNG")
+    if image.shape != shape or image.dtype != dtype:
+        raise ShardError(
+            f"{path}: field {field}_png: frame {t} decodes to {image.dtype} {image.shape}, expected "
+            f"{np.dtype(dtype)} {shape}"
+        )
+    return image
+
+
 def _decode_frames(
     path: Path, field: str, arrays: dict[str, np.ndarray], shape: tuple[int, ...], dtype, flags: int
 ) -> np.ndarray:
     """The frames of ``{field}_png``, each checked to decode to ``shape`` and ``dtype``."""
     blob, offsets = arrays[f"{field}_png"], arrays[f"{field}_offsets"]
-    frames = shape[0]
-    if (
-        blob.ndim != 1
-        or offsets.shape != (frames + 1,)
-        or offsets[0] != 0
-        or offsets[-1] != len(blob)
-        or np.any(np.diff(offsets) <= 0)
-    ):
-        raise ShardError(f"{path}: field {field}_offsets does not describe {frames} frames in {field}_png")
-    images = []
-    for t in range(frames):
-        try:
-            image = cv2.imdecode(blob[offsets[t] : offsets[t + 1]], flags)
-        except cv2.error:
-            image = None
-        if image is None:
-            raise ShardError(f"{path}: field {field}_png: frame {t} is not a valid PNG")
-        if image.shape != shape[1:] or image.dtype != dtype:
-            raise ShardError(
-                f"{path}: field {field}_png: frame {t} decodes to {image.dtype} {image.shape}, expected "
-                f"{np.dtype(dtype)} {shape[1:]}"
-            )
-        images.append(image)
-    return np.stack(images)
+    if blob.ndim != 1:
+        raise ShardError(f"{path}: field {field}_png must be a 1-D byte array, got shape {blob.shape}")
+    _check_offsets(path, field, len(blob), offsets, shape[0])
+    return np.stack(
+        [
+            _decode_frame(path, field, t, blob[offsets[t] : offsets[t + 1]], shape[1:], dtype, flags)
+            for t in range(shape[0])
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class StoredFrames:
+    """The RGB frames of one shard, each read from disk and decoded when asked for
+    (`frame`): what a streaming dataset holds of a video instead of its decoded frames."""
+
+    blob: StoredArray
+    offsets: np.ndarray  # (T + 1,) byte offsets of each frame's PNG in the blob
+    shape: tuple[int, int, int]  # (height, width, 3)
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    def frame(self, t: int) -> np.ndarray:
+        """Frame ``t``, (H, W, 3) uint8 RGB, as `read_shard` decodes it."""
+        data = self.blob.read(int(self.offsets[t]), int(self.offsets[t + 1]))
+        image = _decode_frame(self.blob.path, "rgb", t, data, self.shape, np.uint8, cv2.IMREAD_COLOR)
+        return np.ascontiguousarray(image[..., ::-1])
 
 
 _IMAGE_FIELDS = ("rgb_png", "rgb_offsets", "depth_png", "depth_offsets")
@@ -257,6 +283,21 @@ def read_motion(path: Path, entry: dict | None = None) -> dict[str, np.ndarray]:
         }
         _check_against_manifest(path, found, entry)
     return {name: arrays[name] for name in ("frame_index", "true_pose", "odometry", "action")}
+
+
+def read_stored(path: Path, entry: dict | None = None) -> tuple[dict[str, np.ndarray], StoredFrames]:
+    """`read_motion` of one shard and where its RGB frames lie (`StoredFrames`), checked as
+    far as can be without decoding them; each frame is checked when it is read."""
+    motion = read_motion(path, entry)
+    offsets = read_npz(path, ShardError, ("rgb_offsets", "image_size"))
+    if "rgb_offsets" not in offsets or offsets["rgb_offsets"].dtype != np.int64:
+        raise ShardError(f"{path}: field rgb_offsets is missing or not int64")
+    blob = stored_array(path, "rgb_png", ShardError)
+    if blob.dtype != np.uint8 or len(blob.shape) != 1:
+        raise ShardError(f"{path}: field rgb_png must be a 1-D byte array, got {blob.dtype} {blob.shape}")
+    _check_offsets(path, "rgb", blob.shape[0], offsets["rgb_offsets"], len(motion["frame_index"]))
+    height, width = (int(v) for v in offsets["image_size"])
+    return motion, StoredFrames(blob, offsets["rgb_offsets"], (height, width, 3))
 
 
 def read_shard(path: Path, entry: dict | None = None) -> Video:
@@ -400,6 +441,12 @@ class VideoDataset:
         """Poses, odometry and actions of a video (`read_motion`): no image decoded."""
         entry = self.entry(video_id)
         return read_motion(self.root / entry["file"], entry)
+
+    def stored(self, video_id: str) -> tuple[dict[str, np.ndarray], StoredFrames]:
+        """Poses, odometry and actions of a video, and its frames to be read one at a time
+        (`read_stored`): what a streaming dataset keeps of it."""
+        entry = self.entry(video_id)
+        return read_stored(self.root / entry["file"], entry)
 
     def source_change(self, video_id: str, sha256: str, derived: Path) -> str | None:
         """Why ``derived``, a file made from the video's shard when the shard's checksum was

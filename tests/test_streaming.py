@@ -1,0 +1,143 @@
+"""Training datasets read their items from the shards and caches on demand: each item equals
+what decoding the whole file gives, damage found late is named, and what a dataset holds is
+its index, not its data."""
+
+import pickle
+import zipfile
+
+import numpy as np
+import pytest
+import torch
+
+from nrns.data.features import FeatureStore
+from nrns.data.graphs import VideoGraph
+from nrns.data.npz import stored_array, write_npz
+from nrns.data.samples import distance_sample
+from nrns.data.shards import VideoDataset, read_shard
+from nrns.errors import InputError, ShardError
+from tests.helpers import make_dataset, tiny_video
+
+
+def test_rows_read_in_place_are_the_rows_of_the_file(tmp_path):
+    values = np.arange(60, dtype=np.float32).reshape(12, 5)
+    write_npz(tmp_path / "a.npz", {"values": values, "name": np.array("x")})
+    stored = stored_array(tmp_path / "a.npz", "values", InputError)
+    np.testing.assert_array_equal(stored.read(3, 7), values[3:7])
+    np.testing.assert_array_equal(stored.rows(np.array([9, 0, 9])), values[[9, 0, 9]])
+    with pytest.raises(InputError, match=r"a.npz: rows 10..13 are outside the stored 12"):
+        stored.read(10, 13)
+    with pytest.raises(InputError, match=r"a.npz: member name.npy cannot be read in place: is <U1 \(\)"):
+        stored_array(tmp_path / "a.npz", "name", InputError)
+    np.savez_compressed(tmp_path / "packed.npz", values=values)
+    with pytest.raises(InputError, match=r"packed.npz: member values.npy cannot be read in place: is compressed"):
+        stored_array(tmp_path / "packed.npz", "values", InputError)
+    (tmp_path / "a.npz").write_bytes((tmp_path / "a.npz").read_bytes()[: stored.offset + 100])
+    with pytest.raises(InputError, match=r"a.npz: truncated since it was indexed"):
+        stored.read(0, 12)
+
+
+def test_frames_read_one_at_a_time_are_the_decoded_video_and_late_damage_is_named(tmp_path):
+    make_dataset(tmp_path, [tiny_video(frames=6)])
+    dataset = VideoDataset(tmp_path)
+    motion, frames = dataset.stored("toy_v0000")
+    video = read_shard(tmp_path / "videos/toy_v0000.npz")
+    assert len(frames) == 6
+    np.testing.assert_array_equal(motion["odometry"], video.odometry)
+    for t in range(6):
+        np.testing.assert_array_equal(frames.frame(t), video.rgb[t])
+    shard = tmp_path / "videos/toy_v0000.npz"
+    data = bytearray(shard.read_bytes())
+    start = frames.blob.offset + int(frames.offsets[2])
+    data[start + 40 : start + 60] = bytes(20)  # inside frame 2's PNG, after the dataset was indexed
+    shard.write_bytes(bytes(data))
+    with pytest.raises(ShardError, match=r"toy_v0000.npz: field rgb_png: frame 2 is not a valid PNG"):
+        frames.frame(2)
+    with pytest.raises(ShardError, match="checksum mismatch"):
+        dataset.stored("toy_v0000")
+
+
+def test_a_shard_whose_offsets_overrun_its_frames_is_refused_before_training(tmp_path):
+    make_dataset(tmp_path, [tiny_video(frames=4)])
+    shard = tmp_path / "videos/toy_v0000.npz"
+    with zipfile.ZipFile(shard) as archive:
+        arrays = {info.filename[:-4]: np.load(archive.open(info)) for info in archive.infolist()}
+    arrays["rgb_offsets"] = arrays["rgb_offsets"] * 2
+    write_npz(shard, arrays)
+    with pytest.raises(ShardError, match=r"toy_v0000.npz: field rgb_offsets does not describe 4 frames in rgb_png"):
+        from nrns.data.shards import read_stored
+
+        read_stored(shard)
+
+
+def _pickled_bytes(dataset) -> int:
+    return len(pickle.dumps(dataset))
+
+
+def test_frame_pairs_are_read_from_the_shards(tiny_graphs):
+    from nrns.data.datamodules import FramePairData
+
+    data = FramePairData(tiny_graphs["train"].parent.parent, tiny_graphs["val"].parent.parent, num_workers=0)
+    data.setup("fit")
+    pairs = data.datasets["train"]
+    dataset = VideoDataset(tiny_graphs["train"].parent.parent)
+    videos = [read_shard(dataset.root / e["file"]) for e in dataset.entries]
+    numbers = [n for n, v in enumerate(videos) if len(pairs.places) and (pairs.places[:, 0] == n).any()]
+    for index in range(0, len(pairs), 7):
+        first, second, place = pairs[index]
+        video_number, a, b = pairs.pairs[index]
+        video = videos[numbers[video_number]]
+        assert int(place[0]) == numbers[video_number]
+        torch.testing.assert_close(first, torch.from_numpy(video.rgb[a]))
+        torch.testing.assert_close(second, torch.from_numpy(video.rgb[b]))
+    frame_bytes = sum(v.rgb.nbytes for v in videos)
+    assert _pickled_bytes(pairs) < frame_bytes / 20, "the dataset holds its index, not the frames"
+
+
+def test_target_pairs_read_their_two_views_from_the_feature_cache(tiny_graphs):
+    from nrns.data.datamodules import TargetData
+
+    data = TargetData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=300, num_workers=0)
+    data.setup("fit")
+    pairs = data.datasets["train"]
+    store = FeatureStore.of_graphs(tiny_graphs["train"])
+    for index in range(0, len(pairs), 11):
+        item = pairs[index]
+        features = store.get(pairs.sources[pairs.index["source"][index]].path.stem)
+        torch.testing.assert_close(item["current"], torch.from_numpy(features[pairs.index["current"][index]]))
+        torch.testing.assert_close(item["goal"], torch.from_numpy(features[pairs.index["goal"][index]]))
+        assert float(item["switch"]) == pairs.index["switch"][index]
+    cache_bytes = sum(store.get(v).nbytes for v in store.dataset.video_ids)
+    assert _pickled_bytes(pairs) < cache_bytes, "the dataset holds its index, not the features"
+
+
+def test_distance_samples_are_made_from_their_graph_and_exemplar_frames(tiny_graphs):
+    from nrns.data.datamodules import DistanceData
+
+    data = DistanceData(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=40, num_workers=0)
+    data.setup("fit")
+    samples = data.datasets["train"]
+    store = FeatureStore.of_graphs(tiny_graphs["train"])
+    assert len(samples) > 0
+    for index in range(0, len(samples), 5):
+        number, start, t, goal = samples.items[index]
+        graph = VideoGraph.load(samples.paths[number])
+        features = graph.feature.copy()
+        features[graph.explored] = store.get(graph.video_id)[graph.frame[graph.explored]]
+        expected = distance_sample(graph, int(t), int(goal), "spots", features, int(start))
+        item = samples[index]
+        np.testing.assert_array_equal(item.x.numpy(), expected.x)
+        np.testing.assert_array_equal(item.distance.numpy(), expected.distance)
+        np.testing.assert_array_equal(item.edge_index.numpy(), expected.edge_index)
+
+
+def test_loaders_use_workers_by_default_and_keep_them(tiny_graphs):
+    from nrns.data.datamodules import DistanceData, TargetData, default_workers
+
+    assert 1 <= default_workers() <= 4
+    for module in (TargetData, DistanceData):
+        data = module(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=20)
+        data.setup("fit")
+        loader = data.train_dataloader()
+        assert loader.num_workers == default_workers() and loader.persistent_workers
+        batch = next(iter(loader))
+        assert batch is not None
