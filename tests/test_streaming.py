@@ -26,10 +26,10 @@ def test_rows_read_in_place_are_the_rows_of_the_file(tmp_path):
     np.testing.assert_array_equal(stored.rows(np.array([9, 0, 9])), values[[9, 0, 9]])
     with pytest.raises(InputError, match=r"a.npz: rows 10..13 are outside the stored 12"):
         stored.read(10, 13)
-    with pytest.raises(InputError, match=r"a.npz: member name.npy cannot be read in place: is <U1 \(\)"):
+    with pytest.raises(InputError, match=r"a.npz: member name.npy is <U1 \(\), expected an array of rows"):
         stored_array(tmp_path / "a.npz", "name", InputError)
     np.savez_compressed(tmp_path / "packed.npz", values=values)
-    with pytest.raises(InputError, match=r"packed.npz: member values.npy cannot be read in place: is compressed"):
+    with pytest.raises(InputError, match=r"packed.npz: cannot be read in place \(member values.npy\): is compressed"):
         stored_array(tmp_path / "packed.npz", "values", InputError)
     (tmp_path / "a.npz").write_bytes((tmp_path / "a.npz").read_bytes()[: stored.offset + 100])
     with pytest.raises(InputError, match=r"a.npz: truncated since it was indexed"):
@@ -120,7 +120,7 @@ def test_distance_samples_are_made_from_their_graph_and_exemplar_frames(tiny_gra
     assert len(samples) > 0
     for index in range(0, len(samples), 5):
         number, start, t, goal = samples.items[index]
-        graph = VideoGraph.load(samples.paths[number])
+        graph = VideoGraph.load(samples.graphs[number].path)
         features = graph.feature.copy()
         features[graph.explored] = store.get(graph.video_id)[graph.frame[graph.explored]]
         expected = distance_sample(graph, int(t), int(goal), "spots", features, int(start))

@@ -22,7 +22,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from nrns.agent.metric_map import MetricMapConfig
 from nrns.data.graphs import VideoGraph, graphs_by_scene
-from nrns.data.npz import stored_array
+from nrns.data.npz import npz_layout, stored_array
 from nrns.data.samples import (
     FRONTIERS,
     GOALS,
@@ -42,21 +42,22 @@ from nrns.models.encoder import EncoderConfig
 class _DistanceSamples(Dataset):
     """G_D samples, each made when asked for (in the DataLoader's workers) from its graph
     file and, with ``exemplar`` features, the rows of its exemplar frames in the feature
-    cache: what is held is (graph, start, t, goal) per sample and where files lie."""
+    cache: what is held is (graph, start, t, goal) per sample and where each file's arrays
+    lie (`npz_layout`: a graph is read with one ``pread``)."""
 
     def __init__(self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str, goals: str):
         from nrns.data.features import FeatureStore
 
         store = FeatureStore.of_graphs(folder) if node_features == "exemplar" else None
         rng = np.random.default_rng(seed)
-        self.frontier, self.paths, self.exemplars, chosen = frontier, [], [], []
+        self.frontier, self.graphs, self.exemplars, chosen = frontier, [], [], []
         for scene, paths in sorted(graphs_by_scene(folder).items()):
             graphs = [VideoGraph.load(path) for path in paths]  # one scene's graphs at a time
             candidates = [(i, *cut) for i, graph in enumerate(graphs) for cut in distance_candidates(graph, goals)]
             for i, start, t, goal in sample_per_scene({scene: candidates}, per_scene, rng):
                 if observed_nodes(graphs[i], start, t, frontier)[2].any():
-                    chosen.append((len(self.paths) + i, start, t, goal))
-            self.paths += paths
+                    chosen.append((len(self.graphs) + i, start, t, goal))
+            self.graphs += [npz_layout(path, GraphError) for path in paths]
             if store is not None:
                 self.exemplars += [store.stored(graph.video_id) for graph in graphs]
         self.items = np.array(chosen, dtype=np.int64).reshape(-1, 4)
@@ -68,7 +69,7 @@ class _DistanceSamples(Dataset):
         from torch_geometric.data import Data
 
         number, start, t, goal = (int(v) for v in self.items[index])
-        graph = VideoGraph.load(self.paths[number])
+        graph = VideoGraph.load(self.graphs[number].path, self.graphs[number])
         features = None
         if self.exemplars:  # each explored node's exemplar frame, one frame as the agent encodes
             features = graph.feature.copy()
@@ -295,13 +296,24 @@ class _TargetPairs(Dataset):
         return len(self.index.get("switch", ()))
 
     def __getitem__(self, index):
-        source = self.sources[self.index["source"][index]]
-        current, goal = source.rows(np.array([self.index["current"][index], self.index["goal"][index]]))
-        return {
-            "current": torch.from_numpy(current.astype(np.float32)),
-            "goal": torch.from_numpy(goal.astype(np.float32)),
-            **{name: torch.as_tensor(self.index[name][index]) for name in _PAIR_LABELS},
-        }
+        return self.__getitems__([index])[0]
+
+    def __getitems__(self, indices: list[int]) -> list[dict]:
+        """The items of a batch, each source file opened once (the DataLoader asks for a
+        whole batch at a time)."""
+        indices = np.asarray(indices)
+        sources = self.index["source"][indices]
+        views = np.zeros((len(indices), 2, self.sources[sources[0]].shape[1]), dtype=np.float32)
+        for source in np.unique(sources):
+            mine = np.nonzero(sources == source)[0]
+            rows = np.stack([self.index["current"][indices[mine]], self.index["goal"][indices[mine]]], axis=1)
+            views[mine] = self.sources[source].rows(rows.ravel()).reshape(len(mine), 2, -1)
+        labels = {name: torch.from_numpy(np.ascontiguousarray(self.index[name][indices])) for name in _PAIR_LABELS}
+        views = torch.from_numpy(views)
+        return [
+            {"current": views[i, 0], "goal": views[i, 1], **{name: labels[name][i] for name in _PAIR_LABELS}}
+            for i in range(len(indices))
+        ]
 
 
 class TargetData(_GraphFolderData):

@@ -33,7 +33,7 @@ from typing import Iterator
 
 import numpy as np
 
-from nrns.data.npz import read_npz, scalar_text, write_npz
+from nrns.data.npz import NpzLayout, read_npz, scalar_text, write_npz
 from nrns.data.shards import MANIFEST, Video, VideoDataset
 from nrns.errors import GraphError, ShardError
 from nrns.explorable import FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions, frontier_spot
@@ -120,10 +120,11 @@ class VideoGraph:
         write_npz(path, {**arrays, **{name: np.array(getattr(self, name)) for name in _GRAPH_TEXT}})
 
     @classmethod
-    def load(cls, path: Path) -> "VideoGraph":
+    def load(cls, path: Path, layout: NpzLayout | None = None) -> "VideoGraph":
         """Read and check a graph file: every field present, of its dtype and shape, finite,
-        node and frame indices in range; `GraphError` names the file and the field."""
-        arrays = read_npz(path, GraphError)
+        node and frame indices in range; `GraphError` names the file and the field. With
+        ``layout``, the file's `npz_layout` found earlier, it is read without parsing it."""
+        arrays = read_npz(path, GraphError) if layout is None else layout.read()
         for name in (*_GRAPH_FIELDS, *_GRAPH_TEXT):
             if name not in arrays:
                 raise GraphError(f"{path}: field {name} is missing")

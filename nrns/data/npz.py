@@ -126,55 +126,130 @@ class StoredArray:
 
     def read(self, start: int, stop: int) -> np.ndarray:
         """Rows ``start..stop`` (along the first axis), or `error` naming the file."""
-        if not 0 <= start <= stop <= self.shape[0]:
-            raise self.error(f"{self.path}: rows {start}..{stop} are outside the stored {self.shape[0]}")
-        size = (stop - start) * self.row_bytes
-        try:
-            with open(self.path, "rb") as handle:
-                data = os.pread(handle.fileno(), size, self.offset + start * self.row_bytes)
-        except OSError as failure:
-            raise self.error(f"{self.path}: cannot be read: {failure}") from failure
-        if len(data) != size:
-            raise self.error(f"{self.path}: truncated since it was indexed: {len(data)} of {size} bytes read")
-        return np.frombuffer(data, dtype=self.dtype).reshape(stop - start, *self.shape[1:])
+        return self._read([(start, stop)])[0]
 
     def rows(self, indices: np.ndarray) -> np.ndarray:
-        """The rows at ``indices``, in their order."""
+        """The rows at ``indices``, in their order (runs of consecutive rows read at once)."""
+        indices = np.asarray(indices, dtype=np.int64)
         if len(indices) == 0:
             return np.zeros((0, *self.shape[1:]), dtype=self.dtype)
-        return np.concatenate([self.read(int(i), int(i) + 1) for i in indices])
+        cuts = np.nonzero(np.diff(indices) != 1)[0] + 1
+        runs = [(int(run[0]), int(run[-1]) + 1) for run in np.split(indices, cuts)]
+        return np.concatenate(self._read(runs))
+
+    def _read(self, runs: list[tuple[int, int]]) -> list[np.ndarray]:
+        for start, stop in runs:
+            if not 0 <= start <= stop <= self.shape[0]:
+                raise self.error(f"{self.path}: rows {start}..{stop} are outside the stored {self.shape[0]}")
+        parts = []
+        try:
+            with open(self.path, "rb") as handle:
+                for start, stop in runs:
+                    size = (stop - start) * self.row_bytes
+                    data = os.pread(handle.fileno(), size, self.offset + start * self.row_bytes)
+                    if len(data) != size:
+                        raise self.error(
+                            f"{self.path}: truncated since it was indexed: {len(data)} of {size} bytes read"
+                        )
+                    parts.append(np.frombuffer(data, dtype=self.dtype).reshape(stop - start, *self.shape[1:]))
+        except OSError as failure:
+            raise self.error(f"{self.path}: cannot be read: {failure}") from failure
+        return parts
+
+
+@dataclass(frozen=True)
+class _Member:
+    start: int  # byte offset of the member (its .npy header) in the file
+    size: int  # bytes of the member
+    crc: int  # the zip's CRC-32 of those bytes
+    offset: int  # byte offset of the array's data
+    dtype: np.dtype
+    shape: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class NpzLayout:
+    """Where every member of an uncompressed ``.npz`` lies, with its CRC, found once: the
+    file is then read again (`read`) with one ``pread`` and no zip or header parsing, each
+    member checked against its CRC (a streaming dataset reads a small file per item)."""
+
+    path: Path
+    size: int
+    members: dict[str, _Member]
+    error: type[InputError]
+
+    def read(self) -> dict[str, np.ndarray]:
+        """Every member's array, as `read_npz` gives them."""
+        buffer = np.empty(self.size, dtype=np.uint8)
+        try:
+            with open(self.path, "rb") as handle:
+                count = os.preadv(handle.fileno(), [buffer], 0)
+        except OSError as failure:
+            raise self.error(f"{self.path}: cannot be read: {failure}") from failure
+        if count != self.size:
+            raise self.error(f"{self.path}: truncated since it was indexed: {count} of {self.size} bytes read")
+        arrays = {}
+        for name, member in self.members.items():
+            if zlib.crc32(buffer[member.start : member.start + member.size]) != member.crc:
+                raise self.error(f"{self.path}: member {name}.npy is corrupted (its CRC differs from the zip's)")
+            data = buffer[member.offset : member.start + member.size]
+            arrays[name] = data.view(member.dtype).reshape(member.shape)
+        return arrays
+
+    def array(self, name: str) -> StoredArray:
+        """Member ``name``, to be read a few rows at a time."""
+        member = self.members.get(name)
+        if member is None:
+            raise self.error(f"{self.path}: field {name} is missing")
+        if not member.shape:
+            raise self.error(f"{self.path}: member {name}.npy is {member.dtype} (), expected an array of rows")
+        return StoredArray(self.path, member.offset, member.dtype, member.shape, self.error)
 
 
 _LOCAL_HEADER = struct.Struct("<4s22xHH")  # signature, ..., file name length, extra field length
 
 
-def stored_array(path: Path, name: str, error: type[InputError]) -> StoredArray:
-    """Locate member ``name`` of an ``.npz`` written by `write_npz` (stored, not compressed;
-    C order), or ``error`` naming the file and the member. Its bytes are checked only as
-    far as the header goes: read the file once with `read_npz` to check the rest."""
+def npz_layout(path: Path, error: type[InputError]) -> NpzLayout:
+    """Locate every member of an ``.npz`` written by `write_npz` (stored, not compressed;
+    C order), or ``error`` naming the file and the member. Only headers are read here: the
+    data is checked against its CRC when it is read."""
     path = Path(path)
+    members, name = {}, None
     try:
-        with zipfile.ZipFile(path) as archive:
-            info = archive.getinfo(f"{name}.npy")
-            if info.compress_type != zipfile.ZIP_STORED:
-                raise ValueError("is compressed; only stored members can be read in place")
-            with archive.open(info) as member:
-                version = np.lib.format.read_magic(member)
-                read_header = (
-                    np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-                )
-                shape, fortran_order, dtype = read_header(member)
-                header_bytes = member.tell()
-            if fortran_order or dtype.hasobject or not shape:
-                raise ValueError(f"is {dtype} {shape}, expected a C-ordered array of rows")
-            if header_bytes + math.prod(shape) * dtype.itemsize != info.file_size:
-                raise ValueError(f"header declares {dtype} {shape}, which does not fill its {info.file_size} bytes")
-            with open(path, "rb") as handle:
+        size = path.stat().st_size
+        with zipfile.ZipFile(path) as archive, open(path, "rb") as handle:
+            for info in archive.infolist():
+                name = info.filename.removesuffix(".npy")
+                if info.compress_type != zipfile.ZIP_STORED:
+                    raise ValueError("is compressed; only stored members can be read in place")
+                with archive.open(info) as member:
+                    version = np.lib.format.read_magic(member)
+                    read_header = (
+                        np.lib.format.read_array_header_1_0
+                        if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0
+                    )
+                    shape, fortran_order, dtype = read_header(member)
+                    header_bytes = member.tell()
+                if fortran_order or dtype.hasobject:
+                    raise ValueError(f"is {dtype} {shape} in Fortran order or of objects, expected a C-ordered array")
+                if header_bytes + math.prod(shape) * dtype.itemsize != info.file_size:
+                    raise ValueError(f"header declares {dtype} {shape}, which does not fill its {info.file_size} bytes")
                 handle.seek(info.header_offset)
                 signature, name_length, extra_length = _LOCAL_HEADER.unpack(handle.read(_LOCAL_HEADER.size))
-            if signature != b"PK\x03\x04":
-                raise ValueError("local file header is damaged")
+                if signature != b"PK\x03\x04":
+                    raise ValueError("local file header is damaged")
+                start = info.header_offset + _LOCAL_HEADER.size + name_length + extra_length
+                if start + info.file_size > size:
+                    raise ValueError("lies past the end of the file")
+                members[name] = _Member(start, info.file_size, info.CRC, start + header_bytes, dtype, tuple(shape))
     except _DAMAGE as damage:
-        raise error(f"{path}: member {name}.npy cannot be read in place: {damage}") from damage
-    start = info.header_offset + _LOCAL_HEADER.size + name_length + extra_length + header_bytes
-    return StoredArray(path, start, dtype, tuple(shape), error)
+        where = f" (member {name}.npy)" if name else ""
+        raise error(f"{path}: cannot be read in place{where}: {damage}") from damage
+    return NpzLayout(path, size, members, error)
+
+
+def stored_array(path: Path, name: str, error: type[InputError]) -> StoredArray:
+    """Member ``name`` of an ``.npz`` written by `write_npz`, to be read a few rows at a
+    time (`npz_layout`)."""
+    return npz_layout(path, error).array(name)

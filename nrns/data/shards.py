@@ -213,7 +213,7 @@ class StoredFrames:
         """Frame ``t``, (H, W, 3) uint8 RGB, as `read_shard` decodes it."""
         data = self.blob.read(int(self.offsets[t]), int(self.offsets[t + 1]))
         image = _decode_frame(self.blob.path, "rgb", t, data, self.shape, np.uint8, cv2.IMREAD_COLOR)
-        return np.ascontiguousarray(image[..., ::-1])
+        return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 _IMAGE_FIELDS = ("rgb_png", "rgb_offsets", "depth_png", "depth_offsets")
