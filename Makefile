@@ -10,10 +10,14 @@ PIP := $(BIN)/python -m pip --disable-pip-version-check -q
 
 install: $(STAMP)
 
+# torch comes first, through pip (which finds the pinned pair where the machine keeps it); the
+# rest through uv, which downloads in parallel: about half pip's time here. uv keeps the
+# installed torch, as constraints.txt pins it.
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -c constraints.txt torch==2.14.1 torchvision==0.29.1
-	$(PIP) install -c constraints.txt -e ".[test]"
+	$(PIP) install uv==0.13.15
+	$(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt --compile-bytecode -e ".[test]"
 	touch $(STAMP)
 
 # The main job, small enough for a laptop (about five minutes here): preview the world,

@@ -57,7 +57,7 @@ def subset(full: Path, out: Path, videos: int) -> None:
         (out / file).parent.mkdir(parents=True, exist_ok=True)
         if not (out / file).exists():
             os.link(full / file, out / file)
-    for name in ("config.yaml", "run.json"):
+    for name in ("dataset.json", "config.yaml", "run.json"):
         if (full / name).is_file():
             (out / name).write_text((full / name).read_text())
     (out / "manifest.jsonl").write_text("".join(lines))
