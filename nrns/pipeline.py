@@ -417,7 +417,7 @@ def reproduce(
             evaluation stages as children, and each stage's seconds as its metrics.
     """
     from nrns.cli import main
-    from nrns.models.encoder import EncoderConfig, encoder_key
+    from nrns.models.encoder_config import EncoderConfig, encoder_key
 
     out = Path(out)
     parts = (videos, encoder, target, distance, bc, episodes, evaluation, out)

@@ -41,7 +41,7 @@ def tiny_graphs(tmp_path_factory):
     """Graph folders of two tiny generated datasets: training scenes and held-out scenes."""
     from nrns.data.graphs import GraphConfig, build_graphs
     from nrns.data.videos import VideoGenerationConfig, generate_videos
-    from nrns.models.encoder import EncoderConfig
+    from nrns.models.encoder_config import EncoderConfig
     from nrns.sim.config import CameraConfig
 
     world = WorldConfig(camera=CameraConfig(height=60, width=80))

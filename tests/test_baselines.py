@@ -21,7 +21,7 @@ from nrns.eval.runner import RESULTS, EvalConfig, run_evaluation
 from nrns.eval.sweep import SweepRow, run_sweep
 from nrns.geometry import Pose2
 from nrns.models.behavior import BehaviorCloningNetwork
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
 from nrns.viz.readback import recording_rows

@@ -22,7 +22,7 @@ from nrns.data.shards import MANIFEST, VideoDataset, read_manifest, read_shard
 from nrns.errors import InputError
 from nrns.eval.episodes import load_episodes
 from nrns.models.checkpoints import load_state_dict, read_state_dict
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder_config import EncoderConfig
 from nrns.models.target import TargetNetwork
 from tests.helpers import make_dataset, tiny_video
 

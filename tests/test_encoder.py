@@ -11,15 +11,8 @@ from nrns.data.datamodules import pose_positive_pairs
 from nrns.errors import CheckpointError
 from nrns.eval.place_recognition import retrieval_hits
 from nrns.models.checkpoints import save_state_dict
-from nrns.models.encoder import (
-    EncoderConfig,
-    ResNetEncoder,
-    build_encoder,
-    encode_frames,
-    encoder_key,
-    inference_encoder,
-    load_trunk,
-)
+from nrns.models.encoder import ResNetEncoder, build_encoder, encode_frames, inference_encoder, load_trunk
+from nrns.models.encoder_config import EncoderConfig, encoder_key
 
 
 def test_places365_style_checkpoint_loads(tmp_path):

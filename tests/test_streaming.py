@@ -130,14 +130,14 @@ def test_distance_samples_are_made_from_their_graph_and_exemplar_frames(tiny_gra
         np.testing.assert_array_equal(item.edge_index.numpy(), expected.edge_index)
 
 
-def test_loaders_use_workers_by_default_and_keep_them(tiny_graphs):
+def test_loaders_keep_their_workers_across_epochs(tiny_graphs):
     from nrns.data.datamodules import DistanceData, TargetData, default_workers
 
-    assert 1 <= default_workers() <= 4
+    assert 0 <= default_workers() <= 4
+    assert TargetData(tiny_graphs["train"], tiny_graphs["val"]).hparams.num_workers is None
     for module in (TargetData, DistanceData):
-        data = module(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=20)
+        data = module(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=20, num_workers=1)
         data.setup("fit")
         loader = data.train_dataloader()
-        assert loader.num_workers == default_workers() and loader.persistent_workers
-        batch = next(iter(loader))
-        assert batch is not None
+        assert loader.num_workers == 1 and loader.persistent_workers
+        assert next(iter(loader)) is not None

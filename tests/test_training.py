@@ -465,7 +465,8 @@ def test_one_epoch_with_ddp_over_two_cpu_processes(tiny_graphs, tmp_path):
 
 
 def test_encoder_pretraining_fast_dev_run_exports_a_loadable_encoder(tiny_graphs, tmp_path):
-    from nrns.models.encoder import EncoderConfig, build_encoder
+    from nrns.models.encoder import build_encoder
+    from nrns.models.encoder_config import EncoderConfig
 
     datasets = {split: folder.parent.parent for split, folder in tiny_graphs.items()}
     status = cli(

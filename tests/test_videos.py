@@ -105,7 +105,7 @@ def test_resume_after_kill_equals_uninterrupted_run(reference, tmp_path):
 def test_shards_in_separate_processes_make_the_unsharded_dataset(reference, tmp_path):
     from nrns.data.graphs import GraphConfig, build_graphs
     from nrns.journal import Shard
-    from nrns.models.encoder import EncoderConfig
+    from nrns.models.encoder_config import EncoderConfig
 
     root = tmp_path / "sharded"
     args = [sys.executable, "-m", "nrns.cli", "data", "videos", "--workers=1", f"--out={root}",

@@ -129,7 +129,7 @@ def learned_agent(folder: Path, encoder_size: tuple[int, int] = (96, 128)):
     from nrns.agent.modules import LearnedDistance, LearnedTarget
     from nrns.agent.nrns_agent import NRNSAgentSpec
     from nrns.models.distance import DistanceNetwork
-    from nrns.models.encoder import EncoderConfig
+    from nrns.models.encoder_config import EncoderConfig
     from nrns.models.target import TargetNetwork
 
     torch.manual_seed(0)

@@ -19,7 +19,7 @@ from nrns.data.datamodules import DistanceData
 from nrns.data.graphs import GraphConfig, build_graphs
 from nrns.data.videos import VideoGenerationConfig, generate_videos
 from nrns.models.distance import DistanceModule
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import WorldConfig
 
 

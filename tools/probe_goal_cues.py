@@ -30,7 +30,8 @@ import check_distance_on_agent_maps as agent_maps  # noqa: E402
 from nrns.agent.modules import OracleDistance  # noqa: E402
 from nrns.agent.nrns_agent import NRNSAgent  # noqa: E402
 from nrns.agent.topomap import TopologicalMap  # noqa: E402
-from nrns.models.encoder import EncoderConfig, encode_frames, inference_encoder  # noqa: E402
+from nrns.models.encoder import encode_frames, inference_encoder  # noqa: E402
+from nrns.models.encoder_config import EncoderConfig  # noqa: E402
 
 CROP_HALF_DEG = 30.0
 WEIGHTS = (0.5, 1.0, 2.0)

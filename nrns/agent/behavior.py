@@ -17,7 +17,8 @@ from nrns.agent.spec import AgentSpec
 from nrns.agent.trace import StepTrace
 from nrns.models.behavior import BehaviorCloningNetwork, MetricMapBCNetwork
 from nrns.models.checkpoints import load_network
-from nrns.models.encoder import EncoderConfig, encode_frame
+from nrns.models.encoder import encode_frame
+from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
 

@@ -50,7 +50,7 @@ from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
 from nrns.errors import ConfigError
 from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE
 from nrns.geometry import relative_pose
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
 

@@ -17,7 +17,7 @@ import numpy as np
 from nrns.agent.modules import GroundTruth
 from nrns.agent.trace import StepTrace
 from nrns.config import Configurable
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Observation
 

@@ -12,7 +12,7 @@ from nrns.data.graphs import GraphConfig
 from nrns.data.realestate import RealEstateImportConfig
 from nrns.data.videos import VideoGenerationConfig
 from nrns.errors import GraphError, InputError
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import WorldConfig
 
 
@@ -109,7 +109,7 @@ def graphs(
 
 def _graphs_folder(kwargs: dict) -> Path:
     from nrns.data.graphs import graphs_dir
-    from nrns.models.encoder import encoder_key
+    from nrns.models.encoder_config import encoder_key
 
     return graphs_dir(kwargs["dataset"], encoder_key(kwargs["encoder"]))
 

@@ -36,7 +36,7 @@ from nrns.data.samples import (
 )
 from nrns.errors import ConfigError, GraphError
 from nrns.geometry import pairwise_polar
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder_config import EncoderConfig
 
 
 class _DistanceSamples(Dataset):
@@ -69,7 +69,7 @@ class _DistanceSamples(Dataset):
         from torch_geometric.data import Data
 
         number, start, t, goal = (int(v) for v in self.items[index])
-        graph = VideoGraph.load(self.graphs[number].path, self.graphs[number])
+        graph = VideoGraph.reread(self.graphs[number])
         features = None
         if self.exemplars:  # each explored node's exemplar frame, one frame as the agent encodes
             features = graph.feature.copy()
@@ -87,9 +87,11 @@ class _DistanceSamples(Dataset):
 
 
 def default_workers() -> int:
-    """DataLoader workers when none are given: one per core beyond the one that trains, at
-    least one and at most four (items are read from disk and decoded in them)."""
-    return min(4, max(1, len(os.sched_getaffinity(0)) - 1))
+    """DataLoader workers when none are given: one per core beyond the two that training's
+    own threads keep busy, at most four. With no spare core a worker costs more than it
+    reads (measured on 2 cores: G_T 1985 samples/s with one worker against 2980 without;
+    docs/results.md), so items are then read in the training process."""
+    return min(4, max(0, len(os.sched_getaffinity(0)) - 2))
 
 
 class _SplitData(L.LightningDataModule):

@@ -25,7 +25,8 @@ import numpy as np
 from nrns.data.npz import StoredArray, read_npz, scalar_text, stored_array, write_npz
 from nrns.data.shards import MANIFEST, VideoDataset
 from nrns.errors import ConfigError, FeatureError
-from nrns.models.encoder import FEATURE_DIM, EncoderConfig, build_encoder, encode_frames, encoder_key
+from nrns.models.encoder import build_encoder, encode_frames
+from nrns.models.encoder_config import FEATURE_DIM, EncoderConfig, encoder_key
 from nrns.runinfo import atomic_write_text
 
 

@@ -120,17 +120,26 @@ class VideoGraph:
         write_npz(path, {**arrays, **{name: np.array(getattr(self, name)) for name in _GRAPH_TEXT}})
 
     @classmethod
-    def load(cls, path: Path, layout: NpzLayout | None = None) -> "VideoGraph":
+    def load(cls, path: Path) -> "VideoGraph":
         """Read and check a graph file: every field present, of its dtype and shape, finite,
-        node and frame indices in range; `GraphError` names the file and the field. With
-        ``layout``, the file's `npz_layout` found earlier, it is read without parsing it."""
-        arrays = read_npz(path, GraphError) if layout is None else layout.read()
+        node and frame indices in range; `GraphError` names the file and the field."""
+        arrays = read_npz(path, GraphError)
         for name in (*_GRAPH_FIELDS, *_GRAPH_TEXT):
             if name not in arrays:
                 raise GraphError(f"{path}: field {name} is missing")
         text = {name: scalar_text(path, arrays, name, GraphError) for name in _GRAPH_TEXT}
         _check_graph_arrays(path, arrays)
         return cls(**{name: arrays[name] for name in _GRAPH_FIELDS}, **text)
+
+    @classmethod
+    def reread(cls, layout: NpzLayout) -> "VideoGraph":
+        """A graph file read again through its `npz_layout`, taken after `load` checked it:
+        one ``pread``, each member checked against its CRC (so the bytes are those checked),
+        the fields not checked again. What a streaming dataset does per item."""
+        arrays = layout.read()
+        return cls(
+            **{name: arrays[name] for name in _GRAPH_FIELDS}, **{name: str(arrays[name]) for name in _GRAPH_TEXT}
+        )
 
 
 _GRAPH_TEXT = ("video_id", "scene", "source_sha256")
@@ -373,7 +382,7 @@ def graphs_dir(dataset_root: Path, encoder_key: str) -> Path:
 
 def check_graph_settings(dataset_root: Path, encoder, config: GraphConfig) -> None:
     """``graphs.json`` records the graph settings of a graph folder; other ones are refused."""
-    from nrns.models.encoder import encoder_key
+    from nrns.models.encoder_config import encoder_key
 
     check_or_write_settings(
         graphs_dir(dataset_root, encoder_key(encoder)) / "graphs.json", {"graph": dataclasses.asdict(config)}, "graphs"
@@ -402,7 +411,7 @@ def build_graphs(
 
     from nrns.data.builder import remove_temporaries
     from nrns.data.features import FeatureStore
-    from nrns.models.encoder import encoder_key
+    from nrns.models.encoder_config import encoder_key
 
     dataset = VideoDataset(dataset_root)
     video_ids = dataset.video_ids if shard is None else shard.of(dataset.video_ids)

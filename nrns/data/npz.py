@@ -126,35 +126,29 @@ class StoredArray:
 
     def read(self, start: int, stop: int) -> np.ndarray:
         """Rows ``start..stop`` (along the first axis), or `error` naming the file."""
-        return self._read([(start, stop)])[0]
+        return self._read([(start, stop)])
 
-    def rows(self, indices: np.ndarray) -> np.ndarray:
-        """The rows at ``indices``, in their order (runs of consecutive rows read at once)."""
-        indices = np.asarray(indices, dtype=np.int64)
-        if len(indices) == 0:
-            return np.zeros((0, *self.shape[1:]), dtype=self.dtype)
-        cuts = np.nonzero(np.diff(indices) != 1)[0] + 1
-        runs = [(int(run[0]), int(run[-1]) + 1) for run in np.split(indices, cuts)]
-        return np.concatenate(self._read(runs))
+    def rows(self, indices) -> np.ndarray:
+        """The rows at ``indices``, in their order."""
+        return self._read([(int(i), int(i) + 1) for i in indices])
 
-    def _read(self, runs: list[tuple[int, int]]) -> list[np.ndarray]:
-        for start, stop in runs:
+    def _read(self, spans: list[tuple[int, int]]) -> np.ndarray:
+        """The rows of every span, one ``pread`` each, joined in order."""
+        for start, stop in spans:
             if not 0 <= start <= stop <= self.shape[0]:
                 raise self.error(f"{self.path}: rows {start}..{stop} are outside the stored {self.shape[0]}")
-        parts = []
+        size = sum(stop - start for start, stop in spans) * self.row_bytes
         try:
             with open(self.path, "rb") as handle:
-                for start, stop in runs:
-                    size = (stop - start) * self.row_bytes
-                    data = os.pread(handle.fileno(), size, self.offset + start * self.row_bytes)
-                    if len(data) != size:
-                        raise self.error(
-                            f"{self.path}: truncated since it was indexed: {len(data)} of {size} bytes read"
-                        )
-                    parts.append(np.frombuffer(data, dtype=self.dtype).reshape(stop - start, *self.shape[1:]))
+                data = b"".join(
+                    os.pread(handle.fileno(), (stop - start) * self.row_bytes, self.offset + start * self.row_bytes)
+                    for start, stop in spans
+                )
         except OSError as failure:
             raise self.error(f"{self.path}: cannot be read: {failure}") from failure
-        return parts
+        if len(data) != size:
+            raise self.error(f"{self.path}: truncated since it was indexed: {len(data)} of {size} bytes read")
+        return np.frombuffer(data, dtype=self.dtype).reshape(-1, *self.shape[1:])
 
 
 @dataclass(frozen=True)

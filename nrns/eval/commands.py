@@ -16,7 +16,7 @@ from nrns.errors import ConfigError
 from nrns.eval.episodes import EpisodeGenerationConfig
 from nrns.eval.runner import EvalConfig, RecordMode, prepare_evaluation
 from nrns.eval.sweep import TABLE3_ROWS, Oracles, SweepRow, prepare_sweep
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import WorldConfig
 from nrns.tracking import TrackingConfig
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from nrns.data.features import FeatureStore
 from nrns.data.shards import VideoDataset
-from nrns.models.encoder import EncoderConfig
+from nrns.models.encoder_config import EncoderConfig
 
 
 def retrieval_hits(

@@ -8,45 +8,18 @@ loads our own self-supervised checkpoint, which is written in that same format.
 
 from __future__ import annotations
 
-import hashlib
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
 
 import torch
 import torchvision
-from jsonargparse.typing import NonNegativeInt, PositiveInt
 from torch import nn
 from torch.nn import functional as F
 
-from nrns.errors import CheckpointError
 from nrns.models.checkpoints import file_version, load_state_dict, read_state_dict, shared
+from nrns.models.encoder_config import FEATURE_DIM, EncoderConfig
 
-FEATURE_DIM = 512
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-
-
-@dataclass
-class EncoderConfig:
-    """Which encoder weights, and at what input resolution.
-
-    Args:
-        checkpoint: torchvision-format ResNet18 state dict file; None starts from a
-            random initialisation drawn from ``seed``.
-        seed: seed of the random initialisation.
-        input_height: frames are resized to this many rows before the trunk.
-        input_width: and this many columns.
-    """
-
-    checkpoint: Optional[Path] = None
-    seed: NonNegativeInt = 0
-    input_height: PositiveInt = 96
-    input_width: PositiveInt = 128
-
-    @property
-    def description(self) -> str:
-        return f"{self.checkpoint or f'random seed {self.seed}'} ({self.input_height}x{self.input_width})"
 
 
 class ResNetEncoder(nn.Module):
@@ -110,19 +83,6 @@ def inference_encoder(config: EncoderConfig, key: str = "agent.encoder.checkpoin
     (`nrns.models.checkpoints.shared`). A checkpoint rewritten since is loaded again."""
     version = ("encoder", file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
     return shared(version, lambda: build_encoder(config, key))
-
-
-def encoder_key(config: EncoderConfig) -> str:
-    """What cached features are keyed by: the checkpoint's hash (or the random seed) and
-    the input resolution."""
-    if config.checkpoint is not None:
-        if not Path(config.checkpoint).is_file():
-            raise CheckpointError(f"{config.checkpoint}: encoder checkpoint does not exist (encoder.checkpoint)")
-        digest = hashlib.sha256(Path(config.checkpoint).read_bytes()).hexdigest()[:16]
-        source = f"ckpt-{digest}"
-    else:
-        source = f"random-{config.seed}"
-    return f"{source}-{config.input_height}x{config.input_width}"
 
 
 @torch.no_grad()

@@ -20,7 +20,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from nrns.models.encoder import FEATURE_DIM, ResNetEncoder
+from nrns.models.encoder import ResNetEncoder
+from nrns.models.encoder_config import FEATURE_DIM
 from nrns.models.staged import StagedModule
 
 

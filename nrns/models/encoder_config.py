@@ -1,0 +1,51 @@
+"""What an encoder is (its weights and input size) and the key its cached features are
+filed under, without torch: commands that only name an encoder (data generation, graph
+settings, pipeline plans) start without loading it."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+from jsonargparse.typing import NonNegativeInt, PositiveInt
+
+from nrns.errors import CheckpointError
+
+FEATURE_DIM = 512
+
+
+@dataclass
+class EncoderConfig:
+    """Which encoder weights, and at what input resolution.
+
+    Args:
+        checkpoint: torchvision-format ResNet18 state dict file; None starts from a
+            random initialisation drawn from ``seed``.
+        seed: seed of the random initialisation.
+        input_height: frames are resized to this many rows before the trunk.
+        input_width: and this many columns.
+    """
+
+    checkpoint: Optional[Path] = None
+    seed: NonNegativeInt = 0
+    input_height: PositiveInt = 96
+    input_width: PositiveInt = 128
+
+    @property
+    def description(self) -> str:
+        return f"{self.checkpoint or f'random seed {self.seed}'} ({self.input_height}x{self.input_width})"
+
+
+def encoder_key(config: EncoderConfig) -> str:
+    """What cached features are keyed by: the checkpoint's hash (or the random seed) and
+    the input resolution."""
+    if config.checkpoint is not None:
+        if not Path(config.checkpoint).is_file():
+            raise CheckpointError(f"{config.checkpoint}: encoder checkpoint does not exist (encoder.checkpoint)")
+        digest = hashlib.sha256(Path(config.checkpoint).read_bytes()).hexdigest()[:16]
+        source = f"ckpt-{digest}"
+    else:
+        source = f"random-{config.seed}"
+    return f"{source}-{config.input_height}x{config.input_width}"
