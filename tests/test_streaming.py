@@ -131,10 +131,13 @@ def test_distance_samples_are_made_from_their_graph_and_exemplar_frames(tiny_gra
 
 
 def test_loaders_keep_their_workers_across_epochs(tiny_graphs):
-    from nrns.data.datamodules import DistanceData, TargetData, default_workers
+    from nrns.data.datamodules import DistanceData, FramePairData, TargetData, default_workers
 
     assert 0 <= default_workers() <= 4
     assert TargetData(tiny_graphs["train"], tiny_graphs["val"]).hparams.num_workers is None
+    frames = FramePairData(tiny_graphs["train"].parent.parent, tiny_graphs["val"].parent.parent)
+    frames.setup("fit")
+    assert frames.train_dataloader().num_workers == max(1, default_workers()), "frames are decoded beside training"
     for module in (TargetData, DistanceData):
         data = module(tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=20, num_workers=1)
         data.setup("fit")

@@ -101,6 +101,7 @@ class _SplitData(L.LightningDataModule):
 
     empty_message = "no {name} sample could be made from it"
     drop_last = False
+    min_workers = 0  # workers by default even without a spare core (`_workers`)
 
     def __init__(self):
         super().__init__()
@@ -119,9 +120,11 @@ class _SplitData(L.LightningDataModule):
         )
 
     def _workers(self) -> dict:
-        """DataLoader worker settings: ``num_workers`` (None: `default_workers`), kept alive
-        across epochs."""
-        workers = default_workers() if self.hparams.num_workers is None else self.hparams.num_workers
+        """DataLoader worker settings: ``num_workers`` (None: `default_workers`, at least
+        `min_workers`), kept alive across epochs."""
+        workers = self.hparams.num_workers
+        if workers is None:
+            workers = max(self.min_workers, default_workers())
         return {"num_workers": workers, "persistent_workers": workers > 0}
 
     def setup(self, stage: str) -> None:
@@ -470,6 +473,7 @@ class FramePairData(_DatasetFolderData):
 
     empty_message = "no two frames of a video are close enough in pose to make a positive pair"
     drop_last = True
+    min_workers = 1  # PNG decoding: one worker beside training pays even on 2 cores (+9% there)
 
     def __init__(
         self,
