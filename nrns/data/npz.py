@@ -63,11 +63,16 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     atomic_write_bytes(path, archive_bytes.getvalue())
 
 
+def _npy_header(member) -> tuple[tuple[int, ...], bool, np.dtype]:
+    """(shape, Fortran order, dtype) from the ``.npy`` header at the start of ``member``."""
+    version = np.lib.format.read_magic(member)
+    header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+    return header(member)
+
+
 def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
     with archive.open(info) as member:
-        version = np.lib.format.read_magic(member)
-        header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-        shape, fortran_order, dtype = header(member)
+        shape, fortran_order, dtype = _npy_header(member)
         if dtype.hasobject:
             raise ValueError("holds Python objects")
         count = math.prod(shape)
@@ -217,13 +222,7 @@ def npz_layout(path: Path, error: type[InputError]) -> NpzLayout:
                 if info.compress_type != zipfile.ZIP_STORED:
                     raise ValueError("is compressed; only stored members can be read in place")
                 with archive.open(info) as member:
-                    version = np.lib.format.read_magic(member)
-                    read_header = (
-                        np.lib.format.read_array_header_1_0
-                        if version == (1, 0)
-                        else np.lib.format.read_array_header_2_0
-                    )
-                    shape, fortran_order, dtype = read_header(member)
+                    shape, fortran_order, dtype = _npy_header(member)
                     header_bytes = member.tell()
                 if fortran_order or dtype.hasobject:
                     raise ValueError(f"is {dtype} {shape} in Fortran order or of objects, expected a C-ordered array")
