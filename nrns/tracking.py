@@ -158,19 +158,23 @@ def remember_run(path: Path, uri: str, run_id: str) -> None:
 
 
 class Run:
-    """An open MLflow run: params (kept as first logged: a resume logs only new keys),
-    metrics and artifacts."""
+    """An open MLflow run: params (kept as first logged: a resume logs only new keys, and a
+    value it changed as the tag ``resumed.<key>``), metrics and artifacts."""
 
     def __init__(self, client, run_id: str, uri: str, experiment_id: str):
         self.client, self.run_id, self.uri, self.experiment_id = client, run_id, uri, experiment_id
 
     def log_params(self, params: dict[str, str]) -> None:
-        from mlflow.entities import Param
+        from mlflow.entities import Param, RunTag
 
         logged = self.client.get_run(self.run_id).data.params
-        new = [Param(k[:250], v) for k, v in sorted(params.items()) if k[:250] not in logged]
+        given = {k[:250]: str(v) for k, v in params.items()}
+        new = [Param(k, v) for k, v in sorted(given.items()) if k not in logged]
+        changed = [RunTag(f"resumed.{k}"[:250], v) for k, v in sorted(given.items()) if logged.get(k, v) != v]
         for start in range(0, len(new), 100):
             self.client.log_batch(self.run_id, params=new[start : start + 100])
+        for start in range(0, len(changed), 100):
+            self.client.log_batch(self.run_id, tags=changed[start : start + 100])
 
     def log_metrics(self, metrics: dict[str, float], step: int = 0) -> None:
         import time

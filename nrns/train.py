@@ -120,6 +120,20 @@ class TrackedFiles(L.Callback):
         self.run.log_artifact(self.folder / "checkpoints" / "network.json")
 
 
+def _run_logger(run):
+    """Lightning's `MLFlowLogger` into ``run``, its hyperparameters logged as the run's
+    params are (a resume with other loader settings keeps the first values)."""
+    from lightning.fabric.utilities.logger import _convert_params, _flatten_dict
+    from lightning.pytorch.loggers import MLFlowLogger
+
+    class RunLogger(MLFlowLogger):
+        @rank_zero_only
+        def log_hyperparams(self, params) -> None:
+            run.log_params({key: str(value)[:250] for key, value in _flatten_dict(_convert_params(params)).items()})
+
+    return RunLogger(tracking_uri=run.uri, run_id=run.run_id)
+
+
 class NRNSCLI(LightningCLI):
     """LightningCLI whose logger, checkpoints and exports follow the run folder; a fit is
     an MLflow run too (`nrns.tracking`, ``--tracking.*``), its curves through Lightning's
@@ -161,9 +175,7 @@ class NRNSCLI(LightningCLI):
             run = self._tracking_run(root)
             kwargs["logger"] = [CSVLogger(save_dir=root, name="logs")]
             if run is not None:
-                from lightning.pytorch.loggers import MLFlowLogger
-
-                kwargs["logger"].append(MLFlowLogger(tracking_uri=run.uri, run_id=run.run_id))
+                kwargs["logger"].append(_run_logger(run))
                 extra.append(TrackedFiles(root, run, kwargs["logger"][0]))
         monitor, mode = getattr(self.model, "monitor", (None, "min"))
         self.trainer_defaults["callbacks"] = [

@@ -408,7 +408,7 @@ def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):
     assert (tmp_path / "logs" / "version_0" / "config.yaml").is_file() and (
         tmp_path / "logs" / "version_0" / "run.json"
     ).is_file()
-    assert cli(args + ["--trainer.max_epochs=2", "--ckpt_path=last"]) == 0
+    assert cli(args + ["--trainer.max_epochs=2", "--ckpt_path=last", "--data.init_args.num_workers=0"]) == 0
     assert (tmp_path / "logs" / "version_1" / "config.yaml").is_file()
     import csv
 
@@ -433,6 +433,7 @@ def check_one_mlflow_run(uri: str, tiny_graphs) -> None:
     assert run.info.status == "FINISHED" and run.info.run_name.startswith("train ")
     assert run.data.params["model.class_path"] == "nrns.models.distance.DistanceModule"
     assert run.data.params["trainer.max_epochs"] == "1", "params are kept as first logged"
+    assert run.data.params["num_workers"] == "None" and run.data.tags["resumed.num_workers"] == "0"
     assert run.data.tags["command"].startswith("nrns train fit --config")
     assert run.data.tags["input.train_graphs"].startswith(f"{tiny_graphs['train']} sha256:")
     assert len(run.data.tags["mlflow.source.git.commit"]) == 40
