@@ -11,7 +11,7 @@ import torch
 
 from nrns.data.features import FeatureStore
 from nrns.data.graphs import VideoGraph
-from nrns.data.npz import stored_array, write_npz
+from nrns.data.npz import gather_rows, stored_array, write_npz
 from nrns.data.samples import distance_sample
 from nrns.data.shards import VideoDataset, read_shard
 from nrns.errors import InputError, ShardError
@@ -34,6 +34,22 @@ def test_rows_read_in_place_are_the_rows_of_the_file(tmp_path):
     (tmp_path / "a.npz").write_bytes((tmp_path / "a.npz").read_bytes()[: stored.offset + 100])
     with pytest.raises(InputError, match=r"a.npz: truncated since it was indexed"):
         stored.read(0, 12)
+
+
+def test_rows_gathered_from_several_files_come_in_the_order_asked(tmp_path):
+    values = [np.arange(40, dtype=np.float32).reshape(8, 5) + 100 * i for i in range(3)]
+    for i, array in enumerate(values):
+        write_npz(tmp_path / f"{i}.npz", {"values": array, "ints": array.astype(np.int64)})
+    stored = [stored_array(tmp_path / f"{i}.npz", "values", InputError) for i in range(3)]
+    which, rows = np.array([2, 0, 2, 2, 1, 0, 2]), np.array([5, 7, 4, 5, 0, 6, 6])
+    expected = np.stack([values[w][r] for w, r in zip(which, rows)])
+    np.testing.assert_array_equal(gather_rows(stored, which, rows), expected)
+    np.testing.assert_array_equal(gather_rows(stored, which[:1], rows[:1]), expected[:1])
+    other = stored_array(tmp_path / "1.npz", "ints", InputError)
+    with pytest.raises(InputError, match=r"1.npz: rows of int64 \(5,\), expected as .*0.npz"):
+        gather_rows([stored[0], other], np.array([0, 1]), np.array([0, 0]))
+    with pytest.raises(InputError, match=r"2.npz: rows 8..9 are outside the stored 8"):
+        gather_rows(stored, np.array([0, 2]), np.array([0, 8]))
 
 
 def test_frames_read_one_at_a_time_are_the_decoded_video_and_late_damage_is_named(tmp_path):
@@ -106,6 +122,9 @@ def test_target_pairs_read_their_two_views_from_the_feature_cache(tiny_graphs):
         torch.testing.assert_close(item["current"], torch.from_numpy(features[pairs.index["current"][index]]))
         torch.testing.assert_close(item["goal"], torch.from_numpy(features[pairs.index["goal"][index]]))
         assert float(item["switch"]) == pairs.index["switch"][index]
+    batch, val = next(iter(data.val_dataloader())), data.datasets["val"]
+    for name, values in batch.items():  # batches come collated from `__getitems__`, as items would be
+        torch.testing.assert_close(values, torch.stack([val[i][name] for i in range(len(values))]), msg=name)
     cache_bytes = sum(store.get(v).nbytes for v in store.dataset.video_ids)
     assert _pickled_bytes(pairs) < cache_bytes, "the dataset holds its index, not the features"
 

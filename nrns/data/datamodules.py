@@ -22,7 +22,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from nrns.agent.metric_map import MetricMapConfig
 from nrns.data.graphs import VideoGraph, graphs_by_scene
-from nrns.data.npz import npz_layout, stored_array
+from nrns.data.npz import gather_rows, npz_layout, stored_array
 from nrns.data.samples import (
     FRONTIERS,
     GOALS,
@@ -66,24 +66,40 @@ class _DistanceSamples(Dataset):
         return len(self.items)
 
     def __getitem__(self, index):
+        return self.__getitems__([index])[0]
+
+    def __getitems__(self, indices: list[int]) -> list:
+        """The samples of a batch; the exemplar rows of all of them read with one
+        `gather_rows` (the DataLoader asks for a whole batch at a time)."""
         from torch_geometric.data import Data
 
-        number, start, t, goal = (int(v) for v in self.items[index])
-        graph = VideoGraph.reread(self.graphs[number])
-        features = None
+        items = self.items[np.asarray(indices, dtype=np.int64)]
+        graphs = [VideoGraph.reread(self.graphs[number]) for number in items[:, 0]]
+        features = [None] * len(graphs)
         if self.exemplars:  # each explored node's exemplar frame, one frame as the agent encodes
-            features = graph.feature.copy()
-            features[graph.explored] = self.exemplars[number].rows(graph.frame[graph.explored])
-        sample = distance_sample(graph, t, goal, self.frontier, features, start)
-        return Data(
-            x=torch.from_numpy(sample.x),
-            edge_index=torch.from_numpy(sample.edge_index),
-            edge_attr=torch.from_numpy(sample.edge_attr),
-            goal=torch.from_numpy(sample.goal)[None],
-            frontier=torch.from_numpy(sample.frontier),
-            spot=torch.from_numpy(sample.spot),
-            distance=torch.from_numpy(sample.distance),
-        )
+            frames = [graph.frame[graph.explored] for graph in graphs]
+            which = np.repeat(items[:, 0], [len(f) for f in frames])
+            rows = np.split(
+                gather_rows(self.exemplars, which, np.concatenate(frames)), np.cumsum([len(f) for f in frames])
+            )
+            features = [graph.feature.copy() for graph in graphs]
+            for feature, graph, row in zip(features, graphs, rows):
+                feature[graph.explored] = row
+        samples = []
+        for (_, start, t, goal), graph, feature in zip(items.tolist(), graphs, features):
+            sample = distance_sample(graph, t, goal, self.frontier, feature, start)
+            samples.append(
+                Data(
+                    x=torch.from_numpy(sample.x),
+                    edge_index=torch.from_numpy(sample.edge_index),
+                    edge_attr=torch.from_numpy(sample.edge_attr),
+                    goal=torch.from_numpy(sample.goal)[None],
+                    frontier=torch.from_numpy(sample.frontier),
+                    spot=torch.from_numpy(sample.spot),
+                    distance=torch.from_numpy(sample.distance),
+                )
+            )
+        return samples
 
 
 def default_workers() -> int:
@@ -102,6 +118,7 @@ class _SplitData(L.LightningDataModule):
     empty_message = "no {name} sample could be made from it"
     drop_last = False
     min_workers = 0  # workers by default even without a spare core (`_workers`)
+    collate = None  # the DataLoader's collate_fn (None: torch's default)
 
     def __init__(self):
         super().__init__()
@@ -116,7 +133,12 @@ class _SplitData(L.LightningDataModule):
 
     def _loader(self, dataset: Dataset, shuffle: bool):
         return DataLoader(
-            dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, drop_last=self.drop_last, **self._workers()
+            dataset,
+            batch_size=self.hparams.batch_size,
+            shuffle=shuffle,
+            drop_last=self.drop_last,
+            collate_fn=self.collate,
+            **self._workers(),
         )
 
     def _workers(self) -> dict:
@@ -301,24 +323,22 @@ class _TargetPairs(Dataset):
         return len(self.index.get("switch", ()))
 
     def __getitem__(self, index):
-        return self.__getitems__([index])[0]
+        return {name: values[0] for name, values in self.__getitems__([index]).items()}
 
-    def __getitems__(self, indices: list[int]) -> list[dict]:
-        """The items of a batch, each source file opened once (the DataLoader asks for a
-        whole batch at a time)."""
+    def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
+        """A batch, already collated (the DataLoader asks for a whole batch at a time and
+        `as_collated` passes it on), its views read with `gather_rows`."""
         indices = np.asarray(indices)
-        sources = self.index["source"][indices]
-        views = np.zeros((len(indices), 2, self.sources[sources[0]].shape[1]), dtype=np.float32)
-        for source in np.unique(sources):
-            mine = np.nonzero(sources == source)[0]
-            rows = np.stack([self.index["current"][indices[mine]], self.index["goal"][indices[mine]]], axis=1)
-            views[mine] = self.sources[source].rows(rows.ravel()).reshape(len(mine), 2, -1)
+        sources = np.repeat(self.index["source"][indices], 2)
+        rows = np.stack([self.index["current"][indices], self.index["goal"][indices]], axis=1)
+        views = torch.from_numpy(gather_rows(self.sources, sources, rows).reshape(len(indices), 2, -1))
         labels = {name: torch.from_numpy(np.ascontiguousarray(self.index[name][indices])) for name in _PAIR_LABELS}
-        views = torch.from_numpy(views)
-        return [
-            {"current": views[i, 0], "goal": views[i, 1], **{name: labels[name][i] for name in _PAIR_LABELS}}
-            for i in range(len(indices))
-        ]
+        return {"current": views[:, 0], "goal": views[:, 1], **labels}
+
+
+def as_collated(batch):
+    """The collate function of a dataset whose ``__getitems__`` gives whole batches."""
+    return batch
 
 
 class TargetData(_GraphFolderData):
@@ -341,6 +361,8 @@ class TargetData(_GraphFolderData):
         num_workers: DataLoader workers, which read and decode the items; None: `default_workers`.
         seed: seed of the sampling.
     """
+
+    collate = staticmethod(as_collated)
 
     def __init__(
         self,

@@ -21,6 +21,7 @@ import tokenize
 import zipfile
 import zlib
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -125,35 +126,81 @@ class StoredArray:
     shape: tuple[int, ...]
     error: type[InputError]  # what a failed read raises
 
-    @property
+    @cached_property
     def row_bytes(self) -> int:
         return self.dtype.itemsize * math.prod(self.shape[1:])
 
     def read(self, start: int, stop: int) -> np.ndarray:
         """Rows ``start..stop`` (along the first axis), or `error` naming the file."""
-        return self._read([(start, stop)])
+        descriptor = self._open()
+        try:
+            data = self._span(descriptor, start, stop)
+        finally:
+            os.close(descriptor)
+        return np.frombuffer(data, dtype=self.dtype).reshape(-1, *self.shape[1:])
 
     def rows(self, indices) -> np.ndarray:
-        """The rows at ``indices``, in their order."""
-        return self._read([(int(i), int(i) + 1) for i in indices])
+        """The rows at ``indices``, in their order (`gather_rows` of this array alone)."""
+        indices = np.asarray(indices, dtype=np.int64)
+        return gather_rows([self], np.zeros_like(indices), indices)
 
-    def _read(self, spans: list[tuple[int, int]]) -> np.ndarray:
-        """The rows of every span, one ``pread`` each, joined in order."""
-        for start, stop in spans:
-            if not 0 <= start <= stop <= self.shape[0]:
-                raise self.error(f"{self.path}: rows {start}..{stop} are outside the stored {self.shape[0]}")
-        size = sum(stop - start for start, stop in spans) * self.row_bytes
+    def _open(self) -> int:
         try:
-            with open(self.path, "rb") as handle:
-                data = b"".join(
-                    os.pread(handle.fileno(), (stop - start) * self.row_bytes, self.offset + start * self.row_bytes)
-                    for start, stop in spans
-                )
+            return os.open(self.path, os.O_RDONLY)
+        except OSError as failure:
+            raise self.error(f"{self.path}: cannot be read: {failure}") from failure
+
+    def _span(self, descriptor: int, start: int, stop: int) -> bytes:
+        """The bytes of rows ``start..stop``, read with one ``pread`` from the open file."""
+        if not 0 <= start <= stop <= self.shape[0]:
+            raise self.error(f"{self.path}: rows {start}..{stop} are outside the stored {self.shape[0]}")
+        size = (stop - start) * self.row_bytes
+        try:
+            data = os.pread(descriptor, size, self.offset + start * self.row_bytes)
         except OSError as failure:
             raise self.error(f"{self.path}: cannot be read: {failure}") from failure
         if len(data) != size:
             raise self.error(f"{self.path}: truncated since it was indexed: {len(data)} of {size} bytes read")
-        return np.frombuffer(data, dtype=self.dtype).reshape(-1, *self.shape[1:])
+        return data
+
+
+def gather_rows(arrays: list[StoredArray], which, rows) -> np.ndarray:
+    """Row ``rows[i]`` of ``arrays[which[i]]`` for every ``i``, in that order: what a
+    batch of a streaming dataset needs. Each file is opened once and each run of
+    consecutive rows of a file read with one ``pread``, each row once. The arrays share
+    one dtype and row shape (or the first one's error says which differs)."""
+    which, rows = np.asarray(which, dtype=np.int64).ravel(), np.asarray(rows, dtype=np.int64).ravel()
+    first = arrays[0]
+    order = np.lexsort((rows, which))
+    file, row = which[order], rows[order]
+    distinct = np.ones(len(row), dtype=bool)
+    distinct[1:] = (file[1:] != file[:-1]) | (row[1:] != row[:-1])
+    inverse = np.empty(len(rows), dtype=np.int64)
+    inverse[order] = np.cumsum(distinct) - 1
+    file, row = file[distinct], row[distinct]
+    starts = np.ones(len(row), dtype=bool)
+    starts[1:] = (file[1:] != file[:-1]) | (row[1:] != row[:-1] + 1)
+    runs = np.flatnonzero(starts)
+    lengths = np.diff(runs, append=len(row))
+    chunks, current, descriptor = [], None, None
+    try:
+        for run, length in zip(runs.tolist(), lengths.tolist()):
+            array = arrays[int(file[run])]
+            if array is not current:
+                if array.dtype != first.dtype or array.shape[1:] != first.shape[1:]:
+                    raise first.error(
+                        f"{array.path}: rows of {array.dtype} {array.shape[1:]}, expected as {first.path}"
+                    )
+                if descriptor is not None:
+                    os.close(descriptor)
+                current, descriptor = array, None
+                descriptor = array._open()
+            chunks.append(array._span(descriptor, int(row[run]), int(row[run]) + length))
+    finally:
+        if descriptor is not None:
+            os.close(descriptor)
+    distinct_rows = np.frombuffer(b"".join(chunks), dtype=first.dtype).reshape(-1, *first.shape[1:])
+    return distinct_rows[inverse]
 
 
 @dataclass(frozen=True)
@@ -181,8 +228,11 @@ class NpzLayout:
         """Every member's array, as `read_npz` gives them."""
         buffer = np.empty(self.size, dtype=np.uint8)
         try:
-            with open(self.path, "rb") as handle:
-                count = os.preadv(handle.fileno(), [buffer], 0)
+            descriptor = os.open(self.path, os.O_RDONLY)
+            try:
+                count = os.preadv(descriptor, [buffer], 0)
+            finally:
+                os.close(descriptor)
         except OSError as failure:
             raise self.error(f"{self.path}: cannot be read: {failure}") from failure
         if count != self.size:
