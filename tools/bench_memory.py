@@ -10,9 +10,12 @@ samples per second (steps x batch size over Lightning's `run_training_epoch` tim
 
     python tools/bench_memory.py [--sizes 100 400] [--steps 30] [--root runs/bench_memory]
     python tools/bench_memory.py --checkout /path/to/other/commit   # the same runs, that code
+    python tools/bench_memory.py --baseline /path/to/other/commit --rounds 3
 
-``--checkout`` runs another clone's code (and its conf/) with this interpreter, so two
-commits are measured on one machine, alternately.
+``--checkout`` runs another clone's code (and its conf/) with this interpreter.
+``--baseline`` runs both codes, one after the other, ``--rounds`` times, and prints the
+median figures of each and their ratios (this code over the baseline's): on a shared
+machine one run's throughput moves by more than the difference being measured.
 """
 
 from __future__ import annotations
@@ -172,6 +175,48 @@ def fit(stage: str, train: Path, val: Path, steps: int, out: Path, checkout: Pat
     return {"peak_mb": peak, "samples_per_s": steps * BATCH[stage] / seconds, "wall_s": time.perf_counter() - start}
 
 
+def measure(stage: str, datasets: dict, sizes: list[int], steps: int, root: Path, checkout: Path) -> dict:
+    """One fit per dataset size with ``checkout``'s code, each printed as it ends."""
+    results = {}
+    for size in sizes:
+        out = root / "fits" / f"{checkout.name}-{stage}-{size}-{time.time_ns()}"
+        results[size] = r = fit(stage, datasets["train"][size], datasets["val"], steps, out, checkout)
+        print(
+            f"  {stage:>8} {size:4d} videos: peak {r['peak_mb']:7.1f} MB, {r['samples_per_s']:8.1f} samples/s "
+            f"(wall {r['wall_s']:.0f} s)",
+            flush=True,
+        )
+    ratio = results[sizes[-1]]["peak_mb"] / results[sizes[0]]["peak_mb"]
+    print(f"  {stage:>8} peak ratio {sizes[-1]}/{sizes[0]}: {ratio:.2f}", flush=True)
+    return results
+
+
+def label(checkout: Path) -> str:
+    return checkout.name if checkout != ROOT else "this checkout"
+
+
+def print_medians(runs: dict, codes: list[Path], stages: list[str], sizes: list[int]) -> None:
+    """Each code's median peak and throughput per stage and size, and this code's over
+    the baseline's."""
+    import statistics
+
+    print(f"medians of {len(runs[codes[0]][stages[0]])} rounds; ratio: {label(codes[0])} / {label(codes[1])}")
+    for stage in stages:
+        for size in sizes:
+            figures = {
+                code: {
+                    k: statistics.median(r[size][k] for r in runs[code][stage]) for k in ("peak_mb", "samples_per_s")
+                }
+                for code in codes
+            }
+            first, second = (figures[code] for code in codes)
+            print(
+                f"  {stage:>8} {size:4d} videos: peak {first['peak_mb']:7.1f} / {second['peak_mb']:7.1f} MB, "
+                f"{first['samples_per_s']:8.1f} / {second['samples_per_s']:8.1f} samples/s, "
+                f"throughput ratio {first['samples_per_s'] / second['samples_per_s']:.2f}"
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[100, 400], help="training videos")
@@ -179,25 +224,21 @@ def main() -> None:
     parser.add_argument("--stages", nargs="+", default=list(BATCH), choices=list(BATCH))
     parser.add_argument("--root", type=Path, default=ROOT / "runs/bench_memory")
     parser.add_argument("--checkout", type=Path, default=ROOT, help="the clone whose code and configs train")
+    parser.add_argument("--baseline", type=Path, default=None, help="another clone, run alternately with it")
+    parser.add_argument("--rounds", type=int, default=1, help="runs of each code, alternating (with --baseline)")
     args = parser.parse_args()
-    root, checkout = args.root.resolve(), args.checkout.resolve()
+    root = args.root.resolve()
+    codes = [args.checkout.resolve()] + ([args.baseline.resolve()] if args.baseline else [])
     datasets = build_datasets(root, args.sizes)
-    label = checkout.name if checkout != ROOT else "this checkout"
-    print(f"code: {label}; {args.steps} training steps per run; PSS of the process and its workers")
     sizes = sorted(args.sizes)
-    for stage in args.stages:
-        results = {}
-        for size in sizes:
-            out = root / "fits" / f"{checkout.name}-{stage}-{size}-{time.time_ns()}"
-            results[size] = fit(stage, datasets["train"][size], datasets["val"], args.steps, out, checkout)
-            r = results[size]
-            print(
-                f"  {stage:>8} {size:4d} videos: peak {r['peak_mb']:7.1f} MB, {r['samples_per_s']:8.1f} samples/s "
-                f"(wall {r['wall_s']:.0f} s)",
-                flush=True,
-            )
-        ratio = results[sizes[-1]]["peak_mb"] / results[sizes[0]]["peak_mb"]
-        print(f"  {stage:>8} peak ratio {sizes[-1]}/{sizes[0]}: {ratio:.2f}", flush=True)
+    runs = {code: {stage: [] for stage in args.stages} for code in codes}
+    for _ in range(args.rounds if args.baseline else 1):
+        for code in codes:
+            print(f"code: {label(code)}; {args.steps} training steps per run; PSS of the process and its workers")
+            for stage in args.stages:
+                runs[code][stage].append(measure(stage, datasets, sizes, args.steps, root, code))
+    if args.baseline:
+        print_medians(runs, codes, args.stages, sizes)
 
 
 if __name__ == "__main__":
