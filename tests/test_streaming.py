@@ -8,6 +8,7 @@ import zipfile
 import numpy as np
 import pytest
 import torch
+from torch_geometric.data import Batch
 
 from nrns.data.features import FeatureStore
 from nrns.data.graphs import VideoGraph
@@ -147,6 +148,11 @@ def test_distance_samples_are_made_from_their_graph_and_exemplar_frames(tiny_gra
         np.testing.assert_array_equal(item.x.numpy(), expected.x)
         np.testing.assert_array_equal(item.distance.numpy(), expected.distance)
         np.testing.assert_array_equal(item.edge_index.numpy(), expected.edge_index)
+    batch, val = next(iter(data.val_dataloader())), data.datasets["val"]
+    expected = Batch.from_data_list([val[i] for i in range(batch.num_graphs)])
+    assert set(batch.keys()) == set(expected.keys()) and batch.num_graphs == expected.num_graphs
+    for name in expected.keys():  # batches come collated from `__getitems__`, as PyG collates items
+        torch.testing.assert_close(batch[name], expected[name], msg=name)
 
 
 def test_loaders_keep_their_workers_across_epochs(tiny_graphs):

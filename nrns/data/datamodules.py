@@ -66,13 +66,19 @@ class _DistanceSamples(Dataset):
         return len(self.items)
 
     def __getitem__(self, index):
-        return self.__getitems__([index])[0]
-
-    def __getitems__(self, indices: list[int]) -> list:
-        """The samples of a batch; the exemplar rows of all of them read with one
-        `gather_rows` (the DataLoader asks for a whole batch at a time)."""
+        """One sample as a PyG `Data`, as a batch of it holds it."""
         from torch_geometric.data import Data
 
+        tensors = {name: torch.from_numpy(value) for name, value in vars(self._samples([index])[0]).items()}
+        return Data(**tensors | {"goal": tensors["goal"][None]})
+
+    def __getitems__(self, indices: list[int]):
+        """A batch, already collated (`distance_batch`)."""
+        return distance_batch(self._samples(indices))
+
+    def _samples(self, indices: list[int]) -> list:
+        """The samples of ``indices``; the exemplar rows of all of them read with one
+        `gather_rows` (the DataLoader asks for a whole batch at a time)."""
         items = self.items[np.asarray(indices, dtype=np.int64)]
         graphs = [VideoGraph.reread(self.graphs[number]) for number in items[:, 0]]
         features = [None] * len(graphs)
@@ -85,21 +91,37 @@ class _DistanceSamples(Dataset):
             features = [graph.feature.copy() for graph in graphs]
             for feature, graph, row in zip(features, graphs, rows):
                 feature[graph.explored] = row
-        samples = []
-        for (_, start, t, goal), graph, feature in zip(items.tolist(), graphs, features):
-            sample = distance_sample(graph, t, goal, self.frontier, feature, start)
-            samples.append(
-                Data(
-                    x=torch.from_numpy(sample.x),
-                    edge_index=torch.from_numpy(sample.edge_index),
-                    edge_attr=torch.from_numpy(sample.edge_attr),
-                    goal=torch.from_numpy(sample.goal)[None],
-                    frontier=torch.from_numpy(sample.frontier),
-                    spot=torch.from_numpy(sample.spot),
-                    distance=torch.from_numpy(sample.distance),
-                )
-            )
-        return samples
+        return [
+            distance_sample(graph, t, goal, self.frontier, feature, start)
+            for (_, start, t, goal), graph, feature in zip(items.tolist(), graphs, features)
+        ]
+
+
+def distance_batch(samples: list):
+    """G_D samples as one PyG `Batch`, their graphs side by side: each sample's edges shifted
+    by the nodes before it, ``batch`` and ``ptr`` saying whose each node is, ``goal`` one
+    row per sample. What `Batch.from_data_list` makes of their `Data`, without making them."""
+    from torch_geometric.data import Batch
+
+    nodes = np.array([len(sample.x) for sample in samples], dtype=np.int64)
+    ptr = np.concatenate([[0], np.cumsum(nodes)])
+    joined = {
+        name: torch.from_numpy(np.concatenate([getattr(sample, name) for sample in samples]))
+        for name in ("x", "edge_attr", "frontier", "spot", "distance")
+    }
+    edges = np.concatenate([sample.edge_index + first for sample, first in zip(samples, ptr)], axis=1)
+    return Batch(
+        **joined,
+        edge_index=torch.from_numpy(edges),
+        goal=torch.from_numpy(np.stack([sample.goal for sample in samples])),
+        batch=torch.from_numpy(np.repeat(np.arange(len(samples)), nodes)),
+        ptr=torch.from_numpy(ptr),
+    )
+
+
+def as_collated(batch):
+    """The collate function of a dataset whose ``__getitems__`` gives whole batches."""
+    return batch
 
 
 def default_workers() -> int:
@@ -239,10 +261,7 @@ class DistanceData(_GraphFolderData):
         h = self.hparams
         return _DistanceSamples(folder, h.samples_per_scene, seed, h.frontier, h.node_features, h.goals)
 
-    def _loader(self, dataset: Dataset, shuffle: bool):
-        from torch_geometric.loader import DataLoader as GraphLoader
-
-        return GraphLoader(dataset, batch_size=self.hparams.batch_size, shuffle=shuffle, **self._workers())
+    collate = staticmethod(as_collated)
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
@@ -334,11 +353,6 @@ class _TargetPairs(Dataset):
         views = torch.from_numpy(gather_rows(self.sources, sources, rows).reshape(len(indices), 2, -1))
         labels = {name: torch.from_numpy(np.ascontiguousarray(self.index[name][indices])) for name in _PAIR_LABELS}
         return {"current": views[:, 0], "goal": views[:, 1], **labels}
-
-
-def as_collated(batch):
-    """The collate function of a dataset whose ``__getitems__`` gives whole batches."""
-    return batch
 
 
 class TargetData(_GraphFolderData):

@@ -73,7 +73,7 @@ def observed_nodes(graph: VideoGraph, start: int, t: int, frontier: str = "spots
     visited = np.zeros(graph.nodes, dtype=bool)
     visited[graph.cluster_of_frame[start : t + 1]] = True
     src, dst = graph.edge_index
-    spots = ~graph.explored & np.isin(graph.parent, np.nonzero(visited)[0])
+    spots = ~graph.explored & (graph.parent >= 0) & visited[graph.parent]  # a spot added from a visited node
     on_frontier = spots.copy()
     if frontier == "all" or graph.explored.all():  # a video without depth: its spots merged
         touches = np.zeros(graph.nodes, dtype=bool)
