@@ -2,6 +2,7 @@
 what decoding the whole file gives, damage found late is named, and what a dataset holds is
 its index, not its data."""
 
+import os
 import pickle
 import zipfile
 
@@ -169,3 +170,19 @@ def test_loaders_keep_their_workers_across_epochs(tiny_graphs):
         loader = data.train_dataloader()
         assert loader.num_workers == 1 and loader.persistent_workers
         assert next(iter(loader)) is not None
+
+
+def test_shards_unchanged_since_their_manifest_are_not_hashed_again(tmp_path, monkeypatch):
+    from nrns.data import shards
+
+    make_dataset(tmp_path, [tiny_video(frames=6)])
+    shard = tmp_path / "videos/toy_v0000.npz"
+    listed = (tmp_path / shards.MANIFEST).stat().st_mtime_ns
+    os.utime(shard, ns=(listed - 10**9, listed - 10**9))
+    hashed, sha256_file = [], shards.sha256_file
+    monkeypatch.setattr(shards, "sha256_file", lambda path: hashed.append(path) or sha256_file(path))
+    VideoDataset(tmp_path).stored("toy_v0000")
+    assert hashed == [], "opening a dataset does not read every frame of it"
+    shard.write_bytes(shard.read_bytes())  # rewritten after the manifest: hashed again
+    VideoDataset(tmp_path).motion("toy_v0000")
+    assert hashed == [shard]

@@ -219,9 +219,14 @@ class StoredFrames:
 _IMAGE_FIELDS = ("rgb_png", "rgb_offsets", "depth_png", "depth_offsets")
 
 
-def _checked_arrays(path: Path, entry: dict | None, images: bool) -> dict[str, np.ndarray]:
+def _checked_arrays(
+    path: Path, entry: dict | None, images: bool, listed_ns: int | None = None
+) -> dict[str, np.ndarray]:
     """The shard's arrays (without the image fields unless ``images``), after the file,
-    manifest (size, checksum) and per-field checks."""
+    manifest (size, checksum) and per-field checks. With ``listed_ns``, when the manifest
+    was last written, a shard not modified since is not hashed: its size is checked, every
+    member read whole against its CRC and every frame when it is decoded, but opening a
+    dataset does not read all of its frames (at the paper's scale, tens of GB per run)."""
     path = Path(path)
     if not path.is_file():
         raise ShardError(f"{path}: shard file is missing")
@@ -229,7 +234,8 @@ def _checked_arrays(path: Path, entry: dict | None, images: bool) -> dict[str, n
         size = path.stat().st_size
         if "bytes" in entry and size != entry["bytes"]:
             raise ShardError(f"{path}: truncated or altered: {size} bytes, the manifest says {entry['bytes']}")
-        if "sha256" in entry and sha256_file(path) != entry["sha256"]:
+        modified = listed_ns is None or path.stat().st_mtime_ns >= listed_ns
+        if "sha256" in entry and modified and sha256_file(path) != entry["sha256"]:
             raise ShardError(f"{path}: checksum mismatch: sha256 differs from the manifest's (file corrupted)")
     wanted = None if images else tuple(name for name in (*_REQUIRED, *_DTYPES) if name not in _IMAGE_FIELDS)
     arrays = read_npz(path, ShardError, wanted)
@@ -271,10 +277,11 @@ def _checked_arrays(path: Path, entry: dict | None, images: bool) -> dict[str, n
     return arrays
 
 
-def read_motion(path: Path, entry: dict | None = None) -> dict[str, np.ndarray]:
+def read_motion(path: Path, entry: dict | None = None, listed_ns: int | None = None) -> dict[str, np.ndarray]:
     """``frame_index``, ``true_pose``, ``odometry`` and ``action`` of one shard, checked as
-    `read_shard` checks them, without decoding a single image."""
-    arrays = _checked_arrays(path, entry, images=False)
+    `read_shard` checks them (hashed only if modified since ``listed_ns``: `_checked_arrays`),
+    without decoding a single image."""
+    arrays = _checked_arrays(path, entry, images=False, listed_ns=listed_ns)
     if entry is not None:
         found = {
             "video_id": str(arrays["video_id"]),
@@ -285,10 +292,12 @@ def read_motion(path: Path, entry: dict | None = None) -> dict[str, np.ndarray]:
     return {name: arrays[name] for name in ("frame_index", "true_pose", "odometry", "action")}
 
 
-def read_stored(path: Path, entry: dict | None = None) -> tuple[dict[str, np.ndarray], StoredFrames]:
+def read_stored(
+    path: Path, entry: dict | None = None, listed_ns: int | None = None
+) -> tuple[dict[str, np.ndarray], StoredFrames]:
     """`read_motion` of one shard and where its RGB frames lie (`StoredFrames`), checked as
     far as can be without decoding them; each frame is checked when it is read."""
-    motion = read_motion(path, entry)
+    motion = read_motion(path, entry, listed_ns)
     offsets = read_npz(path, ShardError, ("rgb_offsets", "image_size"))
     if "rgb_offsets" not in offsets or offsets["rgb_offsets"].dtype != np.int64:
         raise ShardError(f"{path}: field rgb_offsets is missing or not int64")
@@ -419,6 +428,7 @@ class VideoDataset:
         if not self.root.is_dir():
             raise ShardError(f"{self.root}: dataset folder does not exist")
         self.entries = read_manifest(self.root / MANIFEST)
+        self._listed_ns = (self.root / MANIFEST).stat().st_mtime_ns  # shards modified since are hashed
         self._by_id = {e["video_id"]: e for e in self.entries}
 
     def __len__(self) -> int:
@@ -440,13 +450,13 @@ class VideoDataset:
     def motion(self, video_id: str) -> dict[str, np.ndarray]:
         """Poses, odometry and actions of a video (`read_motion`): no image decoded."""
         entry = self.entry(video_id)
-        return read_motion(self.root / entry["file"], entry)
+        return read_motion(self.root / entry["file"], entry, self._listed_ns)
 
     def stored(self, video_id: str) -> tuple[dict[str, np.ndarray], StoredFrames]:
         """Poses, odometry and actions of a video, and its frames to be read one at a time
         (`read_stored`): what a streaming dataset keeps of it."""
         entry = self.entry(video_id)
-        return read_stored(self.root / entry["file"], entry)
+        return read_stored(self.root / entry["file"], entry, self._listed_ns)
 
     def source_change(self, video_id: str, sha256: str, derived: Path) -> str | None:
         """Why ``derived``, a file made from the video's shard when the shard's checksum was
