@@ -304,6 +304,21 @@ def test_bootstrap_interval_is_seeded_and_holds_the_mean():
     assert bootstrap_interval(np.full(10, 0.3)) == pytest.approx((0.3, 0.3))
 
 
+def test_a_cells_interval_holds_its_mean_and_plots(tmp_path):
+    from nrns.eval.runner import RATES, summarise
+    from nrns.plots import plot_results
+
+    records = [
+        {"path_type": "straight", "difficulty": "easy", "metrics": {k: 1.0 for k in RATES} | {"spl": 0.973}}
+        for _ in range(100)
+    ]
+    cell = summarise(records)[("straight", "easy")]
+    assert cell["success_low"] <= cell["success"] <= cell["success_high"] == 1.0
+    assert cell["spl_low"] <= cell["spl"] <= cell["spl_high"]
+    plot_results(tmp_path / "results.png", {"": summarise(records)})
+    assert (tmp_path / "results.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_table_cells_carry_episodes_and_intervals():
     from nrns.eval.runner import RATES, summarise, table_row
 

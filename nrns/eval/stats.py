@@ -37,7 +37,15 @@ def bootstrap_interval(
 
 def interval(metric: str, values) -> tuple[float, float]:
     """The 95% interval of a table cell: Wilson for a success rate (``*success``), the
-    bootstrap for any other mean (SPL)."""
+    bootstrap for any other mean (SPL). It holds the cell's mean exactly: rounding alone puts
+    Wilson's upper bound of 100 successes in 100 at 0.9999999999999999, and the bootstrap's
+    of equal values a hair above them."""
+    values = np.asarray(values, dtype=float)
     if metric.endswith("success"):
-        return wilson_interval(float(np.sum(values)), len(values))
-    return bootstrap_interval(values)
+        low, high = wilson_interval(float(values.sum()), len(values))
+    else:
+        low, high = bootstrap_interval(values)
+    if len(values) == 0:
+        return low, high
+    mean = float(values.mean())
+    return min(low, mean), max(high, mean)
