@@ -4,7 +4,9 @@ while the agent runs val episodes (driven by its own G_D, as in
 encoder given, for two cues of the goal's direction: the cosine similarity to the goal image
 of the whole view each frontier spot was added from ("view"), and of the part of that view
 within +-30 degrees of the spot's bearing ("crop"), alone and added to G_D's prediction as
-z-scores (``G_D - w z(crop)``). Ground truth scores them; nothing here is given to the agent.
+z-scores (``G_D - w z(crop)``); and the agent's own G_T switch on the view each spot was
+added from ("switch": how much G_T believes the goal in sight that way), alone and as
+``G_D - w z(switch)``. Ground truth scores them; nothing here is given to the agent.
 
     python tools/probe_goal_cues.py --encoders '[A/network.pt, B/network.pt]' --config conf/eval/nrns.yaml \
         --evaluation.episodes runs/episodes/apartment_val/episodes.json.gz --evaluation.per_setting 10 \
@@ -82,13 +84,14 @@ def main() -> None:
 
     def probed_expand(self, observation):
         state["rgb"], state["view"] = observation.rgb, encode(observation.rgb)
+        state["switch"] = self.target(self._encode(observation.rgb), self.goal_feature, observation).switch
         return expand(self, observation)
 
     def probed_add_frontier(self, parent, bearing, seen_from=None):
         node = add_frontier(self, parent, bearing, seen_from)
         spot = self.nodes[node]
         if not spot.explored and not hasattr(spot, "cues"):
-            spot.cues = (state["view"], encode(crop_toward(state["rgb"], bearing)))
+            spot.cues = (state["view"], encode(crop_toward(state["rgb"], bearing)), state["switch"])
         return node
 
     build = agent_maps.ScoredDistance.build
@@ -108,11 +111,12 @@ def main() -> None:
                         "pred": predicted[spots],
                         "true": true[spots],
                         "view": np.array(
-                            [[cosine(v[k], state["goal"][k]) for k in range(len(encoders))] for v, _ in cues]
+                            [[cosine(v[k], state["goal"][k]) for k in range(len(encoders))] for v, _, _ in cues]
                         ),
                         "crop": np.array(
-                            [[cosine(c[k], state["goal"][k]) for k in range(len(encoders))] for _, c in cues]
+                            [[cosine(c[k], state["goal"][k]) for k in range(len(encoders))] for _, c, _ in cues]
                         ),
+                        "switch": np.array([switch for _, _, switch in cues]),
                     }
                 )
             return predicted
@@ -127,7 +131,9 @@ def main() -> None:
     def z(values: np.ndarray) -> np.ndarray:
         return (values - values.mean()) / (values.std() + 1e-9)
 
-    rows = {"G_D (driver)": lambda d: d["pred"]}
+    rows = {"G_D (driver)": lambda d: d["pred"], "G_T switch of the view": lambda d: -d["switch"]}
+    for w in WEIGHTS:
+        rows[f"G_D - {w} z(switch)"] = lambda d, w=w: d["pred"] - w * z(d["switch"])
     for k, path in enumerate(paths):
         rows[f"{path}: view"] = lambda d, k=k: -d["view"][:, k]
         rows[f"{path}: crop"] = lambda d, k=k: -d["crop"][:, k]
