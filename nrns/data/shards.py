@@ -231,10 +231,11 @@ def _checked_arrays(
     if not path.is_file():
         raise ShardError(f"{path}: shard file is missing")
     if entry is not None:
-        size = path.stat().st_size
+        stat = path.stat()
+        size = stat.st_size
         if "bytes" in entry and size != entry["bytes"]:
             raise ShardError(f"{path}: truncated or altered: {size} bytes, the manifest says {entry['bytes']}")
-        modified = listed_ns is None or path.stat().st_mtime_ns >= listed_ns
+        modified = listed_ns is None or stat.st_mtime_ns >= listed_ns
         if "sha256" in entry and modified and sha256_file(path) != entry["sha256"]:
             raise ShardError(f"{path}: checksum mismatch: sha256 differs from the manifest's (file corrupted)")
     wanted = None if images else tuple(name for name in (*_REQUIRED, *_DTYPES) if name not in _IMAGE_FIELDS)
