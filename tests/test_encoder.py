@@ -11,7 +11,15 @@ from nrns.data.datamodules import pose_positive_pairs
 from nrns.errors import CheckpointError
 from nrns.eval.place_recognition import retrieval_hits
 from nrns.models.checkpoints import save_state_dict
-from nrns.models.encoder import ResNetEncoder, build_encoder, encode_frames, inference_encoder, load_trunk
+from nrns.models.encoder import (
+    EpisodeFeatures,
+    ResNetEncoder,
+    build_encoder,
+    encode_frame,
+    encode_frames,
+    inference_encoder,
+    load_trunk,
+)
 from nrns.models.encoder_config import EncoderConfig, encoder_key
 
 
@@ -54,6 +62,32 @@ def test_inference_encoder_is_built_once_and_follows_its_checkpoint(tmp_path):
     second = inference_encoder(EncoderConfig(checkpoint=tmp_path / "w.pt", input_height=48, input_width=64))
     assert second is not first
     torch.testing.assert_close(second.trunk.conv1.weight, encoder.trunk.conv1.weight)
+
+
+def test_episode_features_encode_each_distinct_frame_once():
+    config = EncoderConfig(seed=6, input_height=48, input_width=64)
+    forwards = []
+    hook = inference_encoder(config).trunk.register_forward_hook(lambda *_: forwards.append(1))
+    try:
+        frame = np.random.default_rng(0).integers(0, 256, (60, 80, 3), dtype=np.uint8)
+        nudged = frame.copy()
+        nudged[30, 40, 1] ^= 1
+        features = EpisodeFeatures(config)
+        first = features(frame)
+        assert len(forwards) == 1
+        assert torch.equal(features(frame.copy()), first)
+        assert len(forwards) == 1
+        assert not torch.equal(features(nudged), first)
+        assert len(forwards) == 2
+        assert torch.equal(features(frame[:, ::-1][:, ::-1]), first)  # a view of the same pixels
+        assert len(forwards) == 2
+        features.clear()
+        features(frame)
+        assert len(forwards) == 3
+        del forwards[:]
+        assert torch.equal(first, encode_frame(config, frame))
+    finally:
+        hook.remove()
 
 
 def test_bad_checkpoints_are_named(tmp_path):

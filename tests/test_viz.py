@@ -126,6 +126,26 @@ def test_failures_mode_keeps_only_failed_episodes(two_episodes, tmp_path):
     assert not (tmp_path / "none" / "recordings").exists()
 
 
+def test_a_failure_held_to_the_end_is_recorded_as_one_recorded_live(two_episodes, tmp_path, monkeypatch):
+    """``failures`` holds the steps until the episode ends (a success costs no recording);
+    the recording it makes then is the one ``all`` makes step by step, and so is the one
+    made once the frames held pass the limit and the recording goes on live."""
+    from nrns.viz.episode import PendingRecording
+
+    def recorded(name: str, record: str) -> dict:
+        records = evaluate(ORACLES, two_episodes, tmp_path / name, 12, record=record)
+        assert all(r["metrics"]["success"] == 0.0 for r in records)
+        rows = recording_rows(tmp_path / name / "recordings" / f"{records[0]['episode_id']}.rrd")
+        timed = ("/episode/result", "/__properties")  # the episode's seconds, the recording's start time
+        return {entity: rows[entity] for entity in rows if entity not in timed}
+
+    live = recorded("all", "all")
+    assert len(temporal(live, "/camera/rgb")) == 12 and len(live["/metrics/switch"]) >= 1
+    assert recorded("held", "failures") == live
+    monkeypatch.setattr(PendingRecording, "hold_bytes", 0)
+    assert recorded("over_the_limit", "failures") == live
+
+
 def test_inspect_records_a_video_with_its_graph(tiny_graphs, tmp_path, capsys):
     import json
 

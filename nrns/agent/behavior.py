@@ -17,7 +17,7 @@ from nrns.agent.spec import AgentSpec
 from nrns.agent.trace import StepTrace
 from nrns.models.behavior import BehaviorCloningNetwork, MetricMapBCNetwork
 from nrns.models.checkpoints import load_network
-from nrns.models.encoder import encode_frame
+from nrns.models.encoder import EpisodeFeatures
 from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
@@ -82,13 +82,14 @@ class BCMapAgentSpec(BCAgentSpec):
 class BehaviorCloningAgent:
     def __init__(self, network: torch.nn.Module, encoder: EncoderConfig, recent: RecentMap | None = None):
         self.network = network
-        self.encoder = encoder
+        self.features = EpisodeFeatures(encoder)
         self.recent = recent
         self.goal = None
         self.hidden = None
 
     def reset(self, goal_image: np.ndarray) -> None:
-        self.goal = encode_frame(self.encoder, goal_image)
+        self.features.clear()
+        self.goal = self.features(goal_image)
         self.hidden = None
         if self.recent is not None:
             self.recent.frames.clear()
@@ -99,9 +100,7 @@ class BehaviorCloningAgent:
             self.recent.add(observation.odometry, observation.depth)
             maps = torch.from_numpy(self.recent.grid(observation.odometry))[None, None]
         with torch.inference_mode():
-            logits, self.hidden = self.network(
-                encode_frame(self.encoder, observation.rgb)[:, None], self.goal, maps, self.hidden
-            )
+            logits, self.hidden = self.network(self.features(observation.rgb)[:, None], self.goal, maps, self.hidden)
         action = Action(int(logits[0, -1].argmax()))
         lines = (
             [f"the BC network chose stop (p = {float(logits[0, -1].softmax(0)[action]):.2f})"]

@@ -220,6 +220,11 @@ class NRNSAgent:
         self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
         self.hfov_deg = camera.hfov_deg
         self.max_steps = max_steps
+        self.features = None
+        if spec.needs_features:
+            from nrns.models.encoder import EpisodeFeatures
+
+            self.features = EpisodeFeatures(spec.encoder)
         self._start_episode(None, None)
 
     def _start_episode(self, goal_feature: np.ndarray | None, last_mile: LastMile | None) -> None:
@@ -248,13 +253,13 @@ class NRNSAgent:
         self.expansion: dict | None = None  # this step's expansion, as it is decided
 
     def _encode(self, rgb: np.ndarray) -> np.ndarray | None:
-        if not self.spec.needs_features:
+        if self.features is None:
             return None
-        from nrns.models.encoder import encode_frame
-
-        return encode_frame(self.spec.encoder, rgb).numpy()[0]
+        return self.features(rgb).numpy()[0]
 
     def reset(self, goal_image: np.ndarray) -> None:
+        if self.features is not None:
+            self.features.clear()
         config = self.spec.last_mile
         self._start_episode(self._encode(goal_image), LastMile(config, goal_image, self.hfov_deg) if config else None)
 

@@ -102,7 +102,7 @@ def run_episode(
     goal = episode.goal.xy
     recorder = None
     if record != "none":
-        from nrns.viz.episode import EpisodeRecorder
+        from nrns.viz.episode import EpisodeRecorder, PendingRecording
 
         info = [
             f"scene: {episode.scene_id}",
@@ -113,9 +113,12 @@ def run_episode(
             f"seed: {seed}",
             *settings,
         ]
-        recorder = EpisodeRecorder(
-            Path(recordings) / f"{episode.episode_id}.rrd", episode, sim.navigation_map(), goal_rgb, info
-        )
+        path, navmap = Path(recordings) / f"{episode.episode_id}.rrd", sim.navigation_map()
+
+        def make() -> EpisodeRecorder:
+            return EpisodeRecorder(path, episode, navmap, goal_rgb, info)
+
+        recorder = PendingRecording(make) if record == "failures" else make()
     positions, collisions, called_stop = [sim.true_pose.xy], 0, False
     try:
         for step in range(max_steps):

@@ -8,8 +8,10 @@ loads our own self-supervised checkpoint, which is written in that same format.
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
+import numpy as np
 import torch
 import torchvision
 from torch import nn
@@ -91,6 +93,32 @@ def encode_frame(config: EncoderConfig, rgb) -> torch.Tensor:
     (`inference_encoder`): what agents call at each view."""
     with torch.inference_mode():
         return encode_frames(inference_encoder(config), torch.as_tensor(rgb)[None])
+
+
+class EpisodeFeatures:
+    """`encode_frame` for the frames of one episode, each distinct frame encoded once.
+
+    An agent pressed against a wall, or turning back and forth, sees the same frame again:
+    BC w/ ResNet + GRU had seen 77% of its frames before in the same episode, and the
+    encoder is half of its step. A frame is known by a 128-bit digest of its pixels and its
+    shape; the features are those `encode_frame` gives, bit for bit. `clear` at each
+    episode's start keeps the memory to one episode's frames."""
+
+    def __init__(self, config: EncoderConfig):
+        self.config = config
+        self.known: dict[tuple, torch.Tensor] = {}
+
+    def __call__(self, rgb: np.ndarray) -> torch.Tensor:
+        """(1, 512) feature of one uint8 frame (H, W, 3); callers must not change it in place."""
+        frame = np.ascontiguousarray(rgb)
+        key = (frame.shape, hashlib.blake2b(frame.data, digest_size=16).digest())
+        feature = self.known.get(key)
+        if feature is None:
+            feature = self.known[key] = encode_frame(self.config, frame)
+        return feature
+
+    def clear(self) -> None:
+        self.known.clear()
 
 
 def encode_frames(encoder: ResNetEncoder, rgb, batch_size: int = 64) -> torch.Tensor:

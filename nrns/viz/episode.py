@@ -27,8 +27,10 @@ protocol's types, never the agent itself.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import rerun as rr
@@ -202,3 +204,47 @@ class EpisodeRecorder:
             return None
         self.closed = True
         return draw.close_recording(self.stream, self.part, keep)
+
+
+class PendingRecording:
+    """An episode recorded only if it is kept (``record: failures``): its steps are held
+    until the end, and a successful episode costs no recording at all (the recording is a
+    sixth of a learned agent's step). Once the frames held pass ``hold_bytes`` (large
+    frames, long episodes), the recording is made from ``make`` and goes on live. The
+    frames are held as copies, so a simulator may reuse its buffers."""
+
+    hold_bytes = 256 * 2**20
+
+    def __init__(self, make: Callable[[], EpisodeRecorder]):
+        self.make = make
+        self.held: list[tuple] = []
+        self.bytes = 0
+        self.recorder: EpisodeRecorder | None = None
+
+    def step(self, step: int, observation: Observation, true_pose: Pose2, trace: StepTrace, collisions: int) -> None:
+        if self.recorder is not None:
+            self.recorder.step(step, observation, true_pose, trace, collisions)
+            return
+        held = dataclasses.replace(observation, rgb=observation.rgb.copy(), depth=observation.depth.copy())
+        self.held.append((step, held, true_pose, trace, collisions))
+        self.bytes += held.rgb.nbytes + held.depth.nbytes
+        if self.bytes > self.hold_bytes:
+            self._start()
+
+    def _start(self) -> None:
+        self.recorder = self.make()
+        for held in self.held:
+            self.recorder.step(*held)
+        self.held = []
+
+    def finish(self, step: int, true_pose: Pose2, collisions: int, record: dict, keep: bool) -> Path | None:
+        if self.recorder is None:
+            if not keep:
+                self.held = []
+                return None
+            self._start()
+        return self.recorder.finish(step, true_pose, collisions, record, keep)
+
+    def close(self, keep: bool) -> Path | None:
+        self.held = []
+        return None if self.recorder is None else self.recorder.close(keep)
