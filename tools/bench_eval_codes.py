@@ -37,10 +37,31 @@ def children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def python(code: Path) -> tuple[list[str], dict]:
+    """The interpreter command and environment that import ``code``'s ``nrns``: ``-P`` keeps
+    the working folder (this checkout) off the front of the path, where ``-m`` puts it."""
+    return [sys.executable, "-P"], {**os.environ, "PYTHONPATH": str(code), "OMP_NUM_THREADS": "1"}
+
+
+def check_imports(code: Path) -> None:
+    command, env = python(code)
+    result = subprocess.run(
+        [*command, "-c", "import nrns; print(nrns.__file__)"],
+        cwd=ROOT,
+        env=env,
+        text=True,
+        capture_output=True,
+        check=True,
+    )
+    imported = Path(result.stdout.strip()).resolve()
+    if not imported.is_relative_to(code):
+        raise SystemExit(f"the run meant for {code} imports {imported}")
+
+
 def evaluate(code: Path, args: list[str], out: Path) -> tuple[float, float]:
     """CPU and wall seconds of `nrns eval run ARGS` with ``code``'s package, into ``out``."""
-    env = {**os.environ, "PYTHONPATH": str(code), "OMP_NUM_THREADS": "1"}
-    command = [sys.executable, "-m", "nrns.cli", "eval", "run", *args, "--workers", "1", "--out", str(out)]
+    command, env = python(code)
+    command = [*command, "-m", "nrns.cli", "eval", "run", *args, "--workers", "1", "--out", str(out)]
     cpu, wall = children_cpu(), time.perf_counter()
     result = subprocess.run(command, cwd=ROOT, env=env, text=True, capture_output=True)
     cpu, wall = children_cpu() - cpu, time.perf_counter() - wall
@@ -64,6 +85,8 @@ def main() -> None:
     codes = {"this": ROOT, "baseline": args.baseline.resolve()}
     runs: dict[str, list[tuple[float, float]]] = {name: [] for name in codes}
     metrics: dict[str, dict] = {}
+    for code in codes.values():
+        check_imports(code)
     with tempfile.TemporaryDirectory(prefix="bench_eval_codes_") as scratch:
         for round_ in range(args.rounds):
             for name, code in codes.items():
