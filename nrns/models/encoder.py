@@ -99,10 +99,10 @@ class EpisodeFeatures:
     """`encode_frame` for the frames of one episode, each distinct frame encoded once.
 
     An agent pressed against a wall, or turning back and forth, sees the same frame again:
-    BC w/ ResNet + GRU had seen 77% of its frames before in the same episode, and the
-    encoder is half of its step. A frame is known by a 128-bit digest of its pixels and its
-    shape; the features are those `encode_frame` gives, bit for bit. `clear` at each
-    episode's start keeps the memory to one episode's frames."""
+    the trained BC w/ ResNet + GRU had seen 59% of its frames before in the same episode on
+    the val episodes, and the encoder is half of its step. A frame is known by a 128-bit
+    digest of its pixels and its shape; the features are those `encode_frame` gives, bit for
+    bit. `clear` at each episode's start keeps the memory to one episode's frames."""
 
     def __init__(self, config: EncoderConfig):
         self.config = config
