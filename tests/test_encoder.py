@@ -84,7 +84,6 @@ def test_episode_features_encode_each_distinct_frame_once():
         features.clear()
         features(frame)
         assert len(forwards) == 3
-        del forwards[:]
         assert torch.equal(first, encode_frame(config, frame))
     finally:
         hook.remove()
