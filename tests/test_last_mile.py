@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from nrns.agent.last_mile import LastMile, LastMileConfig, camera_matrix, goal_fix_from_pnp
+from nrns.agent.last_mile import DenseAlignmentConfig, LastMile, LastMileConfig, camera_matrix, goal_fix_from_pnp
 from nrns.explorable import back_project
-from nrns.geometry import relative_pose
+from nrns.geometry import Pose2, relative_pose
 from nrns.sim.protocol import Action
 
 
@@ -45,7 +45,7 @@ def test_fixes_the_goal_ahead_in_a_real_scene_and_not_in_another(apartment_sim):
     true = relative_pose(start_pose, apartment_sim.true_pose)
     last_mile = LastMile(LastMileConfig(), goal.rgb, 120.0)
     fix = last_mile.fix(start.rgb, start.depth)
-    assert fix is not None and fix.inliers >= 8
+    assert fix is not None and int(fix.evidence.split()[0]) >= 8
     assert fix.distance == pytest.approx(math.hypot(true.x, true.y), abs=0.15)
     assert abs(fix.bearing - math.atan2(true.y, true.x)) < math.radians(10)
     elsewhere = apartment_sim.reset("apartment_00801", None, 3)
@@ -83,3 +83,39 @@ def test_a_stop_needs_no_keypoint_fix_where_none_is_found(apartment_sim):
 
     spec = all_oracle_agent(last_mile=LastMileConfig(min_inliers=10**6))
     assert goal_ahead(apartment_sim, spec, max_steps=150)["habitat_success"] == 1.0
+
+
+@pytest.mark.parametrize("forward, left", [(0.0, 1.2), (-1.5, 0.0)], ids=["goal beside", "goal walked past"])
+def test_dense_alignment_places_a_goal_camera_beside_or_behind(apartment_sim, forward, left):
+    """The goal camera 1.2 m beside the agent, or 1.5 m behind it facing as it does (the
+    stops G_T gets wrong): the dense alignment places it within 0.3 m, where keypoints
+    give no fix at all by default. (How often it does, per distance:
+    `tools/probe_stops.py`.)"""
+    start = apartment_sim.reset("apartment_00800", None, 56)  # an open view; both goal spots navigable
+    current = apartment_sim.true_pose
+    goal_pose = Pose2(
+        current.x + forward * math.cos(current.heading) - left * math.sin(current.heading),
+        current.y + forward * math.sin(current.heading) + left * math.cos(current.heading),
+        current.heading,
+    )
+    assert apartment_sim.is_navigable(goal_pose.xy)
+    goal_rgb, _ = apartment_sim.render(goal_pose)
+    assert LastMile(LastMileConfig(), goal_rgb, 120.0).fix(start.rgb, start.depth) is None
+    fix = LastMile(LastMileConfig(dense=DenseAlignmentConfig()), goal_rgb, 120.0).fix(start.rgb, start.depth)
+    assert fix is not None and fix.evidence.startswith("correlation")
+    placed = np.array([fix.distance * math.cos(fix.bearing), fix.distance * math.sin(fix.bearing)])
+    assert np.linalg.norm(placed - np.array([forward, left])) < 0.3
+    assert abs(fix.heading) < math.radians(10)
+
+
+def test_dense_alignment_finds_no_fix_for_a_goal_image_of_another_scene(apartment_sim):
+    elsewhere = apartment_sim.reset("apartment_00801", None, 3)
+    current = apartment_sim.reset("apartment_00800", None, 8)
+    last_mile = LastMile(LastMileConfig(dense=DenseAlignmentConfig()), elsewhere.rgb, 120.0)
+    assert last_mile.fix(current.rgb, current.depth) is None
+
+
+@pytest.mark.parametrize("within, asked", [(None, [True, True, False]), (1.5, [True, False, False])])
+def test_a_fix_is_looked_for_only_where_g_t_places_the_goal_within_reach(within, asked):
+    config = LastMileConfig(min_switch=0.5, within=within)
+    assert [config.asked(switch, distance) for switch, distance in [(0.9, 1.0), (0.9, 2.5), (0.3, 1.0)]] == asked

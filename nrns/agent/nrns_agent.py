@@ -154,7 +154,7 @@ class NRNSAgentSpec(AgentSpec):
     @property
     def label(self) -> str:
         kinds = f"G_EA {self.explorable.kind}, G_T {self.target.kind}, G_D {self.distance.kind}"
-        last_mile = f", last mile {self.last_mile.keypoints}" if self.last_mile else ""
+        last_mile = f", last mile {self.last_mile.method}" if self.last_mile else ""
         return f"{kinds}{last_mile}; switch threshold {self.switch_threshold}"
 
     @property
@@ -347,12 +347,12 @@ class NRNSAgent:
         for bearing in free:
             self.map.add_frontier(node, float(bearing), seen_from=pose)
         estimate = self.target(feature, self.goal_feature, observation)
-        looks_for_keypoints = self.last_mile is not None and estimate.switch >= self.spec.last_mile.min_switch
-        fix = self.last_mile.fix(observation.rgb, observation.depth) if looks_for_keypoints else None
+        asked = self.last_mile is not None and self.spec.last_mile.asked(estimate.switch, estimate.distance)
+        fix = self.last_mile.fix(observation.rgb, observation.depth) if asked else None
         if fix is not None:
             self.lines.append(
                 f"keypoints fix the goal {fix.distance:.2f} m away at {math.degrees(fix.bearing):.0f} deg "
-                f"({fix.inliers} inliers; G_T switch {estimate.switch:.2f})"
+                f"({fix.evidence}; G_T switch {estimate.switch:.2f})"
             )
             estimate = TargetEstimate(1.0, fix.distance, fix.bearing)
         directions = np.radians(DIRECTIONS_DEG)

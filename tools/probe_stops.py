@@ -1,0 +1,132 @@
+"""How well each stop cue tells "at the goal" from "a metre or two from it", on views
+around val goals: G_T's estimate (switch and distance), the encoder's likeness to the goal
+image, and the last mile's keypoint fix. The agent's failed stops are mostly 1-2.5 m from
+the goal, beside it or past it (docs/results.md, ninth pass); this measures the cues there
+without running an agent.
+
+Around each episode's goal, views are drawn at ``--samples`` navigable spots up to
+``--radius`` metres away (uniform in distance), each turned up to ``--turn_deg`` from the
+goal camera's heading. For each stop rule, the share of views it would stop at, per band of
+the true (Euclidean) distance: a good rule stops within 0.75 m and not beyond 1 m.
+
+    python tools/probe_stops.py --config conf/sim/apartment.yaml \
+        --episodes runs/episodes/apartment_val/episodes.json.gz \
+        --target runs/reproduce/cpu/train/target/checkpoints/network.pt \
+        --encoder.checkpoint runs/reproduce/cpu/train/encoder/checkpoints/network.pt \
+        --encoder.input_height 48 --encoder.input_width 64 [--last_mile.min_inliers 6 ...]
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from nrns.agent.last_mile import LastMile, LastMileConfig
+from nrns.agent.modules import LearnedTarget, ModuleContext
+from nrns.config import parse_command
+from nrns.eval.episodes import load_episodes
+from nrns.geometry import Pose2
+from nrns.models.encoder import encode_frame
+from nrns.models.encoder_config import EncoderConfig
+from nrns.sim.config import WorldConfig
+from nrns.sim.embedded.world import EmbeddedSimulator
+
+BANDS = ((0.0, 0.5), (0.5, 0.75), (0.75, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 3.0))
+STOP_DISTANCE = 0.75
+
+
+def cosine(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.dot(a, b) / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12))
+
+
+def views_around(sim: EmbeddedSimulator, goal: Pose2, count: int, radius: float, turn_deg: float, rng):
+    """``count`` navigable poses up to ``radius`` from ``goal``, turned up to ``turn_deg``
+    from its heading (uniform in distance, so near views are not rare)."""
+    poses, tries = [], 0
+    while len(poses) < count and tries < 50 * count:
+        tries += 1
+        distance, angle = rng.uniform(0.0, radius), rng.uniform(-math.pi, math.pi)
+        xy = goal.xy + distance * np.array([math.cos(angle), math.sin(angle)])
+        if sim.is_navigable(xy):
+            poses.append(
+                Pose2(float(xy[0]), float(xy[1]), goal.heading + math.radians(rng.uniform(-turn_deg, turn_deg)))
+            )
+    return poses
+
+
+def probe(
+    world: WorldConfig,
+    episodes: Path,
+    target: Path,
+    encoder: EncoderConfig,
+    last_mile: LastMileConfig = LastMileConfig(),
+    samples: int = 12,
+    radius: float = 3.0,
+    turn_deg: float = 60.0,
+    switch_threshold: float = 0.5,
+    stop_similarity: float = 0.915,
+    seed: int = 0,
+) -> None:
+    """Stop rates of each rule per band of the true distance."""
+    sim = EmbeddedSimulator(world)
+    g_t = LearnedTarget(target).build(ModuleContext(world.camera, None, seed))
+    rng = np.random.default_rng(seed)
+    rows, goals = [], load_episodes(episodes)
+    for episode in goals:
+        sim.reset(episode.scene_id, episode.start)
+        goal_rgb, _ = sim.render(episode.goal)
+        goal_feature = encode_frame(encoder, goal_rgb).numpy()[0]
+        fixer = LastMile(last_mile, goal_rgb, world.camera.hfov_deg)
+        for pose in views_around(sim, episode.goal, samples, radius, turn_deg, rng):
+            rgb, depth = sim.render(pose)
+            feature = encode_frame(encoder, rgb).numpy()[0]
+            estimate = g_t(feature, goal_feature, None)
+            fix = fixer.fix(rgb, depth)
+            rows.append(
+                (
+                    float(np.linalg.norm(pose.xy - episode.goal.xy)),
+                    estimate.switch,
+                    estimate.distance,
+                    cosine(feature, goal_feature),
+                    math.nan if fix is None else fix.distance,
+                )
+            )
+    true, switch, g_t_distance, likeness, fix_distance = np.array(rows).T
+    g_t_near = (switch >= switch_threshold) & (g_t_distance <= STOP_DISTANCE)
+    alike = likeness >= stop_similarity
+    has_fix = np.isfinite(fix_distance)
+    fix_near = has_fix & (fix_distance <= STOP_DISTANCE)
+    rules = {
+        "G_T near": g_t_near,
+        "G_T near, view alike (the agent's)": g_t_near & alike,
+        "keypoint fix found": has_fix,
+        "fix near": fix_near,
+        "the agent's with the last mile": np.where(has_fix, fix_near, g_t_near & alike),
+        "G_T near, alike, no fix farther": g_t_near & alike & ~(has_fix & ~fix_near),
+    }
+    counts = [((true >= low) & (true < high)).sum() for low, high in BANDS]
+    print(f"{len(true)} views around {len(goals)} goals; share stopping at, per true distance (m)")
+    print("| rule | " + " | ".join(f"{low}-{high} ({n})" for (low, high), n in zip(BANDS, counts)) + " |")
+    print("|---|" + "---|" * len(BANDS))
+    for name, stops in rules.items():
+        shares = [stops[(true >= low) & (true < high)].mean() for low, high in BANDS]
+        print(f"| {name} | " + " | ".join(f"{share:.2f}" for share in shares) + " |")
+    errors = np.abs(fix_distance - true)
+    print(
+        "| fix's median error (m) | "
+        + " | ".join(
+            f"{np.nanmedian(errors[(true >= low) & (true < high) & has_fix]):.2f}"
+            if (has_fix & (true >= low) & (true < high)).any()
+            else "-"
+            for low, high in BANDS
+        )
+        + " |"
+    )
+    sim.close()
+
+
+if __name__ == "__main__":
+    probe(**parse_command("probe_stops", probe, sys.argv[1:]).kwargs)
