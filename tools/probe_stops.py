@@ -7,7 +7,9 @@ without running an agent.
 Around each episode's goal, views are drawn at ``--samples`` navigable spots up to
 ``--radius`` metres away (uniform in distance), each turned up to ``--turn_deg`` from the
 goal camera's heading. For each stop rule, the share of views it would stop at, per band of
-the true (Euclidean) distance: a good rule stops within 0.75 m and not beyond 1 m.
+the true (Euclidean) distance: a good rule stops within 0.75 m and not beyond 1 m. The last
+mile (keypoints, or ``--last_mile.dense ...``) is asked where the agent would ask it
+(``min_switch``, ``within``).
 
     python tools/probe_stops.py --config conf/sim/apartment.yaml \
         --episodes runs/episodes/apartment_val/episodes.json.gz \
@@ -84,7 +86,7 @@ def probe(
             rgb, depth = sim.render(pose)
             feature = encode_frame(encoder, rgb).numpy()[0]
             estimate = g_t(feature, goal_feature, None)
-            fix = fixer.fix(rgb, depth)
+            fix = fixer.fix(rgb, depth) if last_mile.asked(estimate.switch, estimate.distance) else None
             rows.append(
                 (
                     float(np.linalg.norm(pose.xy - episode.goal.xy)),
@@ -102,7 +104,7 @@ def probe(
     rules = {
         "G_T near": g_t_near,
         "G_T near, view alike (the agent's)": g_t_near & alike,
-        "keypoint fix found": has_fix,
+        "fix found (where the agent would ask)": has_fix,
         "fix near": fix_near,
         "the agent's with the last mile": np.where(has_fix, fix_near, g_t_near & alike),
         "G_T near, alike, no fix farther": g_t_near & alike & ~(has_fix & ~fix_near),

@@ -41,11 +41,12 @@ rows:
       head_back: true                 # as the steps run out, back to the best sighting
   - name: all learned
     approach: *checked_stop
-  - name: all learned + last mile     # beyond the paper: keypoints and PnP for the last metres
+  - name: all learned + last mile     # beyond the paper: the view aligned with the goal image for the last metres
     last_mile:
-      keypoints: sift
-      min_switch: 0.5                 # keypoints only where G_T half believes the goal in sight
-      behind_heading_deg: 30          # a fix behind the agent, facing as it does: it walked past the goal
+      min_switch: 0.5                 # only where G_T half believes the goal in sight
+      within: 1.5                     # and places it within 1.5 m (a dense fix takes ~0.4 s)
+      dense:                          # dense alignment; without it, SIFT keypoints and PnP
+        min_correlation: 0.8          # (keypoints: sift, behind_heading_deg: 30: docs/results.md)
     approach: *checked_stop
   - name: random frontier             # the baseline: G_D replaced by a random pick
     distance:
