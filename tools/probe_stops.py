@@ -1,6 +1,6 @@
 """How well each stop cue tells "at the goal" from "a metre or two from it", on views
 around val goals: G_T's estimate (switch and distance), the encoder's likeness to the goal
-image, and the last mile's keypoint fix. The agent's failed stops are mostly 1-2.5 m from
+image, and the last mile's fix (keypoints, or the dense alignment). The agent's failed stops are mostly 1-2.5 m from
 the goal, beside it or past it (docs/results.md, ninth pass); this measures the cues there
 without running an agent.
 
@@ -28,6 +28,7 @@ import numpy as np
 
 from nrns.agent.last_mile import LastMile, LastMileConfig
 from nrns.agent.modules import LearnedTarget, ModuleContext
+from nrns.agent.nrns_agent import cosine_similarity
 from nrns.config import parse_command
 from nrns.eval.episodes import load_episodes
 from nrns.geometry import Pose2
@@ -38,10 +39,6 @@ from nrns.sim.embedded.world import EmbeddedSimulator
 
 BANDS = ((0.0, 0.5), (0.5, 0.75), (0.75, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 3.0))
 STOP_DISTANCE = 0.75
-
-
-def cosine(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.dot(a, b) / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12))
 
 
 def views_around(sim: EmbeddedSimulator, goal: Pose2, count: int, radius: float, turn_deg: float, rng):
@@ -92,7 +89,7 @@ def probe(
                     float(np.linalg.norm(pose.xy - episode.goal.xy)),
                     estimate.switch,
                     estimate.distance,
-                    cosine(feature, goal_feature),
+                    cosine_similarity(feature, goal_feature),
                     math.nan if fix is None else fix.distance,
                 )
             )

@@ -179,7 +179,8 @@ def correlations(
         v = rows / 2.0 - focal * points[None, :, 2] * inverse
         inside = ahead & (u >= 0) & (u < cols) & (v >= 0) & (v < rows)
         seen = goal[np.clip(v.astype(np.int32), 0, rows - 1), np.clip(u.astype(np.int32), 0, cols - 1)]
-        count = np.maximum(inside.sum(axis=1), 1)
+        inside_count = inside.sum(axis=1)
+        count = np.maximum(inside_count, 1)
         a = np.where(inside, values[None].astype(np.float64), 0.0)
         b = np.where(inside, seen.astype(np.float64), 0.0)
         mean_a, mean_b = a.sum(axis=1) / count, b.sum(axis=1) / count
@@ -187,9 +188,7 @@ def correlations(
         var_a = (a * a).sum(axis=1) / count - mean_a**2
         var_b = (b * b).sum(axis=1) / count - mean_b**2
         score = cov / np.sqrt(np.maximum(var_a * var_b, 1e-12))
-        score[
-            (inside.sum(axis=1) < min_overlap * len(values)) | (var_a < PLAIN_VARIANCE) | (var_b < PLAIN_VARIANCE)
-        ] = -1.0
+        score[(inside_count < min_overlap * len(values)) | (var_a < PLAIN_VARIANCE) | (var_b < PLAIN_VARIANCE)] = -1.0
         out[start : start + len(chunk)] = score
     return out
 
@@ -231,7 +230,8 @@ def align_dense(
 
 
 class LastMile:
-    """Goal fixes against one goal image (its keypoints found once per episode)."""
+    """Goal fixes against one goal image (its keypoints, or its grey levels for the dense
+    alignment, prepared once per episode)."""
 
     def __init__(self, config: LastMileConfig, goal_rgb: np.ndarray, hfov_deg: float):
         import cv2

@@ -192,7 +192,7 @@ class NRNSAgentSpec(AgentSpec):
         return NRNSAgent(self, camera, body, truth=truth, seed=seed, max_steps=max_steps)
 
 
-def _cosine(a: np.ndarray | None, b: np.ndarray | None) -> float:
+def cosine_similarity(a: np.ndarray | None, b: np.ndarray | None) -> float:
     """Cosine similarity of two feature vectors (NaN without features)."""
     if a is None or b is None:
         return math.nan
@@ -351,7 +351,8 @@ class NRNSAgent:
         fix = self.last_mile.fix(observation.rgb, observation.depth) if asked else None
         if fix is not None:
             self.lines.append(
-                f"keypoints fix the goal {fix.distance:.2f} m away at {math.degrees(fix.bearing):.0f} deg "
+                f"last mile ({self.spec.last_mile.method}) fixes the goal {fix.distance:.2f} m away at "
+                f"{math.degrees(fix.bearing):.0f} deg "
                 f"({fix.evidence}; G_T switch {estimate.switch:.2f})"
             )
             estimate = TargetEstimate(1.0, fix.distance, fix.bearing)
@@ -375,7 +376,7 @@ class NRNSAgent:
             if near and not confirmed:
                 sighting += f", within {approach.stop_distance:.2f} m for the first time"
             if near and confirmed:
-                similarity = _cosine(feature, self.goal_feature)
+                similarity = cosine_similarity(feature, self.goal_feature)
                 if approach.stop_similarity is None or similarity >= approach.stop_similarity:
                     self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
                     return Action.STOP
