@@ -25,7 +25,7 @@ from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
 from nrns.viz.readback import recording_rows
-from tests.helpers import all_oracle_agent, evaluate, fast_fit_args, rerun_verify
+from tests.helpers import ROOT, all_oracle_agent, evaluate, fast_fit_args, rerun_verify
 
 ENCODER = EncoderConfig(input_height=48, input_width=64)
 
@@ -185,6 +185,18 @@ def test_a_sweep_row_can_add_the_last_mile():
     agent, _ = row.apply(NRNSAgentSpec(), Oracles(), 0)
     assert agent.last_mile == LastMileConfig(keypoints="orb") and "last mile orb" in agent.label
     assert SweepRow("all learned").apply(agent, Oracles(), 1)[0].last_mile == agent.last_mile
+
+
+def test_the_ablation_sweeps_last_mile_row_aligns_the_view_densely():
+    from nrns.agent.last_mile import DenseAlignmentConfig
+    from nrns.config import parse_command
+    from nrns.eval.commands import sweep
+
+    parsed = parse_command("nrns sweep", sweep, ["--config", str(ROOT / "conf/sweep/ablation.yaml")]).kwargs
+    (row,) = [row for row in parsed["rows"] if row.name == "all learned + last mile"]
+    agent, _ = row.apply(parsed["agent"], parsed["oracles"], 0)
+    assert agent.last_mile.dense == DenseAlignmentConfig(min_correlation=0.8) and agent.last_mile.within == 1.5
+    assert "last mile dense" in agent.label
 
 
 def test_a_sweep_row_can_close_in_on_the_goal_its_own_way():
