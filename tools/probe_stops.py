@@ -1,8 +1,8 @@
 """How well each stop cue tells "at the goal" from "a metre or two from it", on views
 around val goals: G_T's estimate (switch and distance), the encoder's likeness to the goal
-image, and the last mile's fix (keypoints, or the dense alignment). The agent's failed stops are mostly 1-2.5 m from
-the goal, beside it or past it (docs/results.md, ninth pass); this measures the cues there
-without running an agent.
+image, and the last mile's fix (keypoints, or the dense alignment). The agent's failed
+stops are mostly 1-2.5 m from the goal, beside it or past it (docs/results.md, ninth
+pass); this measures the cues there without running an agent.
 
 Around each episode's goal, views are drawn at ``--samples`` navigable spots up to
 ``--radius`` metres away (uniform in distance), each turned up to ``--turn_deg`` from the
@@ -28,7 +28,7 @@ import numpy as np
 
 from nrns.agent.last_mile import LastMile, LastMileConfig
 from nrns.agent.modules import LearnedTarget, ModuleContext
-from nrns.agent.nrns_agent import cosine_similarity
+from nrns.agent.nrns_agent import GoalApproach, cosine_similarity
 from nrns.config import parse_command
 from nrns.eval.episodes import load_episodes
 from nrns.geometry import Pose2
@@ -38,7 +38,7 @@ from nrns.sim.config import WorldConfig
 from nrns.sim.embedded.world import EmbeddedSimulator
 
 BANDS = ((0.0, 0.5), (0.5, 0.75), (0.75, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 3.0))
-STOP_DISTANCE = 0.75
+STOP_DISTANCE = GoalApproach().stop_distance
 
 
 def views_around(sim: EmbeddedSimulator, goal: Pose2, count: int, radius: float, turn_deg: float, rng):
@@ -106,24 +106,15 @@ def probe(
         "the agent's with the last mile": np.where(has_fix, fix_near, g_t_near & alike),
         "G_T near, alike, no fix farther": g_t_near & alike & ~(has_fix & ~fix_near),
     }
-    counts = [((true >= low) & (true < high)).sum() for low, high in BANDS]
+    bands = [(true >= low) & (true < high) for low, high in BANDS]
     print(f"{len(true)} views around {len(goals)} goals; share stopping at, per true distance (m)")
-    print("| rule | " + " | ".join(f"{low}-{high} ({n})" for (low, high), n in zip(BANDS, counts)) + " |")
+    print("| rule | " + " | ".join(f"{low}-{high} ({band.sum()})" for (low, high), band in zip(BANDS, bands)) + " |")
     print("|---|" + "---|" * len(BANDS))
     for name, stops in rules.items():
-        shares = [stops[(true >= low) & (true < high)].mean() for low, high in BANDS]
-        print(f"| {name} | " + " | ".join(f"{share:.2f}" for share in shares) + " |")
+        print(f"| {name} | " + " | ".join(f"{stops[band].mean():.2f}" for band in bands) + " |")
     errors = np.abs(fix_distance - true)
-    print(
-        "| fix's median error (m) | "
-        + " | ".join(
-            f"{np.nanmedian(errors[(true >= low) & (true < high) & has_fix]):.2f}"
-            if (has_fix & (true >= low) & (true < high)).any()
-            else "-"
-            for low, high in BANDS
-        )
-        + " |"
-    )
+    medians = [f"{np.median(errors[band & has_fix]):.2f}" if (band & has_fix).any() else "-" for band in bands]
+    print("| fix's median error (m) | " + " | ".join(medians) + " |")
     sim.close()
 
 
