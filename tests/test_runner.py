@@ -258,9 +258,8 @@ def test_the_agent_heads_back_to_its_best_sighting_as_its_steps_run_out(apartmen
         assert metrics["habitat_success"] == 0.0 and metrics["euclidean_distance_to_goal"] > 1.0
 
 
-def test_looking_around_turns_a_quarter_turn_between_views(apartment_sim, monkeypatch):
-    """Where no view is alike the goal image (above 1) the agent looks around; each look is
-    a quarter turn: six turns of 15 degrees from one view to the next."""
+def watch_traces(monkeypatch) -> list:
+    """The step traces of every NRNS agent made from now on, in order."""
     traces = []
     real = NRNSAgentSpec.make
 
@@ -276,6 +275,13 @@ def test_looking_around_turns_a_quarter_turn_between_views(apartment_sim, monkey
             return traces[-1]
 
     monkeypatch.setattr(NRNSAgentSpec, "make", lambda *args, **kwargs: Watched(real(*args, **kwargs)))
+    return traces
+
+
+def test_looking_around_turns_a_quarter_turn_between_views(apartment_sim, monkeypatch):
+    """Where no view is alike the goal image (above 1) the agent looks around; each look is
+    a quarter turn: six turns of 15 degrees from one view to the next."""
+    traces = watch_traces(monkeypatch)
     goal_ahead(apartment_sim, ORACLES.with_settings(approach=GoalApproach(stop_similarity=1.01)), max_steps=120)
     looks = [i for i, trace in enumerate(traces) if trace.log and trace.log[-1].endswith(": look around")]
     assert len(looks) >= 3
@@ -284,6 +290,32 @@ def test_looking_around_turns_a_quarter_turn_between_views(apartment_sim, monkey
         if following:
             assert following[0] - i == 90 / 15
             assert all(trace.action == Action.TURN_LEFT for trace in traces[i : following[0]])
+
+
+def test_a_scan_turns_all_around_one_body_turn_at_a_time_once_per_place(apartment_sim, monkeypatch):
+    """Where no view is alike the goal image (above 1), a scan at the goal looks at 24 views
+    15 degrees apart with no expansion between them, then the agent explores on; it never
+    stops, and no place is scanned twice."""
+    traces = watch_traces(monkeypatch)
+    spec = ORACLES.with_settings(approach=GoalApproach(stop_similarity=1.01, scan=True))
+    metrics = goal_ahead(apartment_sim, spec, max_steps=200)
+    assert metrics["habitat_success"] == 0.0 and metrics["steps"] == 200
+    scans = [i for i, trace in enumerate(traces) if trace.log and trace.log[-1].endswith(": scan all around")]
+    unlike_looks = [line for trace in traces for line in trace.log if "alike" in line and line.endswith("look around")]
+    assert scans and not unlike_looks
+    for i in scans:  # the view it started at, then 23 turns, each to a view looked at
+        if i + 23 < len(traces):
+            assert all(trace.action == Action.TURN_LEFT and trace.expansion is None for trace in traces[i + 1 : i + 23])
+            assert traces[i + 23].log[0].startswith("scanned all around") and traces[i + 23].expansion is not None
+    places = [traces[i].expansion.pose.xy for i in scans]
+    assert all(np.linalg.norm(a - b) > spec.map.merge_distance for k, a in enumerate(places) for b in places[:k])
+
+
+def test_a_scan_needs_a_likeness_to_stop_on():
+    from nrns.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="approach.scan needs approach.stop_similarity"):
+        GoalApproach(scan=True)
 
 
 def test_wilson_interval_on_known_values():

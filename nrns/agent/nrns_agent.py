@@ -82,6 +82,11 @@ class GoalApproach:
         head_back: when the steps left are about those the way back needs, go back along
             the map to where G_T saw the goal best (highest switch; nearest estimate among
             equals) and stop there, rather than end the episode wherever the search is.
+        scan: where a stop waits only on the view's likeness, turn all around one body turn
+            at a time and stop at the first view at least ``stop_similarity`` alike the goal
+            image, instead of looking around in quarter turns (which see headings up to 45
+            deg from the goal camera's, where likeness tells little: docs/results.md, tenth
+            pass); after a full turn without one, explore on and scan no more at that place.
     """
 
     closed_loop: bool = True
@@ -91,6 +96,11 @@ class GoalApproach:
     confirm: bool = False
     stop_similarity: Optional[float] = None
     head_back: bool = False
+    scan: bool = False
+
+    def __post_init__(self) -> None:
+        if self.scan and (self.stop_similarity is None or not self.closed_loop):
+            raise ConfigError("approach.scan needs approach.stop_similarity and approach.closed_loop: true")
 
 
 class NRNSAgentSpec(AgentSpec):
@@ -247,6 +257,8 @@ class NRNSAgent:
         self.turns_left = 0
         self.looks = 0
         self.surveyed: list[np.ndarray] = []
+        self.scan_views = 0  # views still to look at in this scan for one alike the goal image
+        self.scanned: list[np.ndarray] = []  # places scanned all around
         self.expected = math.inf
         self.plan_reported = self.local.revision
         self.lines: list[str] = []  # this step's decision log
@@ -279,12 +291,15 @@ class NRNSAgent:
             sighting = self.best_sighting
             self.route = self.map.route(self.current, sighting[2])
             self.navigating, self.turns_left, self.heading_for_goal, self.subgoal = False, 0, False, None
+            self.scan_views = 0
             self.lines.append(
                 f"{self.max_steps - self.steps} steps left, about what the {self.way_back:.2f} m back to node "
                 f"{sighting[2]} need, where G_T saw the goal best (switch {sighting[0]:.2f}): head back"
             )
         if self.route is not None:
             return self._head_back(observation)
+        if self.scan_views:
+            return self._scan_step(observation)
         if self.turns_left:
             self.turns_left -= 1
             if self.turns_left:
@@ -381,10 +396,15 @@ class NRNSAgent:
                     self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
                     return Action.STOP
                 unlike = f"the view is {similarity:.2f} alike the goal image (a stop needs {approach.stop_similarity})"
-                if self.looks < LOOKS_PER_PLACE:
+                if approach.scan:
+                    if not self._near_any(pose, self.scanned):
+                        return self._start_scan(pose, f"{sighting}, but {unlike}")
+                    self.lines.append(f"{sighting}, but {unlike}, scanned all around here before: explore on")
+                elif self.looks < LOOKS_PER_PLACE:
                     self.near_before = True  # confirmed; only the view is not the goal's yet
                     return self._look_around(pose, f"{sighting}, but {unlike}")
-                self.lines.append(f"{sighting}, but {unlike}, looking all around: explore on")
+                else:
+                    self.lines.append(f"{sighting}, but {unlike}, looking all around: explore on")
             elif node == self.goal_unreachable_from:
                 self.lines.append(f"{sighting}, but G_LP could not get there from here: explore on")
             elif not approach.closed_loop or self.goal_legs < approach.max_legs:
@@ -447,17 +467,42 @@ class NRNSAgent:
         self.lines.append(f"{reason}: look around")
         return Action.TURN_LEFT
 
+    def _near_any(self, pose, places: list[np.ndarray]) -> bool:
+        """Whether ``pose`` is within the map's merge distance of one of ``places``."""
+        return any(np.linalg.norm(pose.xy - p) <= self.spec.map.merge_distance for p in places)
+
+    def _start_scan(self, pose, reason: str) -> Action:
+        """Turn the first body turn of a scan all around for a view alike the goal image."""
+        self.scan_views = int(round(360.0 / self.body.turn_deg)) - 1
+        self.scanned.append(pose.xy)
+        self.lines.append(f"{reason}: scan all around")
+        return Action.TURN_LEFT
+
+    def _scan_step(self, observation: Observation) -> Action:
+        """STOP at a view alike the goal image; otherwise turn on, and after the last view
+        expand and decide again (the place is scanned: a stop there is not waited for again)."""
+        similarity = cosine_similarity(self._encode(observation.rgb), self.goal_feature)
+        threshold = self.spec.approach.stop_similarity
+        if similarity >= threshold:
+            self.scan_views = 0
+            self.lines.append(f"scanning: the view is {similarity:.2f} alike the goal image (>= {threshold}): stop")
+            return Action.STOP
+        self.scan_views -= 1
+        if self.scan_views:
+            return Action.TURN_LEFT
+        self.lines.append(f"scanned all around, no view {threshold} alike the goal image")
+        return self._expand_and_decide(observation)
+
     def _revisit(self, observation: Observation, travel: np.ndarray) -> Action:
         """Nothing left to explore from here, all around: go back to the nearest explored
         node (along the graph) whose place was not looked all around yet."""
-        radius = self.spec.map.merge_distance
         unsurveyed = [
             i
             for i, n in enumerate(self.map.nodes)
             if n.explored
             and math.isfinite(travel[i])
             and i != self.current
-            and all(np.linalg.norm(n.pose.xy - p) > radius for p in self.surveyed)
+            and not self._near_any(n.pose, self.surveyed)
         ]
         if not unsurveyed:
             self.lines.append("no unexplored node left anywhere: turn")
