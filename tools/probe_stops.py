@@ -9,7 +9,9 @@ Around each episode's goal, views are drawn at ``--samples`` navigable spots up 
 goal camera's heading. For each stop rule, the share of views it would stop at, per band of
 the true (Euclidean) distance: a good rule stops within 0.75 m and not beyond 1 m. The last
 mile (keypoints, or ``--last_mile.dense ...``) is asked where the agent would ask it
-(``min_switch``, ``within``).
+(``min_switch``, ``within``). ``--scan_similarity S`` adds the stop of ``approach.scan``:
+the views all around the spot, one body turn apart, are rendered, and it stops where one is
+at least S alike the goal image.
 
     python tools/probe_stops.py --config conf/sim/apartment.yaml \
         --episodes runs/episodes/apartment_val/episodes.json.gz \
@@ -23,6 +25,7 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -34,7 +37,7 @@ from nrns.eval.episodes import load_episodes
 from nrns.geometry import Pose2
 from nrns.models.encoder import encode_frame
 from nrns.models.encoder_config import EncoderConfig
-from nrns.sim.config import WorldConfig
+from nrns.sim.config import AgentConfig, WorldConfig
 from nrns.sim.embedded.world import EmbeddedSimulator
 
 BANDS = ((0.0, 0.5), (0.5, 0.75), (0.75, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 3.0))
@@ -56,6 +59,17 @@ def views_around(sim: EmbeddedSimulator, goal: Pose2, count: int, radius: float,
     return poses
 
 
+def likeness_all_around(sim, encoder: EncoderConfig, pose: Pose2, body: AgentConfig, goal_feature) -> float:
+    """The highest likeness to the goal image of the views at ``pose``'s spot, one body
+    turn apart all around: what a scan there would see."""
+    turns = int(round(360.0 / body.turn_deg))
+    best = -math.inf
+    for k in range(turns):
+        rgb, _ = sim.render(Pose2(pose.x, pose.y, pose.heading + math.radians(k * body.turn_deg)))
+        best = max(best, cosine_similarity(encode_frame(encoder, rgb).numpy()[0], goal_feature))
+    return best
+
+
 def probe(
     world: WorldConfig,
     episodes: Path,
@@ -67,6 +81,7 @@ def probe(
     turn_deg: float = 60.0,
     switch_threshold: float = 0.5,
     stop_similarity: float = 0.915,
+    scan_similarity: Optional[float] = None,
     seed: int = 0,
 ) -> None:
     """Stop rates of each rule per band of the true distance."""
@@ -91,9 +106,12 @@ def probe(
                     estimate.distance,
                     cosine_similarity(feature, goal_feature),
                     math.nan if fix is None else fix.distance,
+                    math.nan
+                    if scan_similarity is None
+                    else likeness_all_around(sim, encoder, pose, world.agent, goal_feature),
                 )
             )
-    true, switch, g_t_distance, likeness, fix_distance = np.array(rows).T
+    true, switch, g_t_distance, likeness, fix_distance, scan_likeness = np.array(rows).T
     g_t_near = (switch >= switch_threshold) & (g_t_distance <= STOP_DISTANCE)
     alike = likeness >= stop_similarity
     has_fix = np.isfinite(fix_distance)
@@ -106,6 +124,9 @@ def probe(
         "the agent's with the last mile": np.where(has_fix, fix_near, g_t_near & alike),
         "G_T near, alike, no fix farther": g_t_near & alike & ~(has_fix & ~fix_near),
     }
+    if scan_similarity is not None:
+        rules[f"a view {scan_similarity} alike all around (scan)"] = scan_likeness >= scan_similarity
+        rules["G_T near, then the scan (the agent's with scan)"] = g_t_near & (scan_likeness >= scan_similarity)
     bands = [(true >= low) & (true < high) for low, high in BANDS]
     print(f"{len(true)} views around {len(goals)} goals; share stopping at, per true distance (m)")
     print("| rule | " + " | ".join(f"{low}-{high} ({band.sum()})" for (low, high), band in zip(BANDS, bands)) + " |")
