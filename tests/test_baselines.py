@@ -187,16 +187,32 @@ def test_a_sweep_row_can_add_the_last_mile():
     assert SweepRow("all learned").apply(agent, Oracles(), 1)[0].last_mile == agent.last_mile
 
 
-def test_the_ablation_sweeps_last_mile_row_aligns_the_view_densely():
-    from nrns.agent.last_mile import DenseAlignmentConfig
+def ablation_rows() -> dict:
+    """The agent of each row of conf/sweep/ablation.yaml, by row name."""
     from nrns.config import parse_command
     from nrns.eval.commands import sweep
 
     parsed = parse_command("nrns sweep", sweep, ["--config", str(ROOT / "conf/sweep/ablation.yaml")]).kwargs
-    (row,) = [row for row in parsed["rows"] if row.name == "all learned + last mile"]
-    agent, _ = row.apply(parsed["agent"], parsed["oracles"], 0)
+    return {row.name: row.apply(parsed["agent"], parsed["oracles"], i)[0] for i, row in enumerate(parsed["rows"])}
+
+
+def test_the_ablation_sweeps_last_mile_row_aligns_the_view_densely():
+    from nrns.agent.last_mile import DenseAlignmentConfig
+
+    agent = ablation_rows()["all learned + last mile"]
     assert agent.last_mile.dense == DenseAlignmentConfig(min_correlation=0.8) and agent.last_mile.within == 1.5
     assert "last mile dense" in agent.label
+    assert not agent.approach.scan and agent.approach.stop_similarity == 0.915
+
+
+def test_the_ablation_sweeps_learned_g_t_rows_scan_for_a_view_alike():
+    from nrns.agent.nrns_agent import GoalApproach
+
+    rows = ablation_rows()
+    checked = GoalApproach(confirm=True, scan=True, stop_similarity=0.96, head_back=True)
+    for name in ("G_EA + G_T learned", "all learned", "random frontier"):
+        assert rows[name].approach == checked, name
+    assert rows["all oracle"].approach == GoalApproach()
 
 
 def test_a_sweep_row_can_close_in_on_the_goal_its_own_way():

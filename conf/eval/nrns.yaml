@@ -18,7 +18,8 @@ agent:
     switch_threshold: 0.5
     approach:               # a learned G_T's stop: two near sightings in a row, a view alike the goal's
       confirm: true
-      stop_similarity: 0.915  # chosen on the val episodes (docs/results.md)
+      scan: true              # the view alike is looked for all around, 15 degrees at a time
+      stop_similarity: 0.96   # chosen on the val episodes (docs/results.md, tenth pass)
       head_back: true         # as the steps run out, back to where G_T saw the goal best
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz

@@ -37,7 +37,8 @@ rows:
     oracle: [distance]
     approach: &checked_stop           # a learned G_T's stop: two near sightings, a view alike the goal's
       confirm: true
-      stop_similarity: 0.915          # chosen on the val episodes (docs/results.md)
+      scan: true                      # the view alike looked for all around, 15 degrees at a time
+      stop_similarity: 0.96           # chosen on the val episodes (docs/results.md, tenth pass)
       head_back: true                 # as the steps run out, back to the best sighting
   - name: all learned
     approach: *checked_stop
@@ -47,7 +48,10 @@ rows:
       within: 1.5                     # and places it within 1.5 m (a dense fix takes ~0.4 s)
       dense:                          # dense alignment; without it, SIFT keypoints and PnP
         min_correlation: 0.8          # (keypoints: sift, behind_heading_deg: 30: docs/results.md)
-    approach: *checked_stop
+    approach:                         # the stop it was measured with (ninth pass): the fix confirms it
+      confirm: true
+      stop_similarity: 0.915
+      head_back: true
   - name: random frontier             # the baseline: G_D replaced by a random pick
     distance:
       class_path: nrns.agent.modules.RandomDistance

@@ -6,7 +6,8 @@ rows:
   - name: all learned
     approach: &checked_stop
       confirm: true
-      stop_similarity: 0.915
+      scan: true
+      stop_similarity: 0.96
       head_back: true
   - name: random frontier
     distance:
