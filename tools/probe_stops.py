@@ -59,12 +59,15 @@ def views_around(sim: EmbeddedSimulator, goal: Pose2, count: int, radius: float,
     return poses
 
 
-def likeness_all_around(sim, encoder: EncoderConfig, pose: Pose2, body: AgentConfig, goal_feature) -> float:
+def likeness_all_around(
+    sim, encoder: EncoderConfig, pose: Pose2, body: AgentConfig, goal_feature, likeness: float
+) -> float:
     """The highest likeness to the goal image of the views at ``pose``'s spot, one body
-    turn apart all around: what a scan there would see."""
+    turn apart all around: what a scan there would see (``likeness``: that of the view at
+    ``pose`` itself, already encoded)."""
     turns = int(round(360.0 / body.turn_deg))
-    best = -math.inf
-    for k in range(turns):
+    best = likeness
+    for k in range(1, turns):
         rgb, _ = sim.render(Pose2(pose.x, pose.y, pose.heading + math.radians(k * body.turn_deg)))
         best = max(best, cosine_similarity(encode_frame(encoder, rgb).numpy()[0], goal_feature))
     return best
@@ -99,16 +102,17 @@ def probe(
             feature = encode_frame(encoder, rgb).numpy()[0]
             estimate = g_t(feature, goal_feature, None)
             fix = fixer.fix(rgb, depth) if last_mile.asked(estimate.switch, estimate.distance) else None
+            likeness = cosine_similarity(feature, goal_feature)
             rows.append(
                 (
                     float(np.linalg.norm(pose.xy - episode.goal.xy)),
                     estimate.switch,
                     estimate.distance,
-                    cosine_similarity(feature, goal_feature),
+                    likeness,
                     math.nan if fix is None else fix.distance,
                     math.nan
                     if scan_similarity is None
-                    else likeness_all_around(sim, encoder, pose, world.agent, goal_feature),
+                    else likeness_all_around(sim, encoder, pose, world.agent, goal_feature, likeness),
                 )
             )
     true, switch, g_t_distance, likeness, fix_distance, scan_likeness = np.array(rows).T
