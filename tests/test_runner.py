@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nrns.agent.modules import LearnedDistance, OracleTarget, RandomDistance, TargetEstimate
+from nrns.agent.modules import DistanceModule, LearnedDistance, OracleTarget, RandomDistance, TargetEstimate
 from nrns.agent.nrns_agent import GoalApproach, NRNSAgent, NRNSAgentSpec
 from nrns.errors import CheckpointError
 from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, save_episodes
@@ -309,6 +309,70 @@ def test_a_scan_turns_all_around_one_body_turn_at_a_time_once_per_place(apartmen
             assert traces[i + 23].log[0].startswith("scanned all around") and traces[i + 23].expansion is not None
     places = [traces[i].expansion.pose.xy for i in scans]
     assert all(np.linalg.norm(a - b) > spec.map.merge_distance for k, a in enumerate(places) for b in places[:k])
+
+
+class _BlindTarget(OracleTarget):
+    """A G_T that never sees the goal."""
+
+    def build(self, context):
+        return lambda current_feature, goal_feature, observation: TargetEstimate(0.0, 0.0, 0.0)
+
+
+class _FlatDistance(DistanceModule):
+    """A G_D that tells nothing: every node 5 m from the goal."""
+
+    kind = "flat"
+
+    def build(self, context):
+        return lambda topomap, goal_feature: np.full(len(topomap), 5.0)
+
+
+@pytest.mark.parametrize("look_margin", [0.1, None])
+def test_a_g_d_that_tells_nothing_sends_the_agent_looking_around_only_with_a_margin(
+    apartment_sim, monkeypatch, look_margin
+):
+    """Every node predicted 5 m away: no sub-goal is ever closer than the one before. With a
+    margin the agent looks around at every place it reaches; without, only where nothing is
+    expected yet (its start)."""
+    traces = watch_traces(monkeypatch)
+    spec = ORACLES.with_settings(target=_BlindTarget(), distance=_FlatDistance(), look_margin=look_margin)
+    goal_ahead(apartment_sim, spec, max_steps=150)
+    looks = [line for trace in traces for line in trace.log if line.endswith("look around")]
+    at_start = [line for line in looks if "(inf m)" in line]
+    assert len(at_start) == 3
+    places = {tuple(np.round(trace.expansion.pose.xy, 2)) for trace in traces if trace.expansion is not None}
+    assert len(places) >= 4, "the agent got somewhere"
+    assert (len(looks) > len(at_start)) == (look_margin is not None)
+
+
+def looks_again(traces, merge_distance: float) -> int:
+    """Look-arounds begun within ``merge_distance`` of a place already looked all around
+    from (three looks in a row there)."""
+    sequences = []  # [place, looks in a row there]
+    for trace in traces:
+        if trace.log and trace.log[-1].endswith("look around"):
+            place = trace.expansion.pose.xy
+            if sequences and np.linalg.norm(sequences[-1][0] - place) < 0.05:
+                sequences[-1][1] += 1
+            else:
+                sequences.append([place, 1])
+    surveyed = [place for place, looks in sequences if looks == 3]
+    return sum(
+        any(np.linalg.norm(place - done) <= merge_distance for done in surveyed[:k])
+        for k, (place, _) in enumerate(sequences)
+        if k > 0
+    )
+
+
+@pytest.mark.parametrize("look_spacing", [0.5, None])
+def test_a_place_looked_all_around_from_is_not_looked_around_again(apartment_sim, monkeypatch, look_spacing):
+    """A G_T that never sees the goal and a G_D that tells nothing keep the agent wandering
+    over the same few metres; it looks all around again within the merge distance of where
+    it has before only with no spacing (None)."""
+    traces = watch_traces(monkeypatch)
+    spec = ORACLES.with_settings(target=_BlindTarget(), distance=_FlatDistance(), look_spacing=look_spacing)
+    goal_ahead(apartment_sim, spec, max_steps=400)
+    assert (looks_again(traces, spec.map.merge_distance) > 0) == (look_spacing is None)
 
 
 def test_a_scan_needs_a_likeness_to_stop_on():

@@ -17,9 +17,10 @@ nor is an unexplored node predicted infinitely far (an oracle's unwalkable spot)
 The camera sees 120 degrees, so the frontier in view may lead nowhere: where nothing is
 expected yet (the start, a place revisited), and whenever the best unexplored node is
 predicted no closer to the goal than the sub-goal that brought the agent here, the agent
-first turns a quarter turn and looks again (up to three times per place), which adds the
-frontier of the new view. When no unexplored node is left after a
-full look around, it goes back to the nearest explored node not yet looked all around from.
+first turns a quarter turn and looks again (up to three times per place, and not again
+where it has looked all around before), which adds the frontier of the new view. When no
+unexplored node is left after a full look around, it goes back to the nearest explored
+node not yet looked all around from.
 """
 
 from __future__ import annotations
@@ -122,6 +123,14 @@ class NRNSAgentSpec(AgentSpec):
         travel_weight: metres of predicted distance one metre of travel along the map
             costs when choosing the next sub-goal (the paper adds it at full weight).
         look_around: turn to look again where the frontier in view leads nowhere closer.
+        look_margin: metres by which the best sub-goal must be predicted closer than the one
+            that brought the agent here for it to go on without looking around; None looks
+            around only where nothing is expected yet (the start, a place revisited, after
+            a drive toward the goal), where a weak G_D's noise would otherwise send it
+            looking around at almost every place (docs/results.md, eleventh pass).
+        look_spacing: metres from a place already looked all around from within which the
+            agent does not look around again: the map holds the views, frontier and G_T's
+            answers of that place (None: anywhere again, the agent before the eleventh pass).
         map: topological map merging thresholds.
         local_policy: G_LP settings.
     """
@@ -137,6 +146,8 @@ class NRNSAgentSpec(AgentSpec):
         last_mile: Optional[LastMileConfig] = None,
         travel_weight: float = 1.0,
         look_around: bool = True,
+        look_margin: Optional[float] = 0.1,
+        look_spacing: Optional[float] = 0.5,
         map: MapConfig = MapConfig(),
         local_policy: LocalPolicyConfig = LocalPolicyConfig(),
     ):
@@ -149,6 +160,8 @@ class NRNSAgentSpec(AgentSpec):
         self.last_mile = last_mile
         self.travel_weight = travel_weight
         self.look_around = look_around
+        self.look_margin = look_margin
+        self.look_spacing = look_spacing
         self.map = map
         self.local_policy = local_policy
 
@@ -424,17 +437,17 @@ class NRNSAgent:
             for i, n in enumerate(self.map.nodes)
             if not n.explored and i not in self.failed and math.isfinite(predicted[i])
         ]
+        spacing = self.spec.look_spacing
+        may_look = self.looks < LOOKS_PER_PLACE and (
+            spacing is None or not self._near_any(pose, self.surveyed, spacing)
+        )
         if not candidates:
-            if self.looks < LOOKS_PER_PLACE:
+            if may_look:
                 return self._look_around(pose, "no unexplored node left")
             return self._revisit(observation, travel)
         score = np.array([predicted[i] + self.spec.travel_weight * travel[i] for i in candidates])
         best = candidates[int(np.argmin(score))]
-        if (
-            self.spec.look_around
-            and self.looks < LOOKS_PER_PLACE
-            and (math.isinf(self.expected) or predicted[best] >= self.expected - 0.1)
-        ):
+        if self.spec.look_around and may_look and (math.isinf(self.expected) or self._no_closer(predicted[best])):
             return self._look_around(
                 pose,
                 f"best sub-goal {best} predicted {predicted[best]:.2f} m, no closer than expected here "
@@ -446,6 +459,11 @@ class NRNSAgent:
             f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m"
         )
         return self._navigate_to(observation, self.subgoal)
+
+    def _no_closer(self, predicted: float) -> bool:
+        """Whether a sub-goal predicted this far is no closer than expected here."""
+        margin = self.spec.look_margin
+        return margin is not None and predicted >= self.expected - margin
 
     def _note_sighting(self, node: int, estimate: TargetEstimate, travel: np.ndarray) -> None:
         """Keep the best sighting so far, and the way back to it from ``node`` (``travel``:
@@ -467,9 +485,10 @@ class NRNSAgent:
         self.lines.append(f"{reason}: look around")
         return Action.TURN_LEFT
 
-    def _near_any(self, pose, places: list[np.ndarray]) -> bool:
-        """Whether ``pose`` is within the map's merge distance of one of ``places``."""
-        return any(np.linalg.norm(pose.xy - p) <= self.spec.map.merge_distance for p in places)
+    def _near_any(self, pose, places: list[np.ndarray], radius: float | None = None) -> bool:
+        """Whether ``pose`` is within ``radius`` (the map's merge distance) of one of ``places``."""
+        radius = self.spec.map.merge_distance if radius is None else radius
+        return any(np.linalg.norm(pose.xy - p) <= radius for p in places)
 
     def _start_scan(self, pose, reason: str) -> Action:
         """Turn the first body turn of a scan all around for a view alike the goal image."""
