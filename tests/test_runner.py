@@ -12,7 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nrns.agent.modules import DistanceModule, LearnedDistance, OracleTarget, RandomDistance, TargetEstimate
+from nrns.agent.modules import (
+    DistanceModule,
+    LearnedDistance,
+    OracleExplorableArea,
+    OracleTarget,
+    RandomDistance,
+    TargetEstimate,
+)
 from nrns.agent.nrns_agent import GoalApproach, NRNSAgent, NRNSAgentSpec
 from nrns.errors import CheckpointError
 from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, save_episodes
@@ -343,6 +350,33 @@ def test_a_g_d_that_tells_nothing_sends_the_agent_looking_around_only_with_a_mar
     places = {tuple(np.round(trace.expansion.pose.xy, 2)) for trace in traces if trace.expansion is not None}
     assert len(places) >= 4, "the agent got somewhere"
     assert (len(looks) > len(at_start)) == (look_margin is not None)
+
+
+class _FrontierOnceArea(OracleExplorableArea):
+    """A G_EA that answers as the oracle at the first view only (the start looks like a dead end after)."""
+
+    def build(self, context):
+        explorable, views = super().build(context), []
+
+        def once(observation):
+            views.append(observation)
+            return explorable(observation) if len(views) == 1 else np.array([])
+
+        return once
+
+
+def test_an_agent_with_nothing_left_to_explore_wanders_rather_than_turns_on_the_spot(apartment_sim, monkeypatch):
+    """No frontier after the first view, no G_T sighting: once every explored place is
+    looked all around, the agent steps forward where the floor is free, turns where it is
+    not, and so keeps moving without bumping into walls."""
+    traces = watch_traces(monkeypatch)
+    spec = ORACLES.with_settings(explorable=_FrontierOnceArea(), target=_BlindTarget())
+    metrics = goal_ahead(apartment_sim, spec, max_steps=300)
+    wandering = [t for t in traces if t.log and t.log[-1].startswith("no unexplored node left anywhere")]
+    steps = [t for t in wandering if t.action == Action.FORWARD]
+    assert len(wandering) > 20 and len(steps) > 10
+    assert metrics["path_length"] > 8.0
+    assert metrics["collisions"] <= len(steps) / 4
 
 
 def looks_again(traces, merge_distance: float) -> int:

@@ -20,7 +20,9 @@ predicted no closer to the goal than the sub-goal that brought the agent here, t
 first turns a quarter turn and looks again (up to three times per place, and not again
 where it has looked all around before), which adds the frontier of the new view. When no
 unexplored node is left after a full look around, it goes back to the nearest explored
-node not yet looked all around from.
+node not yet looked all around from; where there is none, it wanders (a step forward where
+the floor ahead is free and the last step did not bump, a turn otherwise) until a frontier
+shows.
 """
 
 from __future__ import annotations
@@ -49,13 +51,14 @@ from nrns.agent.spec import AgentSpec
 from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
 from nrns.errors import ConfigError
-from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE
+from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions
 from nrns.geometry import relative_pose
 from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
 
 LOOKS_PER_PLACE = 3  # quarter turns: with the first view, all around
+WANDER_FREE = ExplorableAreaConfig(distance=0.5, fallback_distance=None)  # floor ahead a step out of a dead end needs
 MODULE_SLOTS = ("explorable", "target", "distance")
 
 
@@ -242,6 +245,7 @@ class NRNSAgent:
         self.distance = spec.distance.build(context)
         self.local = LocalPolicy(spec.local_policy, body, camera.hfov_deg, camera.sensor_height)
         self.hfov_deg = camera.hfov_deg
+        self.sensor_height = camera.sensor_height
         self.max_steps = max_steps
         self.features = None
         if spec.needs_features:
@@ -524,6 +528,10 @@ class NRNSAgent:
             and not self._near_any(n.pose, self.surveyed)
         ]
         if not unsurveyed:
+            free = 0.0 in free_directions(observation.depth, self.hfov_deg, self.sensor_height, WANDER_FREE)
+            if free and not observation.collided:
+                self.lines.append("no unexplored node left anywhere: step forward where the floor is free")
+                return Action.FORWARD
             self.lines.append("no unexplored node left anywhere: turn")
             return Action.TURN_LEFT
         node = self.expansion["revisit"] = min(unsurveyed, key=lambda i: travel[i])
