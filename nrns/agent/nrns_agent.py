@@ -129,8 +129,8 @@ class NRNSAgentSpec(AgentSpec):
         look_margin: metres by which the best sub-goal must be predicted closer than the one
             that brought the agent here for it to go on without looking around; None looks
             around only where nothing is expected yet (the start, a place revisited, after
-            a drive toward the goal), where a weak G_D's noise would otherwise send it
-            looking around at almost every place (docs/results.md, eleventh pass).
+            a drive toward the goal): fewer steps spent turning, but the easy episodes lose
+            the looks that find their goal (docs/results.md, eleventh pass).
         look_spacing: metres from a place already looked all around from within which the
             agent does not look around again: the map holds the views, frontier and G_T's
             answers of that place (None: anywhere again, the agent before the eleventh pass).
