@@ -390,11 +390,9 @@ def looks_again(traces, merge_distance: float) -> int:
                 sequences[-1][1] += 1
             else:
                 sequences.append([place, 1])
-    surveyed = [place for place, looks in sequences if looks == 3]
     return sum(
-        any(np.linalg.norm(place - done) <= merge_distance for done in surveyed[:k])
+        any(looks == 3 and np.linalg.norm(place - done) <= merge_distance for done, looks in sequences[:k])
         for k, (place, _) in enumerate(sequences)
-        if k > 0
     )
 
 
