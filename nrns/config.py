@@ -6,12 +6,16 @@ the wrong type and missing files are errors that name the key or the file."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import importlib
 import inspect
+import types
+import typing
 from dataclasses import asdict, dataclass, is_dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from jsonargparse import ActionConfigFile, ArgumentParser
+from jsonargparse import ActionConfigFile, ArgumentParser, Namespace
 
 from nrns.errors import ConfigError
 
@@ -103,14 +107,86 @@ def _positionals_as_options(function: Callable, argv: list[str]) -> list[str]:
     return converted + argv
 
 
+YAML_NULLS = ("null", "Null", "NULL", "~")
+
+
+def _nested_nulls_as_config(argv: list[str]) -> list[str]:
+    """Give a null override nested two levels or more (``--agent.approach.stop_similarity null``)
+    as a config string in its place, which sets the same key: jsonargparse 4.54 passes such
+    a value to a subclass's ``init_args`` as the text ``None``, refused for a float and
+    silently a path named ``None`` for a path."""
+    converted, rest = [], list(argv)
+    while rest:
+        arg = rest.pop(0)
+        key, has_value, value = arg.partition("=")
+        if not has_value and rest and not rest[0].startswith("--"):
+            value = rest[0]
+        if arg.startswith("--") and key.count(".") >= 2 and value in YAML_NULLS:
+            if not has_value:
+                rest.pop(0)
+            nested = "null"
+            for part in reversed(key[2:].split(".")):
+                nested = f"{{{part}: {nested}}}"
+            converted += ["--config", nested]
+        else:
+            converted.append(arg)
+    return converted
+
+
+def _allows_none(hint) -> bool:
+    if hint is Any or hint is type(None):
+        return True
+    return typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in typing.get_args(hint)
+
+
+def _settings_of(hint, value) -> dict[str, tuple[Any, bool]]:
+    """The typed settings inside ``value`` (a class's ``init_args`` or a dataclass's fields),
+    by name: their type and whether their default is None."""
+    if "class_path" in value:
+        module, _, name = value["class_path"].rpartition(".")
+        init = getattr(importlib.import_module(module), name).__init__
+        signature, hints = inspect.signature(init), typing.get_type_hints(init)
+        return {n: (hints.get(n, Any), p.default is None) for n, p in signature.parameters.items() if n != "self"}
+    dataclass_type = next((t for t in (hint, *typing.get_args(hint)) if dataclasses.is_dataclass(t)), None)
+    if dataclass_type is None:
+        return {}
+    hints = typing.get_type_hints(dataclass_type)
+    return {f.name: (hints[f.name], f.default is None) for f in dataclasses.fields(dataclass_type)}
+
+
+def _null_settings(value, hint, key: str):
+    """The dotted keys under ``key`` set to null where their type does not take None."""
+    if value is None:
+        if not _allows_none(hint):
+            yield key, hint
+        return
+    if not isinstance(value, Namespace):
+        return
+    settings = _settings_of(hint, value)
+    values = (value.get("init_args") or Namespace()) if "class_path" in value else value
+    for name, (setting_hint, default_none) in settings.items():
+        if name in values and not (default_none and values[name] is None):
+            yield from _null_settings(values[name], setting_hint, f"{key}.{name}")
+
+
+def check_nulls(function: Callable, namespace: Namespace) -> None:
+    """Refuse a null given to a setting whose type does not take None (jsonargparse lets
+    ``--world.camera.height=null`` through), naming the key and the type expected."""
+    hints = typing.get_type_hints(function)
+    for name, parameter in inspect.signature(function).parameters.items():
+        if name in namespace and parameter.default is not None:
+            for key, hint in _null_settings(namespace[name], hints.get(name, Any), name):
+                raise ValueError(f"{key} is null; expected {getattr(hint, '__name__', hint)}")
+
+
 def parse_command(prog: str, function: Callable, argv: list[str]) -> ParsedCommand:
     """Parse ``argv`` for ``function``'s parameters; raise `ConfigError` on bad input."""
     check_override_order(prog, argv)
-    argv = _positionals_as_options(function, argv)
     parser = command_parser(prog, function)
     try:
-        namespace = parser.parse_args(argv)
-        config_yaml = parser.dump(namespace)
+        namespace = parser.parse_args(_nested_nulls_as_config(_positionals_as_options(function, argv)))
+        check_nulls(function, namespace)
+        config_yaml = parser.dump(namespace, skip_unset=False)  # a null that overrides a default stays in it
         instantiated = parser.instantiate(namespace)
     except (argparse.ArgumentError, ValueError, TypeError) as error:
         files = _config_files(argv)

@@ -1,10 +1,12 @@
 import json
+import re
 from pathlib import Path
 
 import pytest
 
 from nrns.cli import main
 from nrns.config import ConfigError, parse_command
+from nrns.eval.commands import run as eval_run
 from nrns.sim.commands import preview
 from nrns.sim.config import SplitConfig
 
@@ -98,3 +100,36 @@ def test_cli_writes_run_info_and_preview(tmp_path):
     strip = cv2.imread(str(out / "views.png"))
     assert strip.shape[1] == 2 * 160 and strip.shape[0] >= 2 * 120
     assert strip.std() > 10
+
+
+EVAL_CONF = CONF.parent / "eval"
+
+
+@pytest.mark.parametrize("form", ["separate", "joined"])
+def test_null_overrides_nested_in_the_agent_are_none(form):
+    """A null two levels into the agent's settings reached it as the text 'None': refused for
+    a float, silently a checkpoint path named 'None'."""
+    nulls = ["--agent.approach.scan", "false", "--agent.approach.stop_similarity", "null"]
+    nulls += ["--agent.distance.checkpoint", "~"]
+    if form == "joined":
+        nulls = [f"{key}={value}" for key, value in zip(nulls[::2], nulls[1::2])]
+    parsed = parse_command("nrns eval run", eval_run, ["--config", str(EVAL_CONF / "nrns.yaml"), *nulls])
+    agent = parsed.kwargs["agent"]
+    assert agent.approach.stop_similarity is None and agent.approach.scan is False
+    assert agent.distance.checkpoint is None
+    assert agent.approach.confirm is True and agent.look_margin == 0.1  # the rest of the file stands
+    written = parse_command("nrns eval run", eval_run, ["--config", parsed.config_yaml]).kwargs["agent"]
+    assert (written.approach.stop_similarity, written.distance.checkpoint) == (None, None)  # kept in config.yaml
+
+
+@pytest.mark.parametrize(
+    "override, expected",
+    [
+        ("--agent.approach.stop_distance=null", "agent.approach.stop_distance is null; expected float"),
+        ("--agent.switch_threshold=null", "agent.switch_threshold is null; expected float"),
+        ("--world.camera.height=null", "world.camera.height is null; expected PositiveInt"),
+    ],
+)
+def test_null_where_none_is_not_allowed_names_the_key(override, expected):
+    with pytest.raises(ConfigError, match=re.escape(expected)):
+        parse_command("nrns eval run", eval_run, ["--config", str(EVAL_CONF / "nrns.yaml"), override])
