@@ -139,14 +139,17 @@ def _allows_none(hint) -> bool:
     return typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in typing.get_args(hint)
 
 
-def _settings_of(hint, value) -> dict[str, tuple[Any, bool]]:
-    """The typed settings inside ``value`` (a class's ``init_args`` or a dataclass's fields),
-    by name: their type and whether their default is None."""
+def _signature_settings(function: Callable) -> dict[str, tuple[Any, bool]]:
+    """The parameters of ``function`` by name: their type and whether their default is None."""
+    signature, hints = inspect.signature(function), typing.get_type_hints(function)
+    return {n: (hints.get(n, Any), p.default is None) for n, p in signature.parameters.items() if n != "self"}
+
+
+def _settings_of(hint, value: Namespace) -> dict[str, tuple[Any, bool]]:
+    """The typed settings inside ``value``: a class's ``init_args`` or a dataclass's fields."""
     if "class_path" in value:
         module, _, name = value["class_path"].rpartition(".")
-        init = getattr(importlib.import_module(module), name).__init__
-        signature, hints = inspect.signature(init), typing.get_type_hints(init)
-        return {n: (hints.get(n, Any), p.default is None) for n, p in signature.parameters.items() if n != "self"}
+        return _signature_settings(getattr(importlib.import_module(module), name).__init__)
     dataclass_type = next((t for t in (hint, *typing.get_args(hint)) if dataclasses.is_dataclass(t)), None)
     if dataclass_type is None:
         return {}
@@ -154,29 +157,25 @@ def _settings_of(hint, value) -> dict[str, tuple[Any, bool]]:
     return {f.name: (hints[f.name], f.default is None) for f in dataclasses.fields(dataclass_type)}
 
 
-def _null_settings(value, hint, key: str):
-    """The dotted keys under ``key`` set to null where their type does not take None."""
-    if value is None:
-        if not _allows_none(hint):
-            yield key, hint
-        return
-    if not isinstance(value, Namespace):
-        return
-    settings = _settings_of(hint, value)
-    values = (value.get("init_args") or Namespace()) if "class_path" in value else value
-    for name, (setting_hint, default_none) in settings.items():
-        if name in values and not (default_none and values[name] is None):
-            yield from _null_settings(values[name], setting_hint, f"{key}.{name}")
+def _null_settings(settings: dict[str, tuple[Any, bool]], values: Namespace, prefix: str = ""):
+    """The dotted keys set to null where neither their type nor their default is None."""
+    for name, (hint, default_none) in settings.items():
+        if name not in values:
+            continue
+        value, key = values[name], f"{prefix}{name}"
+        if value is None:
+            if not (default_none or _allows_none(hint)):
+                yield key, hint
+        elif isinstance(value, Namespace):
+            inner = (value.get("init_args") or Namespace()) if "class_path" in value else value
+            yield from _null_settings(_settings_of(hint, value), inner, f"{key}.")
 
 
 def check_nulls(function: Callable, namespace: Namespace) -> None:
     """Refuse a null given to a setting whose type does not take None (jsonargparse lets
     ``--world.camera.height=null`` through), naming the key and the type expected."""
-    hints = typing.get_type_hints(function)
-    for name, parameter in inspect.signature(function).parameters.items():
-        if name in namespace and parameter.default is not None:
-            for key, hint in _null_settings(namespace[name], hints.get(name, Any), name):
-                raise ValueError(f"{key} is null; expected {getattr(hint, '__name__', hint)}")
+    for key, hint in _null_settings(_signature_settings(function), namespace):
+        raise ValueError(f"{key} is null; expected {getattr(hint, '__name__', hint)}")
 
 
 def parse_command(prog: str, function: Callable, argv: list[str]) -> ParsedCommand:
