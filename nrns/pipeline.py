@@ -172,16 +172,17 @@ def study_stages(
     encoder: StudyEncoder,
     target: StudyTraining,
     distance: StudyTraining,
-    bc: StudyTraining,
+    bc: StudyTraining | None,
     episodes: StudyEpisodes,
     evaluation: StudyEvaluation,
     out: Path,
     encoder_key: str,
 ) -> list[Stage]:
     """The study's commands, in order; ``encoder_key`` names the graph folder of the
-    pretrained encoder (known once it is trained). Episodes and evaluations of episode
-    seed N go to ``OUT/seed<N>/``."""
+    pretrained encoder (known once it is trained); ``bc`` None leaves out the BC baselines.
+    Episodes and evaluations of episode seed N go to ``OUT/seed<N>/``."""
     out = Path(out)
+    baselines = BC_MODELS if bc is not None else {}
     data, train, tested = out / "data", out / "train", out / f"seed{episodes.seed}"
     family = videos.world_args()
     videos_config = _conf("data", "apartment_videos.yaml")
@@ -208,15 +209,17 @@ def study_stages(
             ],
         )
 
-    behaviour_data = [
-        "--data.init_args.train_dataset",
-        str(data / "train"),
-        "--data.init_args.val_dataset",
-        str(data / "val"),
-        "--data.init_args.sequences_per_video",
-        str(bc.samples_per_scene),
-        *_under("data.init_args", checkpoint),
-    ]
+    def behaviour_data(settings: StudyTraining) -> list[str]:
+        return [
+            "--data.init_args.train_dataset",
+            str(data / "train"),
+            "--data.init_args.val_dataset",
+            str(data / "val"),
+            "--data.init_args.sequences_per_video",
+            str(settings.samples_per_scene),
+            *_under("data.init_args", checkpoint),
+        ]
+
     graph_data = [
         "--data.init_args.train_graphs",
         str(graphs["train"]),
@@ -275,7 +278,7 @@ def study_stages(
         Stage("graphs val", ["data", "graphs", "--dataset", str(data / "val"), *checkpoint]),
         fit("target", target, [*graph_data, "--data.init_args.samples_per_scene", str(target.samples_per_scene)]),
         fit("distance", distance, [*graph_data, "--data.init_args.samples_per_scene", str(distance.samples_per_scene)]),
-        *(fit(model, bc, behaviour_data) for model in BC_MODELS),
+        *(fit(model, bc, behaviour_data(bc)) for model in baselines),
         Stage(
             "episodes",
             ["eval", "episodes", "--config", _conf("eval", "apartment_episodes.yaml"), *family]
@@ -295,7 +298,7 @@ def study_stages(
                 + _under("agent", checkpoint)
                 + [*run_args, "--out", str(tested / model)],
             )
-            for model in BC_MODELS
+            for model in baselines
         ),
         *(
             Stage(
@@ -375,8 +378,9 @@ def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) 
     sweep_argv = next(stage.argv for stage in stages if stage.name == "sweep")
     rows = list(parse_command("nrns sweep", sweep, sweep_argv[1:]).kwargs["rows"])
     tested = Path(out) / f"seed{episodes.seed}"
+    names = {stage.name for stage in stages}
     records = {row.name: list(finished_records(tested / "sweep" / row.slug / RESULTS).values()) for row in rows}
-    for model, row in BC_MODELS.items():
+    for model, row in ((m, row) for m, row in BC_MODELS.items() if f"{m} evaluation" in names):
         records[row] = list(finished_records(tested / model / RESULTS).values())
         rows.append(SweepRow(row))
     for stage in (stage for stage in stages if stage.name.startswith("transfer ")):
@@ -394,7 +398,7 @@ def reproduce(
     encoder: StudyEncoder = StudyEncoder(),
     target: StudyTraining = StudyTraining(epochs=30, samples_per_scene=10000),
     distance: StudyTraining = StudyTraining(epochs=10, samples_per_scene=1000),
-    bc: StudyTraining = StudyTraining(epochs=10, samples_per_scene=50),
+    bc: StudyTraining | None = StudyTraining(epochs=10, samples_per_scene=50),
     episodes: StudyEpisodes = StudyEpisodes(),
     evaluation: StudyEvaluation = StudyEvaluation(),
     out: Path = Path("runs/reproduce"),
@@ -409,7 +413,8 @@ def reproduce(
         encoder: the encoder's pretraining.
         target: G_T's training (samples: pairs per scene).
         distance: G_D's training (samples: sub-graphs per scene).
-        bc: the BC baselines' training, each (samples: segments per video).
+        bc: the BC baselines' training, each (samples: segments per video); null leaves
+            the baselines out (a "w/ noise" study, whose tables have only NRNS).
         episodes: test episodes (another seed: other starts and goals, in OUT/seed<N>/).
         evaluation: step limit, workers and recordings of every evaluation.
         out: the study's folder.

@@ -83,8 +83,8 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
 def test_study_commands_of_the_other_tables(tmp_path):
     from nrns.pipeline import StudyEncoder, StudyEpisodes, StudyEvaluation, StudyTraining, StudyVideos, study_stages
 
-    def commands(videos: StudyVideos, evaluation: StudyEvaluation) -> dict[str, str]:
-        parts = (StudyEncoder(), StudyTraining(), StudyTraining(), StudyTraining(), StudyEpisodes(), evaluation)
+    def commands(videos: StudyVideos, evaluation: StudyEvaluation, bc=StudyTraining()) -> dict[str, str]:
+        parts = (StudyEncoder(), StudyTraining(), StudyTraining(), bc, StudyEpisodes(), evaluation)
         return {s.name: s.command for s in study_stages(videos, *parts, out=tmp_path, encoder_key="k")}
 
     table3 = commands(StudyVideos(), StudyEvaluation())
@@ -94,5 +94,8 @@ def test_study_commands_of_the_other_tables(tmp_path):
     for stage in ("videos train", "videos val", "episodes", "sweep", "bc evaluation", "bc_map evaluation"):
         assert "conf/sim/home.yaml --config conf/sim/noisy.yaml" in noisy_home[stage], stage
     assert "conf/sweep/ablation.yaml --config conf/sweep/table1.yaml" in noisy_home["sweep"]
+    without_bc = commands(StudyVideos(noise=True), StudyEvaluation(rows="table1"), bc=None)
+    assert not [s for s in without_bc if "bc" in s], "bc: null trains and runs no BC baseline"
+    assert set(noisy_home) - set(without_bc) == {"train bc", "train bc_map", "bc evaluation", "bc_map evaluation"}
     with pytest.raises(ValueError, match=r"evaluation.rows 'tabel1' is not a config of conf/sweep/"):
         StudyEvaluation(rows="tabel1")

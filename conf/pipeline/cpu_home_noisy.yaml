@@ -19,9 +19,7 @@ target:
 distance:
   epochs: 6            # best rank accuracy at epochs 3-5 of 10 in every run so far
   samples_per_scene: 1000
-bc:
-  epochs: 10
-  samples_per_scene: 50
+bc: null             # Tables 1/2 have NRNS alone w/ noise: no BC baselines trained or run
 episodes:
   scenes: 50
   per_setting: 100
