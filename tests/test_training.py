@@ -157,6 +157,22 @@ def test_frontier_ranking_on_known_predictions():
     assert hits.tolist() == chance.tolist() == [0.5, 1.0], "a constant prediction scores chance"
 
 
+def test_listwise_loss_is_lowest_for_the_true_order_whatever_the_offset():
+    from nrns.models.distance import listwise_loss
+
+    true = torch.tensor([1.0, 2.0, 4.0, 0.5, 3.0])
+    batch = torch.tensor([0, 0, 0, 1, 1])
+
+    def loss(predicted):
+        return listwise_loss(torch.tensor(predicted), true, batch, 3, 0.5).item()  # graph 2 has no frontier
+
+    right, reversed_order = loss([1.0, 2.0, 4.0, 0.5, 3.0]), loss([4.0, 2.0, 1.0, 3.0, 0.5])
+    assert right < reversed_order
+    assert loss([3.0, 4.0, 6.0, 0.5, 3.0]) == pytest.approx(right), "an offset per graph changes nothing"
+    assert loss([1.0, 4.0, 2.0, 0.5, 3.0]) > right, "two far nodes swapped cost less than the near pair swapped"
+    assert loss([1.0, 4.0, 2.0, 0.5, 3.0]) < loss([2.0, 1.0, 4.0, 0.5, 3.0])
+
+
 def test_a_decision_on_an_agent_map_is_scored_among_its_unexplored_nodes():
     import importlib.util
 
@@ -305,8 +321,10 @@ def cli(args):
     return main(args)
 
 
-@pytest.mark.parametrize("model", ["distance", "target"])
-def test_fast_dev_run_through_the_cli(tiny_graphs, tmp_path, model):
+@pytest.mark.parametrize(
+    "model, options", [("distance", []), ("distance", ["--model.init_args.rank_weight=1.0"]), ("target", [])]
+)
+def test_fast_dev_run_through_the_cli(tiny_graphs, tmp_path, model, options):
     assert (
         cli(
             [
@@ -316,6 +334,7 @@ def test_fast_dev_run_through_the_cli(tiny_graphs, tmp_path, model):
                 str(ROOT / f"conf/train/{model}.yaml"),
                 "--trainer.fast_dev_run=true",
                 *common(tiny_graphs, tmp_path),
+                *options,
             ]
         )
         == 0

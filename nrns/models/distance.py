@@ -162,23 +162,54 @@ def frontier_ranking(
     return hits, chance
 
 
+def listwise_loss(predicted: torch.Tensor, true: torch.Tensor, batch: torch.Tensor, graphs: int, temperature: float):
+    """ListNet's cross-entropy between each graph's frontier softmax over -predicted / T and
+    the one over -true / T (distances in metres; ``batch``: each node's graph), averaged over
+    graphs: low when the nodes are ordered as the truth orders them, whatever their offset.
+    The agent picks the frontier's lowest prediction; MSE spends as much on nodes far away
+    (29% of labels sit at the cap) as on the few that decide the pick."""
+
+    def log_softmax(logits):
+        top = scatter(logits, batch, dim=0, dim_size=graphs, reduce="max")[batch]
+        total = scatter((logits - top).exp(), batch, dim=0, dim_size=graphs, reduce="sum")[batch]
+        return logits - top - total.log()
+
+    target = log_softmax(-true / temperature).exp()
+    per_graph = scatter(-target * log_softmax(-predicted / temperature), batch, dim=0, dim_size=graphs, reduce="sum")
+    present = scatter(torch.ones_like(true), batch, dim=0, dim_size=graphs, reduce="sum") > 0
+    return per_graph[present].mean()
+
+
 class DistanceModule(StagedModule):
-    """Trains a `DistanceNetwork`: MSE on frontier nodes only, Adam.
+    """Trains a `DistanceNetwork`: MSE on frontier nodes only, Adam; with ``rank_weight``,
+    plus a listwise ranking term over each graph's frontier (`listwise_loss`).
 
     Args:
         network: the plain network (default: the paper's).
         lr: Adam learning rate.
         weight_decay: Adam weight decay.
+        rank_weight: weight of the listwise ranking term (0: MSE alone, the paper's).
+        rank_temperature: metres of distance that make a factor e in the ranking term's
+            softmax.
     """
 
     monitor = ("val/rank_acc", "max")
 
-    def __init__(self, network: DistanceNetwork | None = None, lr: float = 1e-4, weight_decay: float = 0.0):
+    def __init__(
+        self,
+        network: DistanceNetwork | None = None,
+        lr: float = 1e-4,
+        weight_decay: float = 0.0,
+        rank_weight: float = 0.0,
+        rank_temperature: float = 0.5,
+    ):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
         self.network = network if network is not None else DistanceNetwork()
         self.lr = lr
         self.weight_decay = weight_decay
+        self.rank_weight = rank_weight
+        self.rank_temperature = rank_temperature
 
     @property
     def distance_cap(self) -> float:
@@ -189,15 +220,21 @@ class DistanceModule(StagedModule):
         return self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch, nodes)
 
     def _step(self, batch, stage: str):
-        if stage == "train":
-            label = self(batch, batch.frontier)
-            loss = F.mse_loss(label, distance_to_label(batch.distance[batch.frontier], self.distance_cap))
-        else:
-            label = self(batch)
-            loss = F.mse_loss(
-                label[batch.frontier], distance_to_label(batch.distance[batch.frontier], self.distance_cap)
-            )
         size = batch.num_graphs
+        label = self(batch, batch.frontier) if stage == "train" else self(batch)
+        frontier_label = label if stage == "train" else label[batch.frontier]
+        true = batch.distance[batch.frontier].clamp(max=self.distance_cap)
+        loss = F.mse_loss(frontier_label, distance_to_label(true, self.distance_cap))
+        if self.rank_weight:
+            ranking = listwise_loss(
+                label_to_distance(frontier_label, self.distance_cap),
+                true,
+                batch.batch[batch.frontier],
+                size,
+                self.rank_temperature,
+            )
+            self.log(f"{stage}/rank_loss", ranking, batch_size=size, sync_dist=stage != "train")
+            loss = loss + self.rank_weight * ranking
         self.log(f"{stage}/loss", loss, batch_size=size, prog_bar=stage == "train", sync_dist=stage != "train")
         if stage != "train":
             predicted = label_to_distance(label, self.distance_cap)
