@@ -30,6 +30,7 @@ COMMANDS = {
         "videos": ("nrns.data.commands", "videos"),
         "import-realestate": ("nrns.data.commands", "import_realestate"),
         "graphs": ("nrns.data.commands", "graphs"),
+        "agent-maps": ("nrns.data.commands", "agent_maps"),
         "info": ("nrns.data.commands", "info"),
         "inspect": ("nrns.data.commands", "inspect"),
     },

@@ -6,12 +6,15 @@ from collections import Counter
 from pathlib import Path
 from typing import Optional
 
+from jsonargparse import lazy_instance
 from jsonargparse.typing import PositiveInt
 
+from nrns.agent.nrns_agent import NRNSAgentSpec
 from nrns.data.graphs import GraphConfig
 from nrns.data.realestate import RealEstateImportConfig
 from nrns.data.videos import VideoGenerationConfig
 from nrns.errors import GraphError, InputError
+from nrns.eval.runner import EvalConfig
 from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import WorldConfig
 
@@ -124,6 +127,48 @@ def _check_graphs(kwargs: dict) -> None:
 
 graphs.output_folder = _graphs_folder
 graphs.prepare = _check_graphs
+
+
+def agent_maps(
+    world: WorldConfig = WorldConfig(),
+    agent: NRNSAgentSpec = lazy_instance(NRNSAgentSpec),
+    evaluation: EvalConfig = EvalConfig(),
+    out: Path = Path("runs/data/agent_maps"),
+    workers: Optional[PositiveInt] = None,
+) -> None:
+    """Run the NRNS agent over an episode file of training scenes and keep every G_D
+    decision it makes (its map, the goal's feature, each node's true distance) as G_D
+    samples in OUT/maps/<episode>.npz (resumable: rerun the same command to finish it);
+    train on them with conf/train/distance_agent_maps.yaml.
+
+    Args:
+        world: the world.
+        agent: the agent whose maps are kept (its G_D drives, as in `nrns eval run`).
+        evaluation: episode file (of training scenes: `nrns eval episodes --episodes.split
+            train`), step limit, episodes per setting, seed.
+        out: folder of the maps.
+        workers: worker processes; None uses every core.
+    """
+    from nrns.data.agent_maps import collect_agent_maps
+
+    records = collect_agent_maps(world, agent, evaluation, out, workers)
+    decisions = sum(r["decisions"] for r in records)
+    success = sum(r["metrics"]["success"] for r in records) / max(len(records), 1)
+    print(f"{out}: {len(records)} episodes (success {success:.3f}), {decisions} G_D decisions")
+
+
+def _check_agent_maps(kwargs: dict) -> None:
+    from nrns.data.agent_maps import SETTINGS
+    from nrns.eval.runner import evaluation_settings, select_episodes
+    from nrns.runinfo import check_settings
+
+    select_episodes(kwargs["evaluation"])
+    kwargs["agent"].check("agent")
+    settings = evaluation_settings(kwargs["world"], kwargs["agent"], kwargs["evaluation"])
+    check_settings(Path(kwargs["out"]) / SETTINGS, settings, "agent maps")
+
+
+agent_maps.prepare = _check_agent_maps
 
 
 def inspect(dataset: Path, video: str, out: Path, graphs: Optional[Path] = None) -> int:

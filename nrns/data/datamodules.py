@@ -264,6 +264,80 @@ class DistanceData(_GraphFolderData):
     collate = staticmethod(as_collated)
 
 
+class _AgentMapSamples(Dataset):
+    """G_D samples from the agent's maps (`nrns.data.agent_maps`): (episode file, decision)
+    per sample, each file read when a batch asks for it."""
+
+    def __init__(self, folder: Path, per_episode: int | None, seed: int):
+        from nrns.data.agent_maps import MAPS, EpisodeMaps
+
+        self.paths = sorted((folder / MAPS).glob("*.npz"))
+        if not self.paths:
+            raise GraphError(f"{folder}: no agent maps in {folder / MAPS} (make them with `nrns data agent-maps`)")
+        rng = np.random.default_rng(seed)
+        chosen = []
+        for number, path in enumerate(self.paths):
+            maps = EpisodeMaps.load(path)
+            usable = [d for d in range(maps.decisions) if maps.frontier(d).any()]
+            if per_episode is not None and len(usable) > per_episode:
+                usable = sorted(rng.choice(usable, per_episode, replace=False).tolist())
+            chosen += [(number, d) for d in usable]
+        self.items = np.array(chosen, dtype=np.int64).reshape(-1, 2)
+
+    def __len__(self):
+        return len(self.items)
+
+    def __getitems__(self, indices: list[int]):
+        """A batch, already collated (`distance_batch`); each file read once."""
+        from nrns.data.agent_maps import EpisodeMaps
+
+        items = self.items[np.asarray(indices, dtype=np.int64)]
+        files = {number: EpisodeMaps.load(self.paths[number]) for number in set(items[:, 0].tolist())}
+        return distance_batch([files[number].sample(decision) for number, decision in items.tolist()])
+
+
+class AgentMapData(_SplitData):
+    """G_D samples from the maps an agent builds (`nrns data agent-maps`): every decision's
+    map, its frontier the unexplored nodes (G_EA's spots) on the navigable floor, labelled
+    with true geodesic distances.
+
+    Args:
+        train_maps: agent-map folder of episodes in training scenes.
+        val_maps: agent-map folder of episodes in held-out scenes.
+        test_maps: agent-map folder for ``test``; None reuses ``val_maps``.
+        decisions_per_episode: decisions drawn per episode (seeded); None: all of them.
+        batch_size: graphs per batch.
+        num_workers: DataLoader workers; None: `default_workers`.
+        seed: seed of the sampling.
+    """
+
+    empty_message = "no decision with a frontier in these maps"
+    collate = staticmethod(as_collated)
+
+    def __init__(
+        self,
+        train_maps: Path = Path("runs/data/agent_maps_train"),
+        val_maps: Path = Path("runs/data/agent_maps_val"),
+        test_maps: Optional[Path] = None,
+        decisions_per_episode: Optional[int] = None,
+        batch_size: int = 32,
+        num_workers: Optional[int] = None,
+        seed: int = 0,
+    ):
+        super().__init__()
+        if decisions_per_episode is not None and decisions_per_episode < 1:
+            raise ConfigError(f"data.init_args.decisions_per_episode is {decisions_per_episode}, expected at least 1")
+        self.save_hyperparameters()
+
+    def _sources(self) -> dict[str, tuple[Path, int]]:
+        h = self.hparams
+        test = (h.test_maps or h.val_maps, h.seed + 2)
+        return {"train": (h.train_maps, h.seed), "val": (h.val_maps, h.seed + 1), "test": test, "predict": test}
+
+    def _make(self, folder: Path, seed: int) -> Dataset:
+        return _AgentMapSamples(folder, self.hparams.decisions_per_episode, seed)
+
+
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise ConfigError(f"data.init_args.{name} is {value!r}, expected one of {', '.join(choices)}")

@@ -21,12 +21,16 @@ Unexplored nodes carry zero features in training and at inference alike.
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Optional
+
 import torch
 from torch import nn
 from torch.nn import functional as F
 from torch_geometric.nn import GATConv, TransformerConv
 from torch_geometric.utils import add_self_loops, scatter
 
+from nrns.errors import CheckpointError
 from nrns.models.staged import StagedModule
 
 EDGE_DIM = 16
@@ -180,6 +184,19 @@ def listwise_loss(predicted: torch.Tensor, true: torch.Tensor, batch: torch.Tens
     return per_graph[present].mean()
 
 
+def start_from(network: DistanceNetwork, checkpoint: Path, key: str) -> None:
+    """Copy the weights of ``checkpoint`` (a G_D network.pt, given by config key ``key``)
+    into ``network``, refusing one trained with other network arguments."""
+    from nrns.models.checkpoints import load_network
+
+    trained = load_network(DistanceNetwork, checkpoint, key)
+    differ = {k: (v, network.init_args[k]) for k, v in trained.init_args.items() if network.init_args[k] != v}
+    if differ:
+        found = ", ".join(f"{k} {a!r} (configured {b!r})" for k, (a, b) in sorted(differ.items()))
+        raise CheckpointError(f"{checkpoint}: trained with other network arguments: {found} ({key})")
+    network.load_state_dict(trained.state_dict())
+
+
 class DistanceModule(StagedModule):
     """Trains a `DistanceNetwork`: MSE on frontier nodes only, Adam; with ``rank_weight``,
     plus a listwise ranking term over each graph's frontier (`listwise_loss`).
@@ -191,6 +208,9 @@ class DistanceModule(StagedModule):
         rank_weight: weight of the listwise ranking term (0: MSE alone, the paper's).
         rank_temperature: metres of distance that make a factor e in the ranking term's
             softmax.
+        init_from: network.pt of a trained G_D whose weights start the training (to
+            fine-tune a G_D trained on videos on the agent's own maps); it must have been
+            trained with the same network arguments.
     """
 
     monitor = ("val/rank_acc", "max")
@@ -202,10 +222,13 @@ class DistanceModule(StagedModule):
         weight_decay: float = 0.0,
         rank_weight: float = 0.0,
         rank_temperature: float = 0.5,
+        init_from: Optional[Path] = None,
     ):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
         self.network = network if network is not None else DistanceNetwork()
+        if init_from is not None:
+            start_from(self.network, init_from, "model.init_args.init_from")
         self.lr = lr
         self.weight_decay = weight_decay
         self.rank_weight = rank_weight

@@ -1,0 +1,128 @@
+"""G_D samples from the agent's own maps: recorded decision by decision, stored once per
+node feature, read back as the maps G_D saw, collected resumably, and trained on."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from nrns.agent.modules import OracleDistance
+from nrns.agent.topomap import MapConfig, TopologicalMap
+from nrns.cli import main as cli
+from nrns.data.agent_maps import JOURNAL, MAPS, EpisodeMaps, MapRecorder, collect_agent_maps
+from nrns.errors import CheckpointError, RunFolderError
+from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
+from nrns.eval.runner import EvalConfig
+from nrns.geometry import Pose2
+from nrns.models.checkpoints import save_network
+from nrns.models.distance import DistanceNetwork, start_from
+from nrns.sim.config import WorldConfig
+from tests.helpers import ROOT, all_oracle_agent
+
+
+def feature(value: float) -> np.ndarray:
+    return np.full(512, value, dtype=np.float32)
+
+
+def test_each_decision_reads_back_as_the_map_g_d_saw_with_each_feature_stored_once(tmp_path):
+    topomap, recorder, goal = TopologicalMap(MapConfig()), MapRecorder(), feature(9.0)
+    first = topomap.add_explored(Pose2(0.0, 0.0, 0.0), feature(1.0))
+    topomap.add_frontier(first, 0.0)
+    topomap.add_frontier(first, np.pi / 2)
+    seen = [topomap.graph_arrays()]
+    recorder.add(topomap, goal, np.array([4.0, 3.0, np.inf]))  # the left spot is off the floor
+    second = topomap.add_explored(topomap.nodes[1].pose, feature(2.0), previous=first)  # walks to the spot ahead
+    topomap.add_frontier(second, 0.0)
+    seen.append(topomap.graph_arrays())
+    recorder.add(topomap, goal, np.array([4.0, 3.0, np.inf, 2.0]))
+    recorder.maps().save(tmp_path / "ep.npz")
+
+    maps = EpisodeMaps.load(tmp_path / "ep.npz")
+    assert maps.decisions == 2 and len(maps.features) == 2, "node 0's feature is stored once for both decisions"
+    for decision, arrays in enumerate(seen):
+        sample = maps.sample(decision)
+        for name in ("x", "edge_index", "edge_attr"):
+            np.testing.assert_allclose(getattr(sample, name), arrays[name], atol=1e-6)
+        np.testing.assert_array_equal(sample.goal, goal)
+    np.testing.assert_array_equal(maps.sample(0).frontier, [False, True, False])
+    np.testing.assert_array_equal(maps.sample(1).frontier, [False, False, False, True])
+    np.testing.assert_array_equal(maps.sample(1).spot, maps.sample(1).frontier)
+    assert maps.sample(1).distance[3] == pytest.approx(2.0)
+
+
+def test_a_file_that_is_not_an_agent_map_is_named(tmp_path):
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(Exception, match="bad.npz: not an agent-map file"):
+        EpisodeMaps.load(tmp_path / "bad.npz")
+
+
+@pytest.fixture(scope="module")
+def train_episodes(tmp_path_factory, apartment_sim):
+    path = tmp_path_factory.mktemp("episodes") / "episodes.json.gz"
+    config = EpisodeGenerationConfig(split="train", scenes=2, per_setting=1, seed=5)
+    save_episodes(path, generate_episodes(apartment_sim, config)[:3])
+    return path
+
+
+def test_collection_keeps_every_decision_with_true_distances_and_resumes(train_episodes, tmp_path):
+    world, agent = WorldConfig(), all_oracle_agent()
+    config = EvalConfig(episodes=train_episodes, max_steps=150)
+    records = collect_agent_maps(world, agent, config, tmp_path, workers=1)
+    assert len(records) == 3 and sum(r["decisions"] for r in records) > 0
+    for record in records:
+        maps = EpisodeMaps.load(tmp_path / MAPS / f"{record['episode_id']}.npz")
+        assert maps.decisions == record["decisions"]
+        for decision in range(maps.decisions):
+            sample = maps.sample(decision)
+            assert np.isfinite(sample.distance).all() and (sample.x[sample.frontier] == 0).all()
+            assert (np.abs(sample.x[~sample.frontier]).sum(axis=1) > 0).sum() >= 1, "explored nodes carry features"
+    journal = (tmp_path / JOURNAL).read_text()
+    assert collect_agent_maps(world, agent, config, tmp_path, workers=1) == records
+    assert (tmp_path / JOURNAL).read_text() == journal, "a finished collection runs nothing again"
+    with pytest.raises(RunFolderError, match="agent maps"):
+        collect_agent_maps(world, agent, EvalConfig(episodes=train_episodes, max_steps=90), tmp_path, workers=1)
+
+
+def test_g_d_fine_tunes_on_agent_maps_through_the_cli(train_episodes, tmp_path):
+    maps = tmp_path / "maps"
+    collect_agent_maps(WorldConfig(), all_oracle_agent(), EvalConfig(episodes=train_episodes, max_steps=150), maps, 1)
+    start = DistanceNetwork(conv="transformer")
+    save_network(start, tmp_path / "start.pt")
+    args = [
+        "train",
+        "fit",
+        "--config",
+        str(ROOT / "conf/train/distance_agent_maps.yaml"),
+        "--trainer.fast_dev_run=true",
+        f"--trainer.default_root_dir={tmp_path / 'run'}",
+        "--trainer.accelerator=cpu",
+        "--trainer.enable_progress_bar=false",
+        "--tracking.enabled=false",
+        f"--model.init_args.init_from={tmp_path / 'start.pt'}",
+        f"--data.init_args.train_maps={maps}",
+        f"--data.init_args.val_maps={maps}",
+        "--data.init_args.num_workers=0",
+    ]
+    assert cli(args) == 0
+    exported = torch.load(tmp_path / "run" / "checkpoints" / "network.pt", weights_only=True)
+    assert exported["init_args"] == start.init_args
+    assert json.loads((tmp_path / "run" / "checkpoints" / "network.json").read_text())["monitor"] == "val/rank_acc"
+
+
+def test_fine_tuning_starts_from_the_weights_given_and_refuses_another_network(tmp_path):
+    trained = DistanceNetwork(hidden_dim=64)
+    torch.nn.init.normal_(trained.out.weight)
+    save_network(trained, tmp_path / "network.pt")
+    network = DistanceNetwork(hidden_dim=64)
+    start_from(network, tmp_path / "network.pt", "model.init_args.init_from")
+    assert torch.equal(network.out.weight, trained.out.weight)
+    with pytest.raises(CheckpointError, match=r"hidden_dim 64 \(configured 512\).*model.init_args.init_from"):
+        start_from(DistanceNetwork(), tmp_path / "network.pt", "model.init_args.init_from")
+
+
+def test_recorded_distance_drives_as_its_driver():
+    from nrns.data.agent_maps import RecordedDistance
+
+    recorded = RecordedDistance(OracleDistance())
+    assert recorded.kind == "oracle" and recorded.needs_truth and recorded.checkpoints() == {}
