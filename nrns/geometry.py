@@ -79,6 +79,19 @@ def relative_transform(origin: Pose2, target: Pose2) -> np.ndarray:
     return pose_to_matrix(relative_pose(origin, target))
 
 
+def relative_transforms(origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """`relative_transform` of many pairs at once: planar poses (n, 3) each, (n, 4, 4)."""
+    origins, targets = np.asarray(origins, dtype=np.float64), np.asarray(targets, dtype=np.float64)
+    dx, dy = targets[:, 0] - origins[:, 0], targets[:, 1] - origins[:, 1]
+    c, s = np.cos(origins[:, 2]), np.sin(origins[:, 2])
+    turn = targets[:, 2] - origins[:, 2]
+    matrices = np.tile(np.eye(4), (len(origins), 1, 1))
+    matrices[:, 0, 0], matrices[:, 0, 1] = np.cos(turn), -np.sin(turn)
+    matrices[:, 1, 0], matrices[:, 1, 1] = np.sin(turn), np.cos(turn)
+    matrices[:, 0, 3], matrices[:, 1, 3] = c * dx + s * dy, -s * dx + c * dy
+    return matrices
+
+
 def pairwise_polar(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For planar poses (n, 3), each (n, n) with [a, b] about pose b seen from pose a: the
     distance to b's position, its bearing in a's body frame, and the absolute difference of

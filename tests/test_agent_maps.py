@@ -11,7 +11,8 @@ from nrns.agent.modules import OracleDistance
 from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.cli import main as cli
 from nrns.data.agent_maps import JOURNAL, MAPS, EpisodeMaps, MapRecorder, collect_agent_maps
-from nrns.errors import CheckpointError, RunFolderError
+from nrns.data.npz import write_npz
+from nrns.errors import CheckpointError, GraphError, RunFolderError
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import EvalConfig
 from nrns.geometry import Pose2
@@ -51,10 +52,21 @@ def test_each_decision_reads_back_as_the_map_g_d_saw_with_each_feature_stored_on
     assert maps.sample(1).distance[3] == pytest.approx(2.0)
 
 
-def test_a_file_that_is_not_an_agent_map_is_named(tmp_path):
+def test_a_damaged_or_foreign_map_file_is_named_with_its_field(tmp_path):
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
-    with pytest.raises(Exception, match="bad.npz: not an agent-map file"):
+    with pytest.raises(GraphError, match="bad.npz: not a readable .npz"):
         EpisodeMaps.load(tmp_path / "bad.npz")
+    write_npz(tmp_path / "graph.npz", {"pose": np.zeros((2, 3))})
+    with pytest.raises(GraphError, match="graph.npz: field explored is missing: not an agent-map file"):
+        EpisodeMaps.load(tmp_path / "graph.npz")
+    recorder, topomap = MapRecorder(), TopologicalMap(MapConfig())
+    topomap.add_frontier(topomap.add_explored(Pose2(0.0, 0.0, 0.0), feature(1.0)), 0.0)
+    recorder.add(topomap, feature(2.0), np.array([1.0, 2.0]))
+    maps = recorder.maps()
+    maps.feature_row = np.array([3, -1], dtype=np.int32)
+    maps.save(tmp_path / "rows.npz")
+    with pytest.raises(GraphError, match="rows.npz: field feature_row points outside features"):
+        EpisodeMaps.load(tmp_path / "rows.npz")
 
 
 @pytest.fixture(scope="module")

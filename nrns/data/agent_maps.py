@@ -19,7 +19,6 @@ a node's feature is stored once, however many decisions see it.
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,10 +28,9 @@ from nrns.agent.modules import DistanceModule, OracleDistance
 from nrns.agent.nrns_agent import NRNSAgentSpec
 from nrns.agent.topomap import TopologicalMap
 from nrns.data.graphs import graph_arrays
+from nrns.data.npz import NpzLayout, read_npz, write_npz
 from nrns.data.samples import DistanceSample
 from nrns.errors import GraphError
-from nrns.geometry import Pose2
-from nrns.runinfo import atomic_write_bytes
 
 MAPS = "maps"
 JOURNAL = "episodes.jsonl"
@@ -59,18 +57,44 @@ class EpisodeMaps:
         return len(self.node_ptr) - 1
 
     def save(self, path: Path) -> None:
-        buffer = io.BytesIO()
-        np.savez(buffer, **{name: getattr(self, name) for name in ARRAYS})
-        atomic_write_bytes(path, buffer.getvalue())
+        write_npz(path, {name: getattr(self, name) for name in ARRAYS})
 
     @classmethod
     def load(cls, path: Path) -> "EpisodeMaps":
-        try:
-            with np.load(path) as stored:
-                maps = cls(**{name: stored[name] for name in ARRAYS})
-        except (OSError, ValueError, KeyError) as error:
-            raise GraphError(f"{path}: not an agent-map file of `nrns data agent-maps` ({error})") from error
+        """The file's maps, every field checked (`GraphError` naming the file and field)."""
+        arrays = read_npz(path, GraphError, ARRAYS)
+        missing = [name for name in ARRAYS if name not in arrays]
+        if missing:
+            raise GraphError(f"{path}: field {missing[0]} is missing: not an agent-map file of `nrns data agent-maps`")
+        maps = cls(**arrays)
+        maps._check(path)
         return maps
+
+    @classmethod
+    def reread(cls, layout: NpzLayout) -> "EpisodeMaps":
+        """A file read again through its `npz_layout`, after `load` checked it (one pread,
+        each member against its CRC): what training does per batch."""
+        return cls(**layout.read())
+
+    def _check(self, path: Path) -> None:
+        nodes, edges = int(self.node_ptr[-1]), int(self.edge_ptr[-1])
+        expected = {
+            "pose": (nodes, 3),
+            "explored": (nodes,),
+            "feature_row": (nodes,),
+            "distance": (nodes,),
+            "edges": (edges, 2),
+            "edge_ptr": (len(self.node_ptr),),
+            "features": (len(self.features), len(self.goal)),
+        }
+        for name, shape in expected.items():
+            if getattr(self, name).shape != shape:
+                raise GraphError(f"{path}: field {name} has shape {getattr(self, name).shape}, expected {shape}")
+        if np.any(np.diff(self.node_ptr) < 0) or np.any(np.diff(self.edge_ptr) < 0):
+            raise GraphError(f"{path}: field node_ptr or edge_ptr decreases, expected offsets")
+        rows = self.feature_row[self.explored]
+        if rows.size and (rows.min() < 0 or rows.max() >= len(self.features)):
+            raise GraphError(f"{path}: field feature_row points outside features ({len(self.features)} rows)")
 
     def frontier(self, decision: int) -> np.ndarray:
         """Decision ``decision``'s frontier: its unexplored nodes on the navigable floor."""
@@ -85,9 +109,7 @@ class EpisodeMaps:
         features = np.zeros((len(rows), self.features.shape[1]), dtype=np.float32)
         features[explored] = self.features[rows[explored]]
         edges = self.edges[self.edge_ptr[decision] : self.edge_ptr[decision + 1]]
-        arrays = graph_arrays(
-            [Pose2(*p) for p in pose.tolist()], features, explored, {tuple(e) for e in edges.tolist()}
-        )
+        arrays = graph_arrays(pose, features, explored, {tuple(e) for e in edges.tolist()})
         distance, frontier = self.distance[nodes], self.frontier(decision)
         return DistanceSample(
             **arrays,

@@ -271,13 +271,14 @@ class _AgentMapSamples(Dataset):
     def __init__(self, folder: Path, per_episode: int | None, seed: int):
         from nrns.data.agent_maps import MAPS, EpisodeMaps
 
-        self.paths = sorted((folder / MAPS).glob("*.npz"))
-        if not self.paths:
+        paths = sorted((folder / MAPS).glob("*.npz"))
+        if not paths:
             raise GraphError(f"{folder}: no agent maps in {folder / MAPS} (make them with `nrns data agent-maps`)")
         rng = np.random.default_rng(seed)
-        chosen = []
-        for number, path in enumerate(self.paths):
+        chosen, self.layouts = [], []
+        for number, path in enumerate(paths):
             maps = EpisodeMaps.load(path)
+            self.layouts.append(npz_layout(path, GraphError))
             usable = [d for d in range(maps.decisions) if maps.frontier(d).any()]
             if per_episode is not None and len(usable) > per_episode:
                 usable = sorted(rng.choice(usable, per_episode, replace=False).tolist())
@@ -292,7 +293,7 @@ class _AgentMapSamples(Dataset):
         from nrns.data.agent_maps import EpisodeMaps
 
         items = self.items[np.asarray(indices, dtype=np.int64)]
-        files = {number: EpisodeMaps.load(self.paths[number]) for number in set(items[:, 0].tolist())}
+        files = {number: EpisodeMaps.reread(self.layouts[number]) for number in set(items[:, 0].tolist())}
         return distance_batch([files[number].sample(decision) for number, decision in items.tolist()])
 
 

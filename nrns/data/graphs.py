@@ -37,7 +37,7 @@ from nrns.data.npz import NpzLayout, read_npz, scalar_text, write_npz
 from nrns.data.shards import MANIFEST, Video, VideoDataset
 from nrns.errors import GraphError, ShardError
 from nrns.explorable import FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions, frontier_spot
-from nrns.geometry import Pose2, relative_transform
+from nrns.geometry import Pose2, relative_transforms
 from nrns.journal import Shard
 from nrns.runinfo import check_or_write_settings
 
@@ -192,19 +192,20 @@ def _check_graph_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 
 def graph_arrays(
-    poses: list[Pose2], features: np.ndarray, explored: np.ndarray, edges: set[tuple[int, int]]
+    poses: list[Pose2] | np.ndarray, features: np.ndarray, explored: np.ndarray, edges: set[tuple[int, int]]
 ) -> dict[str, np.ndarray]:
     """What G_D reads of a graph, from the agent's map and from a video alike: ``x``
     (explored nodes' features, zeros on unexplored ones), ``edge_index`` (every undirected
     edge ``(a, b)``, ``a < b``, in both directions: all ``a -> b`` in sorted order, then
     their reverses) and ``edge_attr`` (each edge's flattened 4x4 pose of its target in its
-    source's frame)."""
+    source's frame). ``poses``: the nodes' poses, or their (N, 3) array."""
     x = np.where(np.asarray(explored)[:, None], features, 0.0).astype(np.float32)
     pairs = sorted(edges) + sorted((b, a) for a, b in edges)
     edge_index = np.array(pairs, dtype=np.int64).reshape(-1, 2).T.copy()
-    edge_attr = np.array([relative_transform(poses[a], poses[b]).ravel() for a, b in pairs], dtype=np.float32).reshape(
-        -1, 16
-    )
+    if not isinstance(poses, np.ndarray):
+        poses = np.array([[p.x, p.y, p.heading] for p in poses])
+    poses = poses.reshape(-1, 3)
+    edge_attr = relative_transforms(poses[edge_index[0]], poses[edge_index[1]]).reshape(-1, 16).astype(np.float32)
     return {"x": x, "edge_index": edge_index, "edge_attr": edge_attr}
 
 
