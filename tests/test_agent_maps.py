@@ -11,6 +11,7 @@ from nrns.agent.modules import OracleDistance
 from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.cli import main as cli
 from nrns.data.agent_maps import JOURNAL, MAPS, EpisodeMaps, MapRecorder, collect_agent_maps
+from nrns.data.datamodules import _AgentMapSamples
 from nrns.data.npz import write_npz
 from nrns.errors import CheckpointError, GraphError, RunFolderError
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
@@ -116,6 +117,9 @@ def test_g_d_fine_tunes_on_agent_maps_through_the_cli(train_episodes, tmp_path):
         f"--data.init_args.val_maps={maps}",
         "--data.init_args.num_workers=0",
     ]
+    samples = _AgentMapSamples(maps, None, 0)
+    files, decisions = samples.items.T
+    assert (np.diff(decisions) >= 0).all() and files[0] != files[1], "episodes in turn: neighbours have other goals"
     assert cli(args) == 0
     exported = torch.load(tmp_path / "run" / "checkpoints" / "network.pt", weights_only=True)
     assert exported["init_args"] == start.init_args

@@ -266,7 +266,7 @@ class DistanceData(_GraphFolderData):
 
 class _AgentMapSamples(Dataset):
     """G_D samples from the agent's maps (`nrns.data.agent_maps`): (episode file, decision)
-    per sample, each file read when a batch asks for it."""
+    per sample, the episodes taken in turn, each file read when a batch asks for it."""
 
     def __init__(self, folder: Path, per_episode: int | None, seed: int):
         from nrns.data.agent_maps import MAPS, EpisodeMaps
@@ -283,7 +283,11 @@ class _AgentMapSamples(Dataset):
             if per_episode is not None and len(usable) > per_episode:
                 usable = sorted(rng.choice(usable, per_episode, replace=False).tolist())
             chosen += [(number, d) for d in usable]
-        self.items = np.array(chosen, dtype=np.int64).reshape(-1, 2)
+        items = np.array(chosen, dtype=np.int64).reshape(-1, 2)
+        # Episode by episode in turn (every first decision, then every second, ...), so that
+        # neighbours in an unshuffled (val) batch have other goals: validation's "another
+        # graph's goal" is its neighbour's.
+        self.items = items[np.lexsort((items[:, 0], items[:, 1]))]
 
     def __len__(self):
         return len(self.items)
