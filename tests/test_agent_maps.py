@@ -142,3 +142,15 @@ def test_recorded_distance_drives_as_its_driver():
 
     recorded = RecordedDistance(OracleDistance())
     assert recorded.kind == "oracle" and recorded.needs_truth and recorded.checkpoints() == {}
+
+
+def test_the_place_most_like_the_goal_is_scored_against_the_closest():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("likeness", ROOT / "tools" / "check_goal_likeness_on_agent_maps.py")
+    likeness = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(likeness)
+    goal = np.array([1.0, 0.0])
+    features = np.array([[0.0, 1.0], [1.0, 0.1], [1.0, 1.0]])  # node 1 looks most like the goal
+    assert likeness.likeness_pick(features, goal, np.array([1.0, 3.0, 2.0])) == pytest.approx((0.0, 1 / 3, 2.0))
+    assert likeness.likeness_pick(features, goal, np.array([4.0, 0.5, 0.5])) == pytest.approx((1.0, 2 / 3, 0.0))
