@@ -76,11 +76,12 @@ def relative_pose(origin: Pose2, target: Pose2) -> Pose2:
 
 def relative_transform(origin: Pose2, target: Pose2) -> np.ndarray:
     """4x4 transform of ``target`` in ``origin``'s body frame (the edge feature of a graph)."""
-    return pose_to_matrix(relative_pose(origin, target))
+    return relative_transforms(origin.as_array()[None], target.as_array()[None])[0]
 
 
 def relative_transforms(origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """`relative_transform` of many pairs at once: planar poses (n, 3) each, (n, 4, 4)."""
+    """The 4x4 transform of each target pose in its origin's body frame, for many pairs at
+    once: planar poses (n, 3) each, (n, 4, 4)."""
     origins, targets = np.asarray(origins, dtype=np.float64), np.asarray(targets, dtype=np.float64)
     dx, dy = targets[:, 0] - origins[:, 0], targets[:, 1] - origins[:, 1]
     c, s = np.cos(origins[:, 2]), np.sin(origins[:, 2])

@@ -11,7 +11,6 @@ from nrns.geometry import (
     pose_to_matrix,
     relative_pose,
     relative_transform,
-    relative_transforms,
     wrap_angle,
 )
 
@@ -43,9 +42,6 @@ def test_compose_and_relative_are_inverse():
         assert back.as_array() == pytest.approx(b.as_array(), abs=1e-9)
         np.testing.assert_allclose(
             relative_transform(a, b), np.linalg.inv(pose_to_matrix(a)) @ pose_to_matrix(b), atol=1e-9
-        )
-        np.testing.assert_allclose(
-            relative_transforms(a.as_array()[None], b.as_array()[None])[0], relative_transform(a, b), atol=1e-12
         )
 
 
