@@ -9,7 +9,7 @@ import torchvision
 
 from nrns.data.datamodules import pose_positive_pairs
 from nrns.errors import CheckpointError
-from nrns.eval.place_recognition import retrieval_hits
+from nrns.eval.place_recognition import far_likeness, retrieval_hits
 from nrns.models.checkpoints import save_state_dict
 from nrns.models.encoder import (
     EpisodeFeatures,
@@ -167,3 +167,20 @@ def test_the_same_place_seen_again_is_no_negative():
     )
     same = module.same_place(places)
     assert same.nonzero().tolist() == [[0, 1], [1, 0]]
+
+
+def test_far_likeness_follows_distance_only_when_the_features_do():
+    """One query (video 0) and other-video frames 0.5-9 m away: likeness falling with distance
+    correlates fully; frames outside 1-8 m and of the query's own video are not candidates."""
+    metres = np.array([0.0, 0.5, 1.5, 3.0, 5.0, 7.0, 9.0, 2.0])
+    poses = np.stack([metres, np.zeros(8), np.zeros(8)], axis=1)
+    video = np.array([0, 1, 1, 1, 1, 1, 1, 0])
+    angle = metres / 10
+    following = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    correlation, alike, mean, queries = far_likeness(following, poses, video, stride=100)
+    assert queries == 1 and correlation == pytest.approx(1.0)
+    assert alike == pytest.approx(1.5) and mean == pytest.approx((1.5 + 3 + 5 + 7) / 4)
+    reversed_likeness = np.stack([np.cos(1 - angle), np.sin(1 - angle)], axis=1)
+    reversed_likeness[0] = following[0]
+    correlation, alike, _, _ = far_likeness(reversed_likeness, poses, video, stride=100)
+    assert correlation == pytest.approx(-1.0) and alike == pytest.approx(7.0)

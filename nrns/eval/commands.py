@@ -232,7 +232,8 @@ def place_recognition(
     encoder: EncoderConfig = EncoderConfig(),
     stride: PositiveInt = 3,
 ) -> None:
-    """Print same-place retrieval recall@1 on a dataset of held-out scenes, for the given
+    """Print same-place retrieval recall@1 on a dataset of held-out scenes, and whether
+    likeness follows distance among frames 1-8 m away (what G_D's goal needs), for the given
     encoder and for a randomly initialised one at the same resolution.
 
     Args:
@@ -241,12 +242,17 @@ def place_recognition(
         stride: every stride-th frame is a query.
     """
     from nrns.data.shards import VideoDataset
-    from nrns.eval.place_recognition import recall_at_1
+    from nrns.eval.place_recognition import place_scores
 
     data = VideoDataset(dataset)
     random_init = EncoderConfig(
         checkpoint=None, seed=encoder.seed, input_height=encoder.input_height, input_width=encoder.input_width
     )
     for name, config in (("random init", random_init), ("this encoder", encoder)):
-        recall, queries = recall_at_1(data, config, stride)
-        print(f"{name:>12}: recall@1 {recall:.3f} over {queries} queries, encoder {config.description}")
+        scores = place_scores(data, config, stride)
+        print(
+            f"{name:>12}: recall@1 {scores.recall:.3f} over {scores.queries} queries; frames 1-8 m away: "
+            f"likeness-nearness rank correlation {scores.far_correlation:.3f}, the most alike "
+            f"{scores.far_alike_distance:.2f} m away (mean {scores.far_mean_distance:.2f} m), "
+            f"{scores.far_queries} queries; encoder {config.description}"
+        )
