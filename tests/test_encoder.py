@@ -169,6 +169,22 @@ def test_the_same_place_seen_again_is_no_negative():
     assert same.nonzero().tolist() == [[0, 1], [1, 0]]
 
 
+def test_graded_loss_asks_likeness_to_fall_with_distance_within_a_video():
+    from nrns.models.pretrain import ContrastivePretraining
+
+    module = ContrastivePretraining(distance_weight=1.0, distance_scale=1.0)
+    places = torch.tensor([[0, 0.0, 0.0, 0.0], [0, 1.0, 0.0, 0.0], [0, 4.0, 0.0, 0.0], [1, 0.0, 0.0, 0.0]])
+    distance = torch.cdist(places[:, 1:3], places[:, 1:3])
+    following, reversed_likeness = 1 - distance / 4, distance / 4
+    assert module.graded_loss(following, places) < module.graded_loss(reversed_likeness, places)
+    other_video_changed = following.clone()
+    other_video_changed[:3, 3] = 5.0
+    torch.testing.assert_close(module.graded_loss(other_video_changed, places), module.graded_loss(following, places))
+    alone = places.clone()
+    alone[:, 0] = torch.arange(4.0)
+    assert module.graded_loss(following, alone) == 0
+
+
 def test_far_likeness_follows_distance_only_when_the_features_do():
     """One query (video 0) and other-video frames 0.5-9 m away: likeness falling with distance
     correlates fully; frames outside 1-8 m and of the query's own video are not candidates."""

@@ -50,6 +50,12 @@ class ContrastivePretraining(StagedModule):
             a negative.
         negative_heading_deg: degrees apart in heading from which another pair is a
             negative.
+        distance_weight: weight of a graded term beside InfoNCE (0: off): for each pair, the
+            batch's other pairs of its video, whose likeness should fall with their odometry
+            distance (soft targets ``softmax(-distance / distance_scale)``), so that features
+            tell near from far beyond the same place, which G_D's goal needs. Batches drawn
+            within one scene (`FramePairData.batches: scene`) hold several pairs per video.
+        distance_scale: metres over which the graded targets fall by e.
     """
 
     monitor = ("val/pair_acc", "max")
@@ -62,6 +68,8 @@ class ContrastivePretraining(StagedModule):
         lr: float = 3e-4,
         negative_distance: float = 2.0,
         negative_heading_deg: float = 45.0,
+        distance_weight: float = 0.0,
+        distance_scale: float = 1.0,
     ):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
@@ -71,6 +79,8 @@ class ContrastivePretraining(StagedModule):
         self.lr = lr
         self.negative_distance = negative_distance
         self.negative_heading = math.radians(negative_heading_deg)
+        self.distance_weight = distance_weight
+        self.distance_scale = distance_scale
 
     def same_place(self, places: torch.Tensor) -> torch.Tensor:
         """(B, B) whether pairs i and j (places: video, x, y, heading) are of one video
@@ -82,6 +92,20 @@ class ContrastivePretraining(StagedModule):
         same = (video[:, None] == video[None]) & near
         return same & ~torch.eye(len(places), dtype=torch.bool, device=places.device)
 
+    def graded_loss(self, similarity: torch.Tensor, places: torch.Tensor) -> torch.Tensor:
+        """Cross-entropy of each pair's likeness (``similarity``, (B, B): its first frame
+        against every pair's second) over the other pairs of its video, against targets that
+        fall with the odometry distance; pairs alone in the batch with their video add nothing."""
+        video, xy = places[:, 0], places[:, 1:3]
+        same_video = video[:, None] == video[None]
+        rows = same_video.sum(dim=1) > 1
+        if not rows.any():
+            return similarity.new_zeros(())
+        targets = (-torch.cdist(xy, xy) / self.distance_scale).masked_fill(~same_video, float("-inf")).softmax(dim=1)
+        log_likeness = (similarity / self.temperature).masked_fill(~same_video, float("-inf")).log_softmax(dim=1)
+        per_row = -(targets * log_likeness.masked_fill(~same_video, 0.0)).sum(dim=1)
+        return per_row[rows].mean()
+
     def _step(self, batch, stage: str):
         first, second, places = batch
         if stage == "train":
@@ -91,6 +115,10 @@ class ContrastivePretraining(StagedModule):
         logits = (za @ zb.T / self.temperature).masked_fill(self.same_place(places), float("-inf"))
         labels = torch.arange(len(za), device=z.device)
         loss = (F.cross_entropy(logits, labels) + F.cross_entropy(logits.T, labels)) / 2
+        if self.distance_weight:
+            graded = self.graded_loss(za @ zb.T, places)
+            self.log(f"{stage}/graded_loss", graded, sync_dist=stage != "train", batch_size=len(za))
+            loss = loss + self.distance_weight * graded
         accuracy = (logits.argmax(dim=1) == labels).float().mean()
         self.log(f"{stage}/loss", loss, prog_bar=True, sync_dist=stage != "train", batch_size=len(za))
         self.log(
