@@ -13,7 +13,7 @@ from nrns.cli import main as cli
 from nrns.data.agent_maps import JOURNAL, MAPS, EpisodeMaps, MapRecorder, collect_agent_maps
 from nrns.data.datamodules import _AgentMapSamples
 from nrns.data.npz import write_npz
-from nrns.errors import CheckpointError, GraphError, RunFolderError
+from nrns.errors import CheckpointError, GraphError, InputError, RunFolderError
 from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import EvalConfig
 from nrns.geometry import Pose2
@@ -144,12 +144,42 @@ def test_recorded_distance_drives_as_its_driver():
     assert recorded.kind == "oracle" and recorded.needs_truth and recorded.checkpoints() == {}
 
 
-def test_the_place_most_like_the_goal_is_scored_against_the_closest():
+def likeness_tool():
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("likeness", ROOT / "tools" / "check_goal_likeness_on_agent_maps.py")
     likeness = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(likeness)
+    return likeness
+
+
+def test_views_rendered_again_give_the_features_the_agent_saw(train_episodes, tmp_path, capsys):
+    """The tool's other-encoder mode renders each explored node's view again from the maps'
+    poses: with the agent's own encoder it must give back the stored features and goal."""
+    from nrns.eval.episodes import load_episodes
+    from nrns.models.encoder import inference_encoder
+    from nrns.sim.embedded.world import EmbeddedSimulator
+
+    likeness, world, agent = likeness_tool(), WorldConfig(), all_oracle_agent()
+    records = collect_agent_maps(world, agent, EvalConfig(episodes=train_episodes, max_steps=80), tmp_path, workers=1)
+    episode, sim = load_episodes(train_episodes)[0], EmbeddedSimulator(world)
+    maps = EpisodeMaps.load(tmp_path / MAPS / f"{episode.episode_id}.npz")
+    again = likeness.reencoded(maps, episode, sim, inference_encoder(agent.encoder))
+    cosine = (again.features * maps.features).sum(axis=1) / np.linalg.norm(again.features, axis=1)
+    cosine /= np.linalg.norm(maps.features, axis=1)
+    assert len(maps.features) >= 2 and cosine.min() > 0.9999, "float32 poses: the same views within rounding"
+    np.testing.assert_allclose(again.goal, maps.goal, atol=1e-4)
+    likeness.likeness_on_agent_maps(tmp_path)
+    likeness.likeness_on_agent_maps(tmp_path, train_episodes, world, agent.encoder)
+    own, rendered = (line.rsplit("; ", 1) for line in capsys.readouterr().out.splitlines())
+    assert own[0] == rendered[0] and own[1] == "the maps' own features" and rendered[1] == agent.encoder.description
+    assert sum(r["decisions"] for r in records) > 0
+    with pytest.raises(InputError, match="episodes_sha256"):
+        likeness.likeness_on_agent_maps(tmp_path, tmp_path / JOURNAL, world, agent.encoder)
+
+
+def test_the_place_most_like_the_goal_is_scored_against_the_closest():
+    likeness = likeness_tool()
     goal = np.array([1.0, 0.0])
     features = np.array([[0.0, 1.0], [1.0, 0.1], [1.0, 1.0]])  # node 1 looks most like the goal
     assert likeness.likeness_pick(features, goal, np.array([1.0, 3.0, 2.0])) == pytest.approx((0.0, 1 / 3, 2.0))
