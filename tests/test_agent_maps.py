@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from nrns.agent.last_mile import LastMileConfig
 from nrns.agent.modules import OracleDistance
 from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.cli import main as cli
@@ -154,33 +155,62 @@ def likeness_tool():
 
 
 def test_views_rendered_again_give_the_features_the_agent_saw(train_episodes, tmp_path, capsys):
-    """The tool's other-encoder mode renders each explored node's view again from the maps'
-    poses: with the agent's own encoder it must give back the stored features and goal."""
+    """The tool renders each explored node's view again from the maps' poses: with the
+    agent's own encoder it must give back the stored likeness; keypoints match the goal
+    image best where the view is the goal's; G_D's frontier pick with an overwhelming weight
+    on the parent view's cue is the cue's own pick."""
     from nrns.eval.episodes import load_episodes
     from nrns.models.encoder import inference_encoder
     from nrns.sim.embedded.world import EmbeddedSimulator
 
-    likeness, world, agent = likeness_tool(), WorldConfig(), all_oracle_agent()
+    tool, world, agent = likeness_tool(), WorldConfig(), all_oracle_agent()
     records = collect_agent_maps(world, agent, EvalConfig(episodes=train_episodes, max_steps=80), tmp_path, workers=1)
     episode, sim = load_episodes(train_episodes)[0], EmbeddedSimulator(world)
     maps = EpisodeMaps.load(tmp_path / MAPS / f"{episode.episode_id}.npz")
-    again = likeness.reencoded(maps, episode, sim, inference_encoder(agent.encoder))
-    cosine = (again.features * maps.features).sum(axis=1) / np.linalg.norm(again.features, axis=1)
-    cosine /= np.linalg.norm(maps.features, axis=1)
-    assert len(maps.features) >= 2 and cosine.min() > 0.9999, "float32 poses: the same views within rounding"
-    np.testing.assert_allclose(again.goal, maps.goal, atol=1e-4)
-    likeness.likeness_on_agent_maps(tmp_path)
-    likeness.likeness_on_agent_maps(tmp_path, train_episodes, world, agent.encoder)
-    own, rendered = (line.rsplit("; ", 1) for line in capsys.readouterr().out.splitlines())
+    views, goal_view = tool.node_views(maps, episode, sim)
+    assert len(views) == len(maps.features) >= 2
+    np.testing.assert_allclose(
+        tool.encoder_cue(views, goal_view, inference_encoder(agent.encoder)),
+        tool.cosine(maps.features, maps.goal),
+        atol=1e-4,
+        err_msg="float32 poses: the same views within rounding",
+    )
+    matches = tool.keypoint_cue([goal_view, *views], goal_view, LastMileConfig(), world.camera.hfov_deg)
+    assert matches[0] > matches[1:].max()
+
+    tool.likeness_on_agent_maps(tmp_path)
+    tool.likeness_on_agent_maps(tmp_path, train_episodes, world, encoder=agent.encoder)
+    own, rendered = (line.rsplit("; cue: ", 1) for line in capsys.readouterr().out.splitlines())
     assert own[0] == rendered[0] and own[1] == "the maps' own features" and rendered[1] == agent.encoder.description
     assert sum(r["decisions"] for r in records) > 0
     with pytest.raises(InputError, match="episodes_sha256"):
-        likeness.likeness_on_agent_maps(tmp_path, tmp_path / JOURNAL, world, agent.encoder)
+        tool.likeness_on_agent_maps(tmp_path, tmp_path / JOURNAL, world)
+
+    torch.manual_seed(0)
+    network = DistanceNetwork().eval()
+    cue_of = lambda maps, _: tool.cosine(maps.features, maps.goal)  # noqa: E731
+    frontier = tool.check(tmp_path, cue_of, network, (0.0, 1e6))["frontier"]
+    by_cue = []
+    for path in sorted((tmp_path / MAPS).glob("*.npz")):
+        episode_maps = EpisodeMaps.load(path)
+        for decision in range(episode_maps.decisions):
+            nodes = slice(episode_maps.node_ptr[decision], episode_maps.node_ptr[decision + 1])
+            spots = ~episode_maps.explored[nodes] & np.isfinite(episode_maps.distance[nodes])
+            if spots.sum() >= 2:
+                parent = tool.parent_cue(episode_maps, decision, cue_of(episode_maps, path.stem))[spots]
+                predicted = tool.gd_prediction(network, episode_maps, decision)[spots]
+                best_parent = parent >= parent.max() - 1e-9  # G_D breaks the cue's ties
+                score = np.where(best_parent, -predicted, -np.inf)
+                by_cue.append(tool.pick(score, episode_maps.distance[nodes][spots])[0])
+    assert frontier[0] == len(by_cue) > 0
+    assert frontier[2][1e6][0] == pytest.approx(np.mean(by_cue))
 
 
 def test_the_place_most_like_the_goal_is_scored_against_the_closest():
-    likeness = likeness_tool()
+    tool = likeness_tool()
     goal = np.array([1.0, 0.0])
-    features = np.array([[0.0, 1.0], [1.0, 0.1], [1.0, 1.0]])  # node 1 looks most like the goal
-    assert likeness.likeness_pick(features, goal, np.array([1.0, 3.0, 2.0])) == pytest.approx((0.0, 1 / 3, 2.0))
-    assert likeness.likeness_pick(features, goal, np.array([4.0, 0.5, 0.5])) == pytest.approx((1.0, 2 / 3, 0.0))
+    likeness = tool.cosine(np.array([[0.0, 1.0], [1.0, 0.1], [1.0, 1.0]]), goal)  # node 1 most like the goal
+    assert tool.pick(likeness, np.array([1.0, 3.0, 2.0])) == pytest.approx((0.0, 1 / 3, 2.0))
+    assert tool.pick(likeness, np.array([4.0, 0.5, 0.5])) == pytest.approx((1.0, 2 / 3, 0.0))
+    tied = np.array([3.0, 0.0, 3.0])  # keypoint counts: nodes 0 and 2 share the pick
+    assert tool.pick(tied, np.array([1.0, 3.0, 2.0])) == pytest.approx((0.5, 1 / 3, 0.5))

@@ -264,6 +264,28 @@ class LastMile:
         points = (np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2) + 0.5) / scale - 0.5
         return points, descriptors
 
+    def matches(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (M, 2) of the keypoints of ``rgb`` that match the goal image's, and of
+        those they match: Lowe's ratio test, and each the other's nearest neighbour."""
+        none = np.zeros((0, 2)), np.zeros((0, 2))
+        if self.goal_descriptors is None or len(self.goal_points) < 2:
+            return none
+        points, descriptors = self._detect(rgb)
+        if descriptors is None or len(points) < 2:
+            return none
+        pairs = self.matcher.knnMatch(descriptors, self.goal_descriptors, k=2)
+        back = {m.queryIdx: m.trainIdx for m in self.matcher.match(self.goal_descriptors, descriptors)}
+        good = [
+            m[0]
+            for m in pairs
+            if len(m) == 2
+            and m[0].distance < self.config.ratio * m[1].distance
+            and back.get(m[0].trainIdx) == m[0].queryIdx
+        ]
+        return points[[m.queryIdx for m in good]].reshape(-1, 2), self.goal_points[[m.trainIdx for m in good]].reshape(
+            -1, 2
+        )
+
     def fix(self, rgb: np.ndarray, depth: np.ndarray) -> GoalFix | None:
         """Where the goal image was taken, seen from the current view; None where too few
         keypoints match, or the fit is implausible."""
@@ -272,22 +294,9 @@ class LastMile:
         config = self.config
         if config.dense is not None:
             return self._dense_fix(rgb, depth)
-        if self.goal_descriptors is None or len(self.goal_points) < config.min_inliers:
+        current, goal = self.matches(rgb)
+        if len(current) < config.min_inliers:
             return None
-        points, descriptors = self._detect(rgb)
-        if descriptors is None or len(points) < config.min_inliers:
-            return None
-        pairs = self.matcher.knnMatch(descriptors, self.goal_descriptors, k=2)
-        back = {m.queryIdx: m.trainIdx for m in self.matcher.match(self.goal_descriptors, descriptors)}
-        good = [  # Lowe's ratio test, and each the other's nearest neighbour
-            m[0]
-            for m in pairs
-            if len(m) == 2 and m[0].distance < config.ratio * m[1].distance and back.get(m[0].trainIdx) == m[0].queryIdx
-        ]
-        if len(good) < config.min_inliers:
-            return None
-        current = points[[m.queryIdx for m in good]]
-        goal = self.goal_points[[m.trainIdx for m in good]]
         rows = np.clip(np.round(current[:, 1]).astype(int), 0, depth.shape[0] - 1)
         cols = np.clip(np.round(current[:, 0]).astype(int), 0, depth.shape[1] - 1)
         z = depth[rows, cols].astype(np.float64)
