@@ -282,9 +282,8 @@ class LastMile:
             and m[0].distance < self.config.ratio * m[1].distance
             and back.get(m[0].trainIdx) == m[0].queryIdx
         ]
-        return points[[m.queryIdx for m in good]].reshape(-1, 2), self.goal_points[[m.trainIdx for m in good]].reshape(
-            -1, 2
-        )
+        current = points[[m.queryIdx for m in good]].reshape(-1, 2)
+        return current, self.goal_points[[m.trainIdx for m in good]].reshape(-1, 2)
 
     def fix(self, rgb: np.ndarray, depth: np.ndarray) -> GoalFix | None:
         """Where the goal image was taken, seen from the current view; None where too few
