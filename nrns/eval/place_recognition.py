@@ -26,13 +26,21 @@ from nrns.data.shards import VideoDataset
 from nrns.models.encoder_config import EncoderConfig
 
 
+def _unit_rows(features: np.ndarray) -> np.ndarray:
+    return features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-8)
+
+
+def _pair_distance(poses: np.ndarray) -> np.ndarray:
+    """(N, N) metres between the frames' positions."""
+    return np.linalg.norm(poses[:, None, :2] - poses[None, :, :2], axis=-1)
+
+
 def retrieval_hits(
     features: np.ndarray, poses: np.ndarray, video: np.ndarray, stride: int, max_distance: float, max_heading_deg: float
 ) -> tuple[int, int]:
     """(right retrievals, queries) within one scene: features (N, D), true poses (N, 3) and
     the video each frame belongs to (N,)."""
-    features = features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-8)
-    distance = np.linalg.norm(poses[:, None, :2] - poses[None, :, :2], axis=-1)
+    features, distance = _unit_rows(features), _pair_distance(poses)
     turn = np.abs(np.angle(np.exp(1j * (poses[:, None, 2] - poses[None, :, 2]))))
     same_place = (distance <= max_distance) & (turn <= math.radians(max_heading_deg))
     other_video = video[:, None] != video[None, :]
@@ -56,8 +64,7 @@ def far_likeness(
     correlation of likeness with nearness, distance of the most alike frame, mean distance
     of the frames), and the number of queries, over the other videos' frames whose
     (Euclidean) distance from the query lies in ``far``."""
-    features = features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-8)
-    distance = np.linalg.norm(poses[:, None, :2] - poses[None, :, :2], axis=-1)
+    features, distance = _unit_rows(features), _pair_distance(poses)
     candidates = (video[:, None] != video[None, :]) & (distance >= far[0]) & (distance <= far[1])
     correlation = alike = mean = 0.0
     queries = 0
