@@ -69,11 +69,16 @@ def test_fixes_a_goal_walked_past_only_when_asked_to(apartment_sim, behind_headi
 
 
 def test_an_unknown_keypoint_kind_is_a_config_error():
+    from nrns.agent.nrns_agent import GoalMatches
     from nrns.errors import ConfigError
     from tests.helpers import all_oracle_agent
 
     with pytest.raises(ConfigError, match="agent.last_mile.keypoints is 'surf', expected one of sift, orb"):
         all_oracle_agent(last_mile=LastMileConfig(keypoints="surf")).check("agent")
+    with pytest.raises(ConfigError, match="agent.goal_matches.matching.keypoints is 'surf', expected one of sift"):
+        all_oracle_agent(goal_matches=GoalMatches(matching=LastMileConfig(keypoints="surf"))).check("agent")
+    with pytest.raises(ConfigError, match="goal_matches.matching.dense must be null"):
+        GoalMatches(matching=LastMileConfig(dense=DenseAlignmentConfig()))
 
 
 def test_a_stop_needs_no_keypoint_fix_where_none_is_found(apartment_sim):
@@ -119,3 +124,44 @@ def test_dense_alignment_finds_no_fix_for_a_goal_image_of_another_scene(apartmen
 def test_a_fix_is_looked_for_only_where_g_t_places_the_goal_within_reach(within, asked):
     config = LastMileConfig(min_switch=0.5, within=within)
     assert [config.asked(switch, distance) for switch, distance in [(0.9, 1.0), (0.9, 2.5), (0.3, 1.0)]] == asked
+
+
+def test_frontier_scores_take_off_the_goal_matches_of_the_view_a_spot_was_seen_from():
+    from nrns.agent.nrns_agent import frontier_scores
+
+    predicted, travel = np.array([3.0, 3.0, 3.5]), np.array([1.0, 1.0, 0.0])
+    matches = np.array([0.0, 12.0, 0.0])
+    assert np.argmin(frontier_scores(predicted, travel, matches, 1.0, 0.0)) == 2  # G_D and travel alone
+    scores = frontier_scores(predicted, travel, matches, 1.0, 2.0)
+    assert np.argmin(scores) == 1 and scores[0] == pytest.approx(4.0 + 2.0 * np.sqrt(0.5))
+    alike = frontier_scores(predicted, travel, np.full(3, 5.0), 1.0, 2.0)
+    assert np.array_equal(alike, predicted + travel)  # a cue the same everywhere changes nothing
+
+
+def test_the_first_sub_goal_is_seen_from_the_view_that_matches_the_goal_image(apartment_sim):
+    """G_D random, G_T never heeded: after looking all around at the start, the sub-goal is a
+    frontier spot of the view facing the goal (the only one whose keypoints match its image)."""
+    from nrns.agent.modules import GroundTruth, OracleExplorableArea, OracleTarget, RandomDistance
+    from nrns.agent.nrns_agent import GoalMatches, NRNSAgentSpec
+    from nrns.sim.config import WorldConfig
+
+    apartment_sim.reset("apartment_00802", None, 5)
+    start_pose = apartment_sim.true_pose
+    for _ in range(5):
+        goal = apartment_sim.step(Action.FORWARD)
+    goal_pose = apartment_sim.true_pose
+    world = WorldConfig()
+    spec = NRNSAgentSpec(
+        OracleExplorableArea(), OracleTarget(), RandomDistance(), switch_threshold=2.0, goal_matches=GoalMatches(1e3)
+    )
+    agent = spec.make(world.camera, world.agent, truth=GroundTruth(apartment_sim, start_pose, goal_pose))
+    agent.reset(goal.rgb)
+    observation = apartment_sim.reset("apartment_00802", start_pose, 5)
+    while agent.subgoal is None:
+        trace = agent.act(observation)
+        observation = apartment_sim.step(trace.action)
+    facing_goal = 0  # the start view's node, the first of the map
+    assert len(agent.view_matches) == 4 and agent.view_matches[facing_goal] >= 50
+    assert max(v for n, v in agent.view_matches.items() if n != facing_goal) <= 20
+    assert tuple(sorted((facing_goal, agent.subgoal))) in agent.map.edges
+    assert f"seen in a view with {agent.view_matches[facing_goal]} goal matches" in " ".join(trace.log)

@@ -10,7 +10,9 @@ agent explores on), a goal no longer in sight sends it exploring, looking around
 paper's agent (``approach.closed_loop: false``) stops on arrival. When G_LP cannot get
 there, G_T is not heeded again before the agent has moved to another node. Otherwise G_D scores the
 unexplored nodes and the one with the least predicted distance plus travel cost from the
-current node becomes the next sub-goal, reached with G_LP. A sub-goal that did not become an
+current node becomes the next sub-goal, reached with G_LP (with ``goal_matches``, beyond the
+paper, less a bonus for the keypoint matches with the goal image of the view each was seen
+from). A sub-goal that did not become an
 explored node (G_LP gave up, or stopped at a spot that merged elsewhere) is not chosen again;
 nor is an unexplored node predicted infinitely far (an oracle's unwalkable spot).
 
@@ -60,6 +62,41 @@ from nrns.sim.protocol import Action, Observation
 LOOKS_PER_PLACE = 3  # quarter turns: with the first view, all around
 WANDER_FREE = ExplorableAreaConfig(distance=0.5, fallback_distance=None)  # floor ahead a step out of a dead end needs
 MODULE_SLOTS = ("explorable", "target", "distance")
+
+
+@dataclass(frozen=True)
+class GoalMatches:
+    """Keypoint matches with the goal image as a cue beside G_D's frontier scores.
+
+    Each explored node's view is matched once with the goal image (the last mile's matching:
+    keypoints, upscale, contrast threshold and ratio of ``matching``); an unexplored node's
+    cue is the most matches among the views it was seen from. On the agent's own maps the
+    spot G_D ranks first is a closest one 0.20 of the time, 0.25 with this cue at weight 2
+    (docs/results.md, fifteenth pass).
+
+    Args:
+        weight: metres taken off a frontier node's score per standard deviation of the cue
+            above the candidates' mean.
+        matching: the keypoint settings (the PnP settings are not used).
+    """
+
+    weight: float = 2.0
+    matching: LastMileConfig = LastMileConfig()
+
+    def __post_init__(self) -> None:
+        if self.matching.dense is not None:
+            raise ConfigError("goal_matches.matching.dense must be null: the cue counts keypoint matches")
+
+
+def frontier_scores(
+    predicted: np.ndarray, travel: np.ndarray, cue: np.ndarray, travel_weight: float, cue_weight: float
+) -> np.ndarray:
+    """Scores of frontier nodes (least is the next sub-goal): predicted metres to the goal,
+    plus ``travel_weight`` per metre of travel, less ``cue_weight`` per standard deviation of
+    ``cue`` above its mean over these nodes (none where the cue is the same for all)."""
+    spread = cue.std()
+    z = (cue - cue.mean()) / spread if spread > 0 else np.zeros_like(cue, dtype=float)
+    return predicted + travel_weight * travel - cue_weight * z
 
 
 @dataclass(frozen=True)
@@ -123,6 +160,8 @@ class NRNSAgentSpec(AgentSpec):
             replaces G_T's estimate, to drive on and to stop on; where it finds none,
             G_T's estimate decides alone (a stop needing a fix kept agents that had
             reached the goal looking for one until their steps ran out).
+        goal_matches: keypoint matches with the goal image beside G_D's scores of the
+            frontier (`GoalMatches`, beyond the paper; None: G_D and travel alone).
         travel_weight: metres of predicted distance one metre of travel along the map
             costs when choosing the next sub-goal (the paper adds it at full weight).
         look_around: turn to look again where the frontier in view leads nowhere closer.
@@ -147,6 +186,7 @@ class NRNSAgentSpec(AgentSpec):
         switch_threshold: float = 0.5,
         approach: GoalApproach = GoalApproach(),
         last_mile: Optional[LastMileConfig] = None,
+        goal_matches: Optional[GoalMatches] = None,
         travel_weight: float = 1.0,
         look_around: bool = True,
         look_margin: Optional[float] = 0.1,
@@ -161,6 +201,7 @@ class NRNSAgentSpec(AgentSpec):
         self.switch_threshold = switch_threshold
         self.approach = approach
         self.last_mile = last_mile
+        self.goal_matches = goal_matches
         self.travel_weight = travel_weight
         self.look_around = look_around
         self.look_margin = look_margin
@@ -181,7 +222,8 @@ class NRNSAgentSpec(AgentSpec):
     def label(self) -> str:
         kinds = f"G_EA {self.explorable.kind}, G_T {self.target.kind}, G_D {self.distance.kind}"
         last_mile = f", last mile {self.last_mile.method}" if self.last_mile else ""
-        return f"{kinds}{last_mile}; switch threshold {self.switch_threshold}"
+        matches = f", goal matches x {self.goal_matches.weight}" if self.goal_matches else ""
+        return f"{kinds}{last_mile}{matches}; switch threshold {self.switch_threshold}"
 
     @property
     def needs_truth(self) -> bool:
@@ -201,10 +243,12 @@ class NRNSAgentSpec(AgentSpec):
     def check(self, key: str = "agent", module_keys: dict[str, str] | None = None) -> None:
         for slot, module in self.modules.items():
             module.check((module_keys or {}).get(slot, f"{key}.{slot}"))
-        if self.last_mile is not None and self.last_mile.keypoints not in KEYPOINTS:
-            raise ConfigError(
-                f"{key}.last_mile.keypoints is {self.last_mile.keypoints!r}, expected one of {', '.join(KEYPOINTS)}"
-            )
+        matchings = {"last_mile": self.last_mile, "goal_matches.matching": getattr(self.goal_matches, "matching", None)}
+        for name, matching in matchings.items():
+            if matching is not None and matching.keypoints not in KEYPOINTS:
+                raise ConfigError(
+                    f"{key}.{name}.keypoints is {matching.keypoints!r}, expected one of {', '.join(KEYPOINTS)}"
+                )
         super().check(key)
 
     def make(
@@ -252,12 +296,16 @@ class NRNSAgent:
             from nrns.models.encoder import EpisodeFeatures
 
             self.features = EpisodeFeatures(spec.encoder)
-        self._start_episode(None, None)
+        self._start_episode(None, None, None)
 
-    def _start_episode(self, goal_feature: np.ndarray | None, last_mile: LastMile | None) -> None:
+    def _start_episode(
+        self, goal_feature: np.ndarray | None, last_mile: LastMile | None, goal_matcher: LastMile | None
+    ) -> None:
         """Everything an episode builds up, emptied: map, sub-goals, turns, plans reported."""
         self.goal_feature = goal_feature
         self.last_mile = last_mile
+        self.goal_matcher = goal_matcher
+        self.view_matches: dict[int, int] = {}  # explored node: its first view's matches with the goal image
         self.map = TopologicalMap(self.spec.map)
         self.current: int | None = None
         self.subgoal: int | None = None
@@ -289,8 +337,12 @@ class NRNSAgent:
     def reset(self, goal_image: np.ndarray) -> None:
         if self.features is not None:
             self.features.clear()
-        config = self.spec.last_mile
-        self._start_episode(self._encode(goal_image), LastMile(config, goal_image, self.hfov_deg) if config else None)
+        config, cue = self.spec.last_mile, self.spec.goal_matches
+        self._start_episode(
+            self._encode(goal_image),
+            LastMile(config, goal_image, self.hfov_deg) if config else None,
+            LastMile(cue.matching, goal_image, self.hfov_deg) if cue else None,
+        )
 
     def act(self, observation: Observation) -> StepTrace:
         self.lines, self.expansion = [], None
@@ -371,6 +423,8 @@ class NRNSAgent:
         feature = self._encode(observation.rgb)
         node = self.map.add_explored(pose, feature, previous=self.current)
         self.current = node
+        if self.goal_matcher is not None and node not in self.view_matches:
+            self.view_matches[node] = len(self.goal_matcher.matches(observation.rgb)[0])
         if self.subgoal is not None and not self.map.nodes[self.subgoal].explored:
             # G_LP stopped short of it (or at a snapped spot that merged elsewhere): tried.
             self.failed.add(self.subgoal)
@@ -449,7 +503,9 @@ class NRNSAgent:
             if may_look:
                 return self._look_around(pose, "no unexplored node left")
             return self._revisit(observation, travel)
-        score = np.array([predicted[i] + self.spec.travel_weight * travel[i] for i in candidates])
+        cue = np.array([self._seen_matches(i) for i in candidates], dtype=float)
+        weight = self.spec.goal_matches.weight if self.spec.goal_matches else 0.0
+        score = frontier_scores(predicted[candidates], travel[candidates], cue, self.spec.travel_weight, weight)
         best = candidates[int(np.argmin(score))]
         if self.spec.look_around and may_look and (math.isinf(self.expected) or self._no_closer(predicted[best])):
             return self._look_around(
@@ -459,10 +515,18 @@ class NRNSAgent:
             )
         self.subgoal = self.expansion["subgoal"] = best
         self.looks, self.expected, self.goal_legs = 0, float(predicted[best]), 0
+        matches = f", seen in a view with {self._seen_matches(best)} goal matches" if self.goal_matcher else ""
         self.lines.append(
             f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m"
+            f"{matches}"
         )
         return self._navigate_to(observation, self.subgoal)
+
+    def _seen_matches(self, node: int) -> int:
+        """The most keypoint matches with the goal image among the views ``node`` was seen
+        from (0 without the cue)."""
+        views = [b if a == node else a for a, b in self.map.edges if node in (a, b)]
+        return max((self.view_matches.get(view, 0) for view in views), default=0)
 
     def _no_closer(self, predicted: float) -> bool:
         """Whether a sub-goal predicted this far is no closer than expected here."""
