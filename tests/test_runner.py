@@ -21,7 +21,7 @@ from nrns.agent.modules import (
     TargetEstimate,
 )
 from nrns.agent.nrns_agent import GoalApproach, NRNSAgent, NRNSAgentSpec
-from nrns.errors import CheckpointError
+from nrns.errors import CheckpointError, ConfigError
 from nrns.eval.episodes import Episode, EpisodeGenerationConfig, generate_episodes, save_episodes
 from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation, select_episodes
 from nrns.geometry import Pose2
@@ -263,6 +263,42 @@ def test_the_agent_heads_back_to_its_best_sighting_as_its_steps_run_out(apartmen
         assert metrics["habitat_success"] == 1.0 and metrics["steps"] < 240
     else:
         assert metrics["habitat_success"] == 0.0 and metrics["euclidean_distance_to_goal"] > 1.0
+
+
+class _SightedFirstTarget(OracleTarget):
+    """A G_T that answers as the oracle at the first expansion only, and never sees the goal
+    after."""
+
+    def build(self, context):
+        target, asked = super().build(context), []
+
+        def sighted_first(current_feature, goal_feature, observation):
+            asked.append(True)
+            return (
+                target(current_feature, goal_feature, observation) if len(asked) == 1 else TargetEstimate(0.0, 0.0, 0.0)
+            )
+
+        return sighted_first
+
+
+@pytest.mark.parametrize("to_goal", [True, False])
+def test_the_head_back_goes_on_to_where_g_t_placed_the_goal(apartment_sim, to_goal):
+    """The goal 1.75 m ahead, placed by G_T from the start only: a random G_D leads the agent
+    away, and as its steps run out it heads back to the start, then with ``head_back_to_goal``
+    on to the goal G_T placed from there, stopping within reach of it; without, it stops at
+    the start."""
+    approach = GoalApproach(head_back=True, head_back_to_goal=to_goal)
+    spec = ORACLES.with_settings(target=_SightedFirstTarget(), distance=RandomDistance(), approach=approach)
+    metrics = goal_ahead(apartment_sim, spec, max_steps=240, metres=1.75)
+    if to_goal:
+        assert metrics["habitat_success"] == 1.0 and metrics["steps"] < 240
+    else:
+        assert metrics["habitat_success"] == 0.0 and metrics["euclidean_distance_to_goal"] > 1.5
+
+
+def test_heading_on_to_the_goal_needs_the_head_back():
+    with pytest.raises(ConfigError, match="approach.head_back_to_goal needs approach.head_back: true"):
+        GoalApproach(head_back_to_goal=True)
 
 
 def watch_traces(monkeypatch) -> list:

@@ -54,7 +54,7 @@ from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
 from nrns.errors import ConfigError
 from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions
-from nrns.geometry import relative_pose
+from nrns.geometry import Pose2, relative_pose
 from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
@@ -123,6 +123,9 @@ class GoalApproach:
         head_back: when the steps left are about those the way back needs, go back along
             the map to where G_T saw the goal best (highest switch; nearest estimate among
             equals) and stop there, rather than end the episode wherever the search is.
+        head_back_to_goal: on the way back, go on from that place to where G_T placed the
+            goal from it (as far as G_LP gets) before stopping: the head back otherwise
+            ends where G_T saw the goal, 1-2 m from it (docs/results.md, sixteenth pass).
         scan: where a stop waits only on the view's likeness, turn all around one body turn
             at a time and stop at the first view at least ``stop_similarity`` alike the goal
             image, instead of looking around in quarter turns (which see headings up to 45
@@ -137,9 +140,12 @@ class GoalApproach:
     confirm: bool = False
     stop_similarity: Optional[float] = None
     head_back: bool = False
+    head_back_to_goal: bool = False
     scan: bool = False
 
     def __post_init__(self) -> None:
+        if self.head_back_to_goal and not self.head_back:
+            raise ConfigError("approach.head_back_to_goal needs approach.head_back: true")
         if self.scan and (self.stop_similarity is None or not self.closed_loop):
             raise ConfigError("approach.scan needs approach.stop_similarity and approach.closed_loop: true")
 
@@ -315,8 +321,9 @@ class NRNSAgent:
         self.near_before = False  # the last expansion placed the goal within stop_distance
         self.steps = 0  # actions so far
         self.best_sighting: tuple[float, float, int] | None = None  # (switch, -distance, node)
+        self.sighted_goal: np.ndarray | None = None  # where G_T placed the goal at the best sighting (odometry)
         self.way_back = math.inf  # metres along the map from the last expansion to the best sighting
-        self.route: list[int] | None = None  # nodes still to pass on the way back
+        self.route: list[int | np.ndarray] | None = None  # nodes (and the goal's xy) still to pass on the way back
         self.goal_unreachable_from: int | None = None
         self.navigating = False
         self.turns_left = 0
@@ -359,6 +366,8 @@ class NRNSAgent:
         if self.route is None and self._time_to_head_back():
             sighting = self.best_sighting
             self.route = self.map.route(self.current, sighting[2])
+            if self.spec.approach.head_back_to_goal:
+                self.route.append(self.sighted_goal)
             self.navigating, self.turns_left, self.heading_for_goal, self.subgoal = False, 0, False, None
             self.scan_views = 0
             self.lines.append(
@@ -397,15 +406,16 @@ class NRNSAgent:
                 return action
             self.navigating = False
         while self.route:
-            node = self.route.pop(0)
-            if (
-                np.linalg.norm(self.map.nodes[node].pose.xy - observation.odometry.xy)
-                > self.local.config.goal_tolerance
-            ):
-                self.local.start(observation.odometry, *self._toward(observation, node))
+            target = self.route.pop(0)
+            x, y = self.map.nodes[target].pose.xy if isinstance(target, int) else target
+            there = relative_pose(observation.odometry, Pose2(float(x), float(y), 0.0))
+            distance = math.hypot(there.x, there.y)
+            if distance > self.local.config.goal_tolerance:
+                self.local.start(observation.odometry, distance, math.atan2(there.y, there.x))
                 self.navigating = True
                 return self._head_back(observation)
-        self.lines.append(f"back where G_T saw the goal best (switch {self.best_sighting[0]:.2f}): stop")
+        place = "at the goal G_T placed from" if self.spec.approach.head_back_to_goal else "back"
+        self.lines.append(f"{place} where G_T saw the goal best (switch {self.best_sighting[0]:.2f}): stop")
         return Action.STOP
 
     def _plan_trace(self) -> PlanTrace | None:
@@ -455,7 +465,7 @@ class NRNSAgent:
         confirmed, self.near_before = self.near_before or not approach.confirm, False
         travel = self.map.travel_costs(node)  # the map is whole for this expansion
         if approach.head_back:
-            self._note_sighting(node, estimate, travel)
+            self._note_sighting(node, pose, estimate, travel)
         if estimate.switch >= self.spec.switch_threshold:
             sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
             near = approach.closed_loop and estimate.distance <= approach.stop_distance
@@ -533,15 +543,21 @@ class NRNSAgent:
         margin = self.spec.look_margin
         return margin is not None and predicted >= self.expected - margin
 
-    def _note_sighting(self, node: int, estimate: TargetEstimate, travel: np.ndarray) -> None:
-        """Keep the best sighting so far, and the way back to it from ``node`` (``travel``:
-        the map's travel costs from there)."""
-        if estimate.switch >= self.spec.switch_threshold:
-            self.best_sighting = max(self.best_sighting or (-math.inf,), (estimate.switch, -estimate.distance, node))
+    def _note_sighting(self, node: int, pose: Pose2, estimate: TargetEstimate, travel: np.ndarray) -> None:
+        """Keep the best sighting so far (with where G_T placed the goal from ``pose``), and
+        the way back to it from ``node`` (``travel``: the map's travel costs from there)."""
+        sighting = (estimate.switch, -estimate.distance, node)
+        if estimate.switch >= self.spec.switch_threshold and sighting > (self.best_sighting or (-math.inf,)):
+            self.best_sighting = sighting
+            self.sighted_goal = pose.xy + estimate.distance * np.array(
+                [math.cos(pose.heading + estimate.bearing), math.sin(pose.heading + estimate.bearing)]
+            )
         if self.best_sighting is not None:
             best = self.best_sighting[2]
             straight = float(np.linalg.norm(self.map.nodes[best].pose.xy - self.map.nodes[node].pose.xy))
             self.way_back = float(travel[best]) if math.isfinite(travel[best]) else straight
+            if self.spec.approach.head_back_to_goal:
+                self.way_back -= self.best_sighting[1]  # and on to the goal G_T placed from there
 
     def _look_around(self, pose, reason: str) -> Action:
         """Turn a quarter turn to the left, then expand and decide again; after the third,
