@@ -450,6 +450,14 @@ def test_a_scan_needs_a_likeness_to_stop_on():
         GoalApproach(scan=True)
 
 
+def test_sign_test_on_known_values():
+    from nrns.eval.stats import sign_test
+
+    assert sign_test(0, 0) == 1.0 and sign_test(3, 3) == 1.0
+    assert sign_test(10, 0) == pytest.approx(2 / 1024) and sign_test(0, 10) == sign_test(10, 0)
+    assert sign_test(76, 129) == pytest.approx(0.00027, abs=5e-5)  # docs/results.md, Table 4
+
+
 def test_wilson_interval_on_known_values():
     from nrns.eval.stats import wilson_interval
 

@@ -40,6 +40,7 @@ rows:
       scan: true                      # the view alike looked for all around, 15 degrees at a time
       stop_similarity: 0.96           # chosen on the val episodes (docs/results.md, tenth pass)
       head_back: true                 # as the steps run out, back to the best sighting
+      head_back_to_goal: true         # and on to where G_T placed the goal from it
   - name: all learned
     approach: *checked_stop
   - name: all learned + last mile     # beyond the paper: the view aligned with the goal image for the last metres

@@ -21,6 +21,17 @@ def wilson_interval(successes: float, trials: int, z: float = 1.96) -> tuple[flo
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def sign_test(won: int, lost: int) -> float:
+    """Two-sided exact sign test of paired outcomes: the chance of a split at least this
+    uneven between ``won`` and ``lost`` episodes (those only one of two agents succeeds in)
+    were each equally likely to go either way."""
+    trials = won + lost
+    if trials == 0:
+        return 1.0
+    tail = sum(math.comb(trials, k) for k in range(min(won, lost) + 1)) / 2.0**trials
+    return min(1.0, 2.0 * tail)
+
+
 def bootstrap_interval(
     values, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0, level: float = 0.95
 ) -> tuple[float, float]:
