@@ -54,7 +54,7 @@ from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
 from nrns.errors import ConfigError
 from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions
-from nrns.geometry import Pose2, relative_pose
+from nrns.geometry import Pose2, body_to_world, polar_to_body, relative_pose
 from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
@@ -549,9 +549,7 @@ class NRNSAgent:
         sighting = (estimate.switch, -estimate.distance, node)
         if estimate.switch >= self.spec.switch_threshold and sighting > (self.best_sighting or (-math.inf,)):
             self.best_sighting = sighting
-            self.sighted_goal = pose.xy + estimate.distance * np.array(
-                [math.cos(pose.heading + estimate.bearing), math.sin(pose.heading + estimate.bearing)]
-            )
+            self.sighted_goal = body_to_world(pose, polar_to_body(estimate.distance, estimate.bearing))[0]
         if self.best_sighting is not None:
             best = self.best_sighting[2]
             straight = float(np.linalg.norm(self.map.nodes[best].pose.xy - self.map.nodes[node].pose.xy))
