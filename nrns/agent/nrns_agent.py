@@ -323,7 +323,7 @@ class NRNSAgent:
         self.best_sighting: tuple[float, float, int] | None = None  # (switch, -distance, node)
         self.sighted_goal: np.ndarray | None = None  # where G_T placed the goal at the best sighting (odometry)
         self.way_back = math.inf  # metres along the map from the last expansion to the best sighting
-        self.route: list[int | np.ndarray] | None = None  # nodes (and the goal's xy) still to pass on the way back
+        self.route: list[np.ndarray] | None = None  # positions still to pass on the way back
         self.goal_unreachable_from: int | None = None
         self.navigating = False
         self.turns_left = 0
@@ -365,7 +365,7 @@ class NRNSAgent:
     def _decide(self, observation: Observation) -> Action:
         if self.route is None and self._time_to_head_back():
             sighting = self.best_sighting
-            self.route = self.map.route(self.current, sighting[2])
+            self.route = [self.map.nodes[n].pose.xy for n in self.map.route(self.current, sighting[2])]
             if self.spec.approach.head_back_to_goal:
                 self.route.append(self.sighted_goal)
             self.navigating, self.turns_left, self.heading_for_goal, self.subgoal = False, 0, False, None
@@ -406,8 +406,7 @@ class NRNSAgent:
                 return action
             self.navigating = False
         while self.route:
-            target = self.route.pop(0)
-            x, y = self.map.nodes[target].pose.xy if isinstance(target, int) else target
+            x, y = self.route.pop(0)
             there = relative_pose(observation.odometry, Pose2(float(x), float(y), 0.0))
             distance = math.hypot(there.x, there.y)
             if distance > self.local.config.goal_tolerance:
@@ -513,7 +512,8 @@ class NRNSAgent:
             if may_look:
                 return self._look_around(pose, "no unexplored node left")
             return self._revisit(observation, travel)
-        cue = np.array([self._seen_matches(i) for i in candidates], dtype=float)
+        seen = self._seen_matches()
+        cue = np.array([seen.get(i, 0) for i in candidates], dtype=float)
         weight = self.spec.goal_matches.weight if self.spec.goal_matches else 0.0
         score = frontier_scores(predicted[candidates], travel[candidates], cue, self.spec.travel_weight, weight)
         best = candidates[int(np.argmin(score))]
@@ -525,18 +525,22 @@ class NRNSAgent:
             )
         self.subgoal = self.expansion["subgoal"] = best
         self.looks, self.expected, self.goal_legs = 0, float(predicted[best]), 0
-        matches = f", seen in a view with {self._seen_matches(best)} goal matches" if self.goal_matcher else ""
+        matches = f", seen in a view with {seen.get(best, 0)} goal matches" if self.goal_matcher else ""
         self.lines.append(
             f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m"
             f"{matches}"
         )
         return self._navigate_to(observation, self.subgoal)
 
-    def _seen_matches(self, node: int) -> int:
-        """The most keypoint matches with the goal image among the views ``node`` was seen
-        from (0 without the cue)."""
-        views = [b if a == node else a for a, b in self.map.edges if node in (a, b)]
-        return max((self.view_matches.get(view, 0) for view in views), default=0)
+    def _seen_matches(self) -> dict[int, int]:
+        """Per node joined to a matched view, the most keypoint matches with the goal image
+        among the views it was seen from (empty without the cue)."""
+        seen: dict[int, int] = {}
+        for a, b in self.map.edges if self.view_matches else ():
+            for node, view in ((a, b), (b, a)):
+                if view in self.view_matches:
+                    seen[node] = max(seen.get(node, 0), self.view_matches[view])
+        return seen
 
     def _no_closer(self, predicted: float) -> bool:
         """Whether a sub-goal predicted this far is no closer than expected here."""
