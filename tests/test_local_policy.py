@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from nrns.agent.local_policy import LocalPolicy, LocalPolicyConfig
+from nrns.errors import ConfigError
 from nrns.geometry import Pose2, relative_pose
 from nrns.sim.config import AgentConfig
 from nrns.sim.protocol import Action
@@ -70,3 +71,32 @@ def test_a_collision_marks_the_strip_ahead_and_the_map_fits_the_sub_goal(policy)
     ys = policy.origin[1] + (rows + 0.5) * cell
     assert len(xs) and xs.min() > policy.agent.radius and xs.max() < policy.agent.radius + 0.25
     assert np.abs(ys).max() <= policy.agent.radius + cell
+
+
+def test_a_last_plan_squeezes_through_a_doorway_the_depth_map_draws_too_narrow():
+    """A wall 1 m ahead whose gap leaves 0.15 m of clearance at its middle: the agent's
+    0.18 m radius does not pass, the radius less a 0.05 m squeeze does."""
+    blank = np.zeros((12, 16), dtype=np.float32)  # no valid depth: the map holds the wall alone
+
+    def first_action(squeeze):
+        policy = LocalPolicy(LocalPolicyConfig(squeeze=squeeze), AgentConfig(), hfov_deg=120.0, sensor_height=1.25)
+        policy.start(Pose2(0.0, 0.0, 0.0), 2.0, 0.0)
+        cell = policy.config.cell_size
+        ys = policy.origin[1] + (np.arange(policy.counts.shape[0]) + 0.5) * cell
+        wall_column = int((1.0 - policy.origin[0]) / cell)
+        policy.counts[np.abs(ys) > 0.15, wall_column] = policy.config.min_points
+        return policy, policy.act(Pose2(0.0, 0.0, 0.0), blank)
+
+    policy, action = first_action(0.0)
+    assert action == Action.STOP and policy.plan is None and not policy.reached
+    policy, action = first_action(0.05)
+    assert action == Action.FORWARD
+    path = policy.plan.path
+    crossing = path[np.argmin(np.abs(path[:, 0] - 1.0))]
+    assert abs(crossing[1]) < 0.15 and np.linalg.norm(path[-1] - [2.0, 0.0]) < 0.05
+
+
+@pytest.mark.parametrize("squeeze", [-0.01, 0.1])
+def test_a_squeeze_of_two_cells_or_below_zero_is_refused(squeeze):
+    with pytest.raises(ConfigError, match="local_policy.squeeze"):
+        LocalPolicyConfig(squeeze=squeeze)

@@ -7,7 +7,8 @@ image is back-projected (as G_EA does), points between the height bounds are cou
 the map, and the agent's own footprint is cleared (it stands there). A forward step that
 collided marks the cells just ahead as obstacles: low furniture closer than the camera's
 lower edge reaches is not in the depth image (the map is new at each sub-goal). A plan is a `NavMap` of
-the local grid (obstacles inflated by the agent radius plus a margin, unknown space free),
+the local grid (obstacles inflated by the agent radius plus a margin; where no path keeps
+that, by the bare radius, then by the radius less a squeeze; unknown space free),
 its planning field to the goal, and the path down that field; actions follow the
 shortest-path follower's own rule (`nrns.sim.follower.next_action`). Unknown space only ever
 turns into obstacles, so the plan is remade only when a new obstacle comes within the
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nrns.errors import ConfigError
 from nrns.explorable import add_counts, back_project
 from nrns.geometry import Pose2, body_to_world, polar_to_body, relative_pose
 from nrns.sim.config import AgentConfig
@@ -46,6 +48,10 @@ class LocalPolicyConfig:
         max_steps: actions allowed per sub-goal.
         planning_margin: metres of clearance kept beyond the agent radius, for corners the
             camera saw only partly; dropped when no path keeps it (a narrow passage).
+        squeeze: metres less than the agent radius a last plan keeps from the map's
+            obstacles where no path keeps the radius: walls back-projected from depth come
+            out thicker than they are, and close a doorway the agent fits through (it
+            slides along a wall it grazes; docs/results.md, seventeenth pass). 0: none.
         goal_snap: a sub-goal inside an (inflated) obstacle, or cut off from the agent,
             moves to the nearest reachable cell when that is at most this far; farther,
             the sub-goal is given up.
@@ -60,7 +66,15 @@ class LocalPolicyConfig:
     goal_tolerance: float = 0.25
     max_steps: int = 60
     planning_margin: float = 0.1
+    squeeze: float = 0.05
     goal_snap: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.squeeze < self.cell_size * 2:
+            raise ConfigError(
+                f"local_policy.squeeze is {self.squeeze}, expected at least 0 and less than two cells "
+                f"({2 * self.cell_size} m): more lets plans through walls"
+            )
 
 
 @dataclass
@@ -158,8 +172,9 @@ class LocalPolicy:
 
     def _make_plan(self, occupied: np.ndarray, pose: Pose2) -> LocalPlan | None:
         """A plan from ``pose``, keeping the planning margin where a path does, else with
-        the bare agent radius; None when the goal cannot be reached even so."""
-        for margin in (self.config.planning_margin, 0.0):
+        the bare agent radius, else the radius less the squeeze; None when the goal cannot
+        be reached even so."""
+        for margin in dict.fromkeys((self.config.planning_margin, 0.0, -self.config.squeeze)):
             inflation = self.agent.radius + margin
             try:
                 navmap = NavMap(occupied, tuple(self.origin), self.config.cell_size, inflation)
