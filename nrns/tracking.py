@@ -8,7 +8,9 @@ A run's folder keeps its run id in ``mlflow.json``: a resumed command (same fold
 store) continues that run instead of making a new one. A command run inside another
 tracked command of the same process (a sweep's rows, a reproduction's stages) is its child.
 Params are the resolved config, flattened to dotted keys; tags the git commit, the command
-line and the fingerprints of the data and checkpoints read.
+line and the fingerprints of the data and checkpoints read. `tracked` opens its run in a
+background thread: MLflow's import and store take seconds per process, which the command's
+own work hides (docs/results.md, seventeenth pass; `tools/bench_tracking.py`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,9 +34,18 @@ DEFAULT_URI = "sqlite:///runs/mlflow.db"
 RUN_FILE = "mlflow.json"
 PARENT_TAG = "mlflow.parentRunId"
 MAX_PARAM_LENGTH = 6000  # MLflow's limit on a param's value
-# The tracked commands running in this process, innermost last: (store URI, experiment id,
-# run id), or None for one whose tracking is off.
-_ACTIVE: list[tuple[str, str, str] | None] = []
+
+
+@dataclass(frozen=True)
+class _Active:
+    """A tracked command running in this process: its run as it opens (a Future of the
+    `Run`, or of None), and whether its tracking is on (known before the run is open)."""
+
+    opening: Future
+    on: bool
+
+
+_ACTIVE: list[_Active] = []  # innermost last
 
 
 @dataclass
@@ -191,6 +203,15 @@ class Run:
             self.client.log_artifact(self.run_id, str(path), folder)
 
 
+def _enclosing(active: list[_Active]) -> tuple[str, str, str] | None | tuple[()]:
+    """(store URI, experiment id, run id) of the innermost of the ``active`` commands'
+    runs, once it is open; None where its tracking is off; () outside any."""
+    if not active:
+        return ()
+    run = active[-1].opening.result()
+    return None if run is None else (run.uri, run.experiment_id, run.run_id)
+
+
 def open_run(
     config: TrackingConfig | None,
     folder: Path,
@@ -199,13 +220,15 @@ def open_run(
     params: dict[str, str] | None = None,
     inputs: dict[str, Path | str | None] | None = None,
     run_file: str = RUN_FILE,
+    active: list[_Active] | None = None,
 ) -> Run | None:
     """The MLflow run of the command working in ``folder``, RUNNING: the one ``folder``
-    names (a resume), or a new one. Inside another tracked command of this process it is
-    that one's child, in its store and experiment (``config.uri`` aside), and off where that
-    one's tracking is off. None when tracking is off."""
+    names (a resume), or a new one. Inside another tracked command of this process (the
+    ``active`` ones, default those running now) it is that one's child, in its store and
+    experiment (``config.uri`` aside), and off where that one's tracking is off. None when
+    tracking is off."""
     folder = Path(folder)
-    enclosing = _ACTIVE[-1] if _ACTIVE else ()
+    enclosing = _enclosing(_ACTIVE if active is None else active)
     if config is None or not config.enabled or enclosing is None:
         return None
     uri = config.uri or (enclosing[0] if enclosing else None) or config.store
@@ -228,23 +251,35 @@ def open_run(
     return run
 
 
+class OpeningRun:
+    """A `Run` opened by a background thread: each use waits until it is open (and raises
+    what opening it raised)."""
+
+    def __init__(self, opening: Future):
+        self.opening = opening
+
+    def __getattr__(self, name: str):
+        return getattr(self.opening.result(), name)
+
+
 @contextmanager
 def tracked(config: TrackingConfig | None, folder: Path, name: str, command: str, **what) -> Iterator[Run | None]:
-    """`open_run` for the span of a command (``what``: its params and inputs); commands
-    run inside it are its children. It ends FINISHED, or FAILED when the command raises."""
-    run = open_run(config, folder, name, command, **what)
-    _ACTIVE.append(None if run is None else (run.uri, run.experiment_id, run.run_id))
-    try:
-        yield run
-    except BaseException:
-        if run is not None:
-            run.client.set_terminated(run.run_id, status="FAILED")
-        raise
-    else:
-        if run is not None:
-            run.client.set_terminated(run.run_id, status="FINISHED")
-    finally:
-        _ACTIVE.pop()
+    """`open_run` for the span of a command (``what``: its params and inputs), opened in a
+    background thread while the command works; commands run inside it are its children. It
+    ends FINISHED, or FAILED when the command raises. None where tracking is off."""
+    on = config is not None and config.enabled and (not _ACTIVE or _ACTIVE[-1].on)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="nrns-tracking") as opener:
+        opening = opener.submit(open_run, config, folder, name, command, active=list(_ACTIVE), **what)
+        _ACTIVE.append(_Active(opening, on))
+        status = "FAILED"
+        try:
+            yield OpeningRun(opening) if on else None
+            status = "FINISHED"
+        finally:
+            _ACTIVE.pop()
+            run = opening.result()
+            if run is not None:
+                run.client.set_terminated(run.run_id, status=status)
 
 
 def command_line(folder: Path) -> str:

@@ -4,9 +4,10 @@ alternating, in one run of this script; prints every wall time and the ratio of 
 
 The oracle agent's episodes are short, so tracking's fixed cost (importing MLflow, opening
 the SQLite store, logging params, metrics and artifacts) weighs more here than beside a
-learned agent: the ratio is an upper bound.
+learned agent: the ratio is an upper bound. Options after ``--`` go to every `nrns eval run`
+(another agent and its checkpoints, say).
 
-    python tools/bench_tracking.py [--rounds 2] [--per-setting 17] [--workers 2]
+    python tools/bench_tracking.py [--rounds 2] [--per-setting 17] [--workers 2] [-- OPTIONS]
 """
 
 from __future__ import annotations
@@ -34,13 +35,15 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2, help="pairs of runs (on, off)")
     parser.add_argument("--per-setting", type=int, default=17, help="episodes per setting (6 settings)")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("eval_options", nargs=argparse.REMAINDER, help="after --: options of every nrns eval run")
     args = parser.parse_args()
+    extra = [option for option in args.eval_options if option != "--"]
     with tempfile.TemporaryDirectory(prefix="bench-tracking-") as tmp:
         tmp = Path(tmp)
         episodes = tmp / "episodes"
         nrns("eval", "episodes", "--config", "conf/eval/apartment_episodes.yaml", "--episodes.scenes=10",
              f"--episodes.per_setting={args.per_setting}", f"--out={episodes}")  # fmt: skip
-        common = ["eval", "run", "--config", "conf/eval/oracle.yaml",
+        common = ["eval", "run", "--config", "conf/eval/oracle.yaml", *extra,
                   f"--evaluation.episodes={episodes / 'episodes.json.gz'}", f"--workers={args.workers}"]  # fmt: skip
         store = f"--tracking.uri=sqlite:///{tmp / 'mlflow.db'}"
         walls = {"on": [], "off": []}
