@@ -10,7 +10,7 @@ tracked command of the same process (a sweep's rows, a reproduction's stages) is
 Params are the resolved config, flattened to dotted keys; tags the git commit, the command
 line and the fingerprints of the data and checkpoints read. `tracked` opens its run in a
 background thread: MLflow's import and store take seconds per process, which the command's
-own work hides (docs/results.md, seventeenth pass; `tools/bench_tracking.py`).
+own work hides (docs/results.md, issue 13's sixth pass; `tools/bench_tracking.py`).
 """
 
 from __future__ import annotations
