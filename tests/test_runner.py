@@ -501,3 +501,67 @@ def test_table_cells_carry_episodes_and_intervals():
     assert table[("straight", "easy")]["success_low"] == pytest.approx(0.2366, abs=1e-4)
     row = table_row("agent", table, "straight", "success", "spl")
     assert row.startswith("| agent | 10 | 50.0 [23.7, 76.3] | 50.0 [") and row.endswith("| - | - | - | - | - | - |")
+
+
+class _AheadOnceArea(OracleExplorableArea):
+    """A G_EA that answers at the first view only, and only straight ahead: one way on."""
+
+    def build(self, context):
+        explorable, views = super().build(context), []
+
+        def once(observation):
+            views.append(observation)
+            free = explorable(observation)
+            return free[np.isclose(free, 0.0)] if len(views) == 1 else np.array([])
+
+        return once
+
+
+@pytest.mark.parametrize("retries", [1, 0])
+def test_a_sub_goal_g_lp_gave_up_on_is_tried_again_once_nothing_else_is_left(apartment_sim, monkeypatch, retries):
+    """The only unexplored node is 1 m ahead and G_LP gives up on its first drive there:
+    with a retry the agent drives there again once nothing else is left, and gets there."""
+    from nrns.agent.local_policy import LocalPolicy
+
+    real_act, drives = LocalPolicy.act, []
+
+    def act(self, odometry, depth, collided=False):
+        drives.append(self.revision)
+        return Action.STOP if len(drives) == 1 else real_act(self, odometry, depth, collided)
+
+    monkeypatch.setattr(LocalPolicy, "act", act)
+    traces = watch_traces(monkeypatch)
+    spec = ORACLES.with_settings(explorable=_AheadOnceArea(), target=_BlindTarget(), subgoal_retries=retries)
+    goal_ahead(apartment_sim, spec, max_steps=100)
+    log = [line for trace in traces for line in trace.log]
+    assert "gave up on sub-goal 1" in log
+    retried = [i for i, trace in enumerate(traces) if any("tried again" in line for line in trace.log)]
+    assert bool(retried) == (retries > 0)
+    if retried:
+        later = [t.expansion for t in traces[retried[0] + 1 :] if t.expansion is not None]
+        assert later and later[0].explored[1], "the retry got there"
+
+
+def test_an_explored_node_is_gone_back_to_once():
+    """G_LP may stop short of a node gone back to, where the place counts as looked all
+    around from: the agent does not go back to that node again (it wandered there before,
+    back and forth for hundreds of steps)."""
+    from nrns.agent.modules import DepthExplorableArea, GroundTruth
+    from nrns.sim.protocol import Observation
+
+    spec = ORACLES.with_settings(explorable=DepthExplorableArea(), target=_BlindTarget(), distance=_FlatDistance())
+    agent = spec.make(
+        WorldConfig().camera, WorldConfig().agent, truth=GroundTruth(None, Pose2(0, 0, 0), Pose2(0, 0, 0))
+    )
+    agent.reset(np.zeros((120, 160, 3), dtype=np.uint8))
+    agent.map.add_explored(Pose2(0.0, 0.0, 0.0), None)
+    agent.current = agent.map.add_explored(Pose2(2.0, 0.0, 0.0), None, previous=0)
+    agent.surveyed = [np.array([2.0, 0.0])]
+    view = Observation(np.zeros((120, 160, 3), np.uint8), np.full((120, 160), 0.3, np.float32), Pose2(2, 0, 0), False)
+    lines = []
+    for _ in range(2):
+        agent.lines, agent.expansion = [], {}
+        agent._revisit(view, agent.map.travel_costs(agent.current))
+        lines += agent.lines
+    assert lines[0].startswith("no unexplored node left here: back to node 0")
+    assert lines[1] == "no unexplored node left anywhere: turn"

@@ -13,8 +13,11 @@ unexplored nodes and the one with the least predicted distance plus travel cost 
 current node becomes the next sub-goal, reached with G_LP (with ``goal_matches``, beyond the
 paper, less a bonus for the keypoint matches with the goal image of the view each was seen
 from). A sub-goal that did not become an
-explored node (G_LP gave up, or stopped at a spot that merged elsewhere) is not chosen again;
-nor is an unexplored node predicted infinitely far (an oracle's unwalkable spot).
+explored node (G_LP gave up, or stopped at a spot that merged elsewhere) is not chosen again
+while other unexplored nodes are left; once none is, it is tried again from where the agent
+then stands (``subgoal_retries`` times): a way G_LP did not get through from one side at times
+opens from a step closer. An unexplored node predicted infinitely far (an oracle's
+unwalkable spot) is never chosen.
 
 The camera sees 120 degrees, so the frontier in view may lead nowhere: where nothing is
 expected yet (the start, a place revisited), and whenever the best unexplored node is
@@ -22,7 +25,7 @@ predicted no closer to the goal than the sub-goal that brought the agent here, t
 first turns a quarter turn and looks again (up to three times per place, and not again
 where it has looked all around before), which adds the frontier of the new view. When no
 unexplored node is left after a full look around, it goes back to the nearest explored
-node not yet looked all around from; where there is none, it wanders (a step forward where
+node not yet looked all around from (each at most once); where there is none, it wanders (a step forward where
 the floor ahead is free and the last step did not bump, a turn otherwise) until a frontier
 shows.
 """
@@ -35,6 +38,7 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
+from jsonargparse.typing import NonNegativeInt
 
 from nrns.agent.last_mile import KEYPOINTS, LastMile, LastMileConfig
 from nrns.agent.local_policy import LocalPolicy, LocalPolicyConfig
@@ -179,6 +183,9 @@ class NRNSAgentSpec(AgentSpec):
         look_spacing: metres from a place already looked all around from within which the
             agent does not look around again: the map holds the views, frontier and G_T's
             answers of that place (None: anywhere again, the agent before the eleventh pass).
+        subgoal_retries: times a sub-goal G_LP did not reach is tried again, once no other
+            unexplored node is left, from wherever the agent then is (0: never, the agent
+            before; docs/results.md, eighteenth pass).
         map: topological map merging thresholds.
         local_policy: G_LP settings.
     """
@@ -197,6 +204,7 @@ class NRNSAgentSpec(AgentSpec):
         look_around: bool = True,
         look_margin: Optional[float] = 0.1,
         look_spacing: Optional[float] = 0.5,
+        subgoal_retries: NonNegativeInt = 1,
         map: MapConfig = MapConfig(),
         local_policy: LocalPolicyConfig = LocalPolicyConfig(),
     ):
@@ -212,6 +220,7 @@ class NRNSAgentSpec(AgentSpec):
         self.look_around = look_around
         self.look_margin = look_margin
         self.look_spacing = look_spacing
+        self.subgoal_retries = subgoal_retries
         self.map = map
         self.local_policy = local_policy
 
@@ -315,7 +324,8 @@ class NRNSAgent:
         self.map = TopologicalMap(self.spec.map)
         self.current: int | None = None
         self.subgoal: int | None = None
-        self.failed: set[int] = set()
+        self.failed: dict[int, int] = {}  # unexplored node: times G_LP did not get there
+        self.revisited: set[int] = set()  # explored nodes gone back to, to look around there
         self.heading_for_goal = False
         self.goal_legs = 0  # drives toward G_T's estimates since the last sub-goal
         self.near_before = False  # the last expansion placed the goal within stop_distance
@@ -436,7 +446,9 @@ class NRNSAgent:
             self.view_matches[node] = len(self.goal_matcher.matches(observation.rgb)[0])
         if self.subgoal is not None and not self.map.nodes[self.subgoal].explored:
             # G_LP stopped short of it (or at a snapped spot that merged elsewhere): tried.
-            self.failed.add(self.subgoal)
+            self.failed[self.subgoal] = self.failed.get(self.subgoal, 0) + 1
+            if self.local.reached:
+                self.lines.append(f"stopped short of sub-goal {self.subgoal}, at a spot that is another node")
         self.subgoal = None
         free = self.explorable(observation)
         for bearing in free:
@@ -499,19 +511,20 @@ class NRNSAgent:
                 self.lines.append(f"{sighting}, but {approach.max_legs} drives toward it did not get there: explore on")
         predicted = self.distance(self.map, self.goal_feature)
         self.expansion["predicted"] = predicted
-        candidates = [
-            i
-            for i, n in enumerate(self.map.nodes)
-            if not n.explored and i not in self.failed and math.isfinite(predicted[i])
-        ]
+        open_nodes = [i for i, n in enumerate(self.map.nodes) if not n.explored and math.isfinite(predicted[i])]
+        candidates = [i for i in open_nodes if i not in self.failed]
         spacing = self.spec.look_spacing
         may_look = self.looks < LOOKS_PER_PLACE and (
             spacing is None or not self._near_any(pose, self.surveyed, spacing)
         )
+        retry = ""
         if not candidates:
             if may_look:
                 return self._look_around(pose, "no unexplored node left")
-            return self._revisit(observation, travel)
+            candidates = [i for i in open_nodes if self.failed.get(i, 0) <= self.spec.subgoal_retries]
+            if not candidates:
+                return self._revisit(observation, travel)
+            retry = ", tried again: no other unexplored node is left"
         seen = self._seen_matches()
         cue = np.array([seen.get(i, 0) for i in candidates], dtype=float)
         weight = self.spec.goal_matches.weight if self.spec.goal_matches else 0.0
@@ -528,7 +541,7 @@ class NRNSAgent:
         matches = f", seen in a view with {seen.get(best, 0)} goal matches" if self.goal_matcher else ""
         self.lines.append(
             f"sub-goal {self.subgoal}: predicted {predicted[self.subgoal]:.2f} m + travel {travel[self.subgoal]:.2f} m"
-            f"{matches}"
+            f"{matches}{retry}"
         )
         return self._navigate_to(observation, self.subgoal)
 
@@ -600,13 +613,16 @@ class NRNSAgent:
 
     def _revisit(self, observation: Observation, travel: np.ndarray) -> Action:
         """Nothing left to explore from here, all around: go back to the nearest explored
-        node (along the graph) whose place was not looked all around yet."""
+        node (along the graph) whose place was not looked all around yet, and not gone back
+        to before (G_LP may stop where the place counts as looked around from, short of the
+        node itself)."""
         unsurveyed = [
             i
             for i, n in enumerate(self.map.nodes)
             if n.explored
             and math.isfinite(travel[i])
             and i != self.current
+            and i not in self.revisited
             and not self._near_any(n.pose, self.surveyed)
         ]
         if not unsurveyed:
@@ -617,6 +633,7 @@ class NRNSAgent:
             self.lines.append("no unexplored node left anywhere: turn")
             return Action.TURN_LEFT
         node = self.expansion["revisit"] = min(unsurveyed, key=lambda i: travel[i])
+        self.revisited.add(node)
         self.looks, self.expected = 0, math.inf
         self.lines.append(
             f"no unexplored node left here: back to node {node} ({travel[node]:.2f} m) to look around there"
