@@ -42,7 +42,10 @@ class ExplorableAreaConfig:
         fallback_distance: where no direction has ``distance`` free, the directions with
             this much (None: none then, the paper's rule). Small rooms and doorways seldom
             show 3 m of free floor, and without a frontier there the agent cannot go on.
-        clearance: half-width of the corridor tested along each direction (agent radius).
+        clearance: half-width of the corridor tested along each direction: less than the
+            agent's radius (0.18 m), as walls back-projected from depth come out thicker
+            than they are and a doorway between two directions showed through neither; G_LP
+            tells whether the agent gets through (docs/results.md, eighteenth pass).
         min_height: points lower than this are floor.
         max_height: points higher than this (ceiling, door lintels) do not block.
         cell_size: metres per cell of the top-down map.
@@ -52,7 +55,7 @@ class ExplorableAreaConfig:
 
     distance: float = 3.0
     fallback_distance: Optional[float] = 1.5
-    clearance: float = 0.18
+    clearance: float = 0.12
     min_height: float = 0.1
     max_height: float = 1.6
     cell_size: float = 0.05

@@ -99,3 +99,23 @@ def test_a_room_without_three_free_metres_falls_back_to_shorter_free_directions(
     assert (
         free_directions(open_space, HFOV, SENSOR, papers).tolist() == free_directions(open_space, HFOV, SENSOR).tolist()
     )
+
+
+def wall_with_a_door(distance: float, door: tuple[float, float], far: float = 15.0) -> np.ndarray:
+    """z-depth of a wall ``distance`` ahead with a doorway from ``door[0]`` to ``door[1]``
+    metres to the left (open floor beyond it, up to a wall ``far`` ahead)."""
+    focal = (W / 2) / math.tan(math.radians(HFOV) / 2)
+    left = -(np.arange(W) + 0.5 - W / 2) / focal * distance  # where each column meets the wall
+    depth = np.where((left > door[0]) & (left < door[1]), far, distance) * np.ones((H, 1))
+    return np.minimum(depth, ray_cast([("z", 0.0)])).astype(np.float32)
+
+
+@pytest.mark.parametrize("clearance, found", [(ExplorableAreaConfig().clearance, True), (0.18, False)])
+def test_a_doorway_between_the_rays_is_found(clearance, found):
+    """A doorway 0.8 m wide (the agent is 0.36 m) 2 m ahead, between the straight-ahead ray
+    and the one 15 degrees left: a corridor of the agent's radius drawn along each ray
+    misses it (the wall's back-projected points fill whole cells), the default's narrower
+    one does not (docs/results.md, eighteenth pass)."""
+    depth = wall_with_a_door(2.0, (-0.08, 0.72))
+    free = degrees(free_directions(depth, HFOV, SENSOR, ExplorableAreaConfig(clearance=clearance)))
+    assert (0 in free or 15 in free) == found
