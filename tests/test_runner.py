@@ -396,9 +396,13 @@ class _FrontierOnceArea(OracleExplorableArea):
 
         def once(observation):
             views.append(observation)
-            return explorable(observation) if len(views) == 1 else np.array([])
+            return self.first(explorable(observation)) if len(views) == 1 else np.array([])
 
         return once
+
+    def first(self, free: np.ndarray) -> np.ndarray:
+        """The directions kept of the oracle's answer at the first view."""
+        return free
 
 
 def test_an_agent_with_nothing_left_to_explore_wanders_rather_than_turns_on_the_spot(apartment_sim, monkeypatch):
@@ -503,18 +507,11 @@ def test_table_cells_carry_episodes_and_intervals():
     assert row.startswith("| agent | 10 | 50.0 [23.7, 76.3] | 50.0 [") and row.endswith("| - | - | - | - | - | - |")
 
 
-class _AheadOnceArea(OracleExplorableArea):
+class _AheadOnceArea(_FrontierOnceArea):
     """A G_EA that answers at the first view only, and only straight ahead: one way on."""
 
-    def build(self, context):
-        explorable, views = super().build(context), []
-
-        def once(observation):
-            views.append(observation)
-            free = explorable(observation)
-            return free[np.isclose(free, 0.0)] if len(views) == 1 else np.array([])
-
-        return once
+    def first(self, free: np.ndarray) -> np.ndarray:
+        return free[np.isclose(free, 0.0)]
 
 
 @pytest.mark.parametrize("retries", [1, 0])
@@ -523,11 +520,11 @@ def test_a_sub_goal_g_lp_gave_up_on_is_tried_again_once_nothing_else_is_left(apa
     with a retry the agent drives there again once nothing else is left, and gets there."""
     from nrns.agent.local_policy import LocalPolicy
 
-    real_act, drives = LocalPolicy.act, []
+    real_act, calls = LocalPolicy.act, []
 
     def act(self, odometry, depth, collided=False):
-        drives.append(self.revision)
-        return Action.STOP if len(drives) == 1 else real_act(self, odometry, depth, collided)
+        calls.append(odometry)
+        return Action.STOP if len(calls) == 1 else real_act(self, odometry, depth, collided)
 
     monkeypatch.setattr(LocalPolicy, "act", act)
     traces = watch_traces(monkeypatch)
