@@ -64,8 +64,8 @@ from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
 
 LOOKS_PER_PLACE = 3  # quarter turns: with the first view, all around
-# The floor ahead a step out of a dead end needs: half a metre, the agent's full width (radius 0.18 m).
-WANDER_FREE = ExplorableAreaConfig(distance=0.5, fallback_distance=None, clearance=0.18)
+# The floor ahead a step out of a dead end needs: half a metre, the agent's full width.
+WANDER_FREE = ExplorableAreaConfig(distance=0.5, fallback_distance=None, clearance=AgentConfig().radius)
 MODULE_SLOTS = ("explorable", "target", "distance")
 
 
