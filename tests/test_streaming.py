@@ -16,7 +16,7 @@ from nrns.data.graphs import VideoGraph
 from nrns.data.npz import gather_rows, stored_array, write_npz
 from nrns.data.samples import distance_sample
 from nrns.data.shards import VideoDataset, read_shard
-from nrns.errors import InputError, ShardError
+from nrns.errors import ConfigError, InputError, ShardError
 from tests.helpers import make_dataset, tiny_video
 
 
@@ -140,7 +140,7 @@ def test_distance_samples_are_made_from_their_graph_and_exemplar_frames(tiny_gra
     store = FeatureStore.of_graphs(tiny_graphs["train"])
     assert len(samples) > 0
     for index in range(0, len(samples), 5):
-        number, start, t, goal = samples.items[index]
+        number, start, t, goal, _ = samples.items[index]
         graph = VideoGraph.load(samples.graphs[number].path)
         features = graph.feature.copy()
         features[graph.explored] = store.get(graph.video_id)[graph.frame[graph.explored]]
@@ -154,6 +154,37 @@ def test_distance_samples_are_made_from_their_graph_and_exemplar_frames(tiny_gra
     assert set(batch.keys()) == set(expected.keys()) and batch.num_graphs == expected.num_graphs
     for name in expected.keys():  # batches come collated from `__getitems__`, as PyG collates items
         torch.testing.assert_close(batch[name], expected[name], msg=name)
+
+
+def test_a_member_goal_frame_is_another_frame_of_the_goal_node_than_its_exemplar(tiny_graphs):
+    from nrns.data.datamodules import DistanceData
+
+    def samples(goal_frame):
+        data = DistanceData(
+            tiny_graphs["train"], tiny_graphs["val"], samples_per_scene=40, goal_frame=goal_frame, num_workers=0
+        )
+        data.setup("fit")
+        return data.datasets["train"]
+
+    node, member = samples("node"), samples("member")
+    np.testing.assert_array_equal(node.items[:, :4], member.items[:, :4])
+    store = FeatureStore.of_graphs(tiny_graphs["train"])
+    others = 0
+    for index in range(len(member)):
+        number, _, _, goal, frame = member.items[index]
+        graph = VideoGraph.load(member.graphs[number].path)
+        frames = store.get(graph.video_id)
+        assert graph.cluster_of_frame[frame] == goal
+        item, as_node = member[index], node[index]
+        np.testing.assert_array_equal(item.goal.numpy()[0], frames[frame])
+        np.testing.assert_array_equal(as_node.goal.numpy()[0], frames[graph.frame[goal]])
+        np.testing.assert_array_equal(item.x.numpy(), as_node.x.numpy())
+        if (graph.cluster_of_frame == goal).sum() > 1:
+            assert frame != graph.frame[goal]
+            others += 1
+    assert others > 0, "the tiny graphs have clusters of several frames"
+    with pytest.raises(ConfigError, match="goal_frame"):
+        DistanceData(tiny_graphs["train"], tiny_graphs["val"], goal_frame="exemplar")
 
 
 def test_loaders_keep_their_workers_across_epochs(tiny_graphs):

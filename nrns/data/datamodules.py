@@ -25,12 +25,14 @@ from nrns.data.graphs import VideoGraph, graphs_by_scene
 from nrns.data.npz import gather_rows, npz_layout, stored_array
 from nrns.data.samples import (
     FRONTIERS,
+    GOAL_FRAMES,
     GOALS,
     SightRule,
     along_video,
     distance_candidates,
     distance_sample,
     observed_nodes,
+    other_member_frame,
     sample_per_scene,
     sight_pairs,
 )
@@ -45,22 +47,26 @@ class _DistanceSamples(Dataset):
     cache: what is held is (graph, start, t, goal) per sample and where each file's arrays
     lie (`npz_layout`: a graph is read with one ``pread``)."""
 
-    def __init__(self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str, goals: str):
+    def __init__(
+        self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str, goals: str, goal_frame: str
+    ):
         from nrns.data.features import FeatureStore
 
-        store = FeatureStore.of_graphs(folder) if node_features == "exemplar" else None
-        rng = np.random.default_rng(seed)
-        self.frontier, self.graphs, self.exemplars, chosen = frontier, [], [], []
+        store = FeatureStore.of_graphs(folder) if (node_features, goal_frame) != ("mean", "node") else None
+        rng, frame_rng = np.random.default_rng(seed), np.random.default_rng([seed, 1])  # the same samples either way
+        self.frontier, self.node_features, self.goal_frame = frontier, node_features, goal_frame
+        self.graphs, self.frames, chosen = [], [], []
         for scene, paths in sorted(graphs_by_scene(folder).items()):
             graphs = [VideoGraph.load(path) for path in paths]  # one scene's graphs at a time
             candidates = [(i, *cut) for i, graph in enumerate(graphs) for cut in distance_candidates(graph, goals)]
             for i, start, t, goal in sample_per_scene({scene: candidates}, per_scene, rng):
                 if observed_nodes(graphs[i], start, t, frontier)[2].any():
-                    chosen.append((len(self.graphs) + i, start, t, goal))
+                    frame = other_member_frame(graphs[i], goal, frame_rng) if goal_frame == "member" else -1
+                    chosen.append((len(self.graphs) + i, start, t, goal, frame))
             self.graphs += [npz_layout(path, GraphError) for path in paths]
             if store is not None:
-                self.exemplars += [store.stored(graph.video_id) for graph in graphs]
-        self.items = np.array(chosen, dtype=np.int64).reshape(-1, 4)
+                self.frames += [store.stored(graph.video_id) for graph in graphs]
+        self.items = np.array(chosen, dtype=np.int64).reshape(-1, 5)
 
     def __len__(self):
         return len(self.items)
@@ -76,24 +82,34 @@ class _DistanceSamples(Dataset):
         """A batch, already collated (`distance_batch`)."""
         return distance_batch(self._samples(indices))
 
+    @staticmethod
+    def _frames(graph: VideoGraph, exemplar: bool, goal_frame: int) -> np.ndarray:
+        """The frames a sample reads from the feature cache: its explored nodes' exemplars
+        (``exemplar``), then its goal frame (when one is drawn, >= 0)."""
+        exemplars = graph.frame[graph.explored] if exemplar else np.zeros(0, dtype=np.int64)
+        return np.append(exemplars, [goal_frame] if goal_frame >= 0 else []).astype(np.int64)
+
     def _samples(self, indices: list[int]) -> list:
-        """The samples of ``indices``; the exemplar rows of all of them read with one
-        `gather_rows` (the DataLoader asks for a whole batch at a time)."""
+        """The samples of ``indices``; the frame rows of all of them (exemplars, goal frames)
+        read with one `gather_rows` (the DataLoader asks for a whole batch at a time)."""
         items = self.items[np.asarray(indices, dtype=np.int64)]
         graphs = [VideoGraph.reread(self.graphs[number]) for number in items[:, 0]]
-        features = [None] * len(graphs)
-        if self.exemplars:  # each explored node's exemplar frame, one frame as the agent encodes
-            frames = [graph.frame[graph.explored] for graph in graphs]
-            which = np.repeat(items[:, 0], [len(f) for f in frames])
-            rows = np.split(
-                gather_rows(self.exemplars, which, np.concatenate(frames)), np.cumsum([len(f) for f in frames])
-            )
-            features = [graph.feature.copy() for graph in graphs]
-            for feature, graph, row in zip(features, graphs, rows):
-                feature[graph.explored] = row
+        features, goals = [None] * len(graphs), [None] * len(graphs)
+        if self.frames:
+            exemplar = self.node_features == "exemplar"  # one frame per explored node, as the agent encodes
+            frames = [self._frames(graph, exemplar, goal) for graph, goal in zip(graphs, items[:, 4])]
+            counts = [len(frame) for frame in frames]
+            rows = gather_rows(self.frames, np.repeat(items[:, 0], counts), np.concatenate(frames))
+            rows = np.split(rows, np.cumsum(counts)[:-1])
+            if exemplar:
+                features = [graph.feature.copy() for graph in graphs]
+                for feature, graph, row in zip(features, graphs, rows):
+                    feature[graph.explored] = row[: graph.explored.sum()]
+            if self.goal_frame == "member":
+                goals = [row[-1] for row in rows]
         return [
-            distance_sample(graph, t, goal, self.frontier, feature, start)
-            for (_, start, t, goal), graph, feature in zip(items.tolist(), graphs, features)
+            distance_sample(graph, t, goal, self.frontier, feature, start, goal_feature)
+            for (_, start, t, goal, _), graph, feature, goal_feature in zip(items.tolist(), graphs, features, goals)
         ]
 
 
@@ -233,6 +249,10 @@ class DistanceData(_GraphFolderData):
         goals: ``any``, the walk from the video's start and any other explored node as the
             goal (the authors'), or ``unseen``, a stretch of the walk and a goal outside it,
             before or after (`nrns.data.samples.distance_candidates`).
+        goal_frame: ``node``, the goal image's feature is the goal node's own (as its nodes
+            are: with ``any`` goals, half of them equal a node's feature in the sub-graph), or
+            ``member``, another frame of the goal node's cluster than its exemplar, as an
+            agent's goal image is near a view it has, never one of them.
         batch_size: graphs per batch.
         num_workers: DataLoader workers, which read and decode the items; None: `default_workers`.
         seed: seed of the sampling.
@@ -247,6 +267,7 @@ class DistanceData(_GraphFolderData):
         frontier: str = "spots",
         node_features: str = "exemplar",
         goals: str = "any",
+        goal_frame: str = "node",
         batch_size: int = 32,
         num_workers: Optional[int] = None,
         seed: int = 0,
@@ -255,11 +276,12 @@ class DistanceData(_GraphFolderData):
         _check_choice("frontier", frontier, FRONTIERS)
         _check_choice("node_features", node_features, NODE_FEATURES)
         _check_choice("goals", goals, GOALS)
+        _check_choice("goal_frame", goal_frame, GOAL_FRAMES)
         self.save_hyperparameters()
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         h = self.hparams
-        return _DistanceSamples(folder, h.samples_per_scene, seed, h.frontier, h.node_features, h.goals)
+        return _DistanceSamples(folder, h.samples_per_scene, seed, h.frontier, h.node_features, h.goals, h.goal_frame)
 
     collate = staticmethod(as_collated)
 

@@ -37,6 +37,16 @@ class DistanceSample:
 
 
 GOALS = ("any", "unseen")
+GOAL_FRAMES = ("node", "member")
+
+
+def other_member_frame(graph: VideoGraph, goal: int, rng: np.random.Generator) -> int:
+    """A frame of explored node ``goal``'s cluster other than its exemplar (the exemplar
+    when it is the only one): an agent's goal image is never one of the frames its map
+    holds, only near one."""
+    members = np.nonzero(graph.cluster_of_frame == goal)[0]
+    others = members[members != graph.frame[goal]]
+    return int(rng.choice(others)) if len(others) else int(graph.frame[goal])
 
 
 def distance_candidates(graph: VideoGraph, goals: str = "any") -> list[tuple[int, int, int]]:
@@ -89,10 +99,11 @@ def distance_sample(
     frontier: str = "spots",
     features: np.ndarray | None = None,
     start: int = 0,
+    goal_feature: np.ndarray | None = None,
 ) -> DistanceSample | None:
     """The sub-graph observed from frame ``start`` to frame ``t`` with goal node ``goal``;
     None without frontier. ``features`` replaces the graph's node features (explored nodes'
-    rows)."""
+    rows); ``goal_feature`` the goal node's own as the goal image's."""
     visited, spots, on_frontier = observed_nodes(graph, start, t, frontier)
     if not on_frontier.any():
         return None
@@ -108,7 +119,7 @@ def distance_sample(
         x=x.astype(np.float32),
         edge_index=np.stack([local[src[inside]], local[dst[inside]]]),
         edge_attr=graph.edge_attr[inside].astype(np.float32),
-        goal=node_features[goal].astype(np.float32),
+        goal=(node_features[goal] if goal_feature is None else goal_feature).astype(np.float32),
         frontier=on_frontier[keep],
         spot=spots[keep],
         distance=graph.distance[keep, goal].astype(np.float32),
