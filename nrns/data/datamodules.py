@@ -43,9 +43,9 @@ from nrns.models.encoder_config import EncoderConfig
 
 class _DistanceSamples(Dataset):
     """G_D samples, each made when asked for (in the DataLoader's workers) from its graph
-    file and, with ``exemplar`` features, the rows of its exemplar frames in the feature
-    cache: what is held is (graph, start, t, goal) per sample and where each file's arrays
-    lie (`npz_layout`: a graph is read with one ``pread``)."""
+    file and the rows of its exemplar (and goal) frames in the feature cache: what is held
+    is (graph, start, t, goal, goal frame or -1) per sample and where each file's arrays lie
+    (`npz_layout`: a graph is read with one ``pread``)."""
 
     def __init__(
         self, folder: Path, per_scene: int, seed: int, frontier: str, node_features: str, goals: str, goal_frame: str
