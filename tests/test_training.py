@@ -212,6 +212,40 @@ def test_networks_shapes_and_head_on_selected_nodes():
     assert {k: v.shape for k, v in target.items()} == {k: (4,) for k in ("distance", "bearing", "switch_logit")}
 
 
+def test_g_d_gradients_are_the_same_run_to_run_on_two_threads():
+    """A study's G_D trained twice with the same data and seed gave other weights: the goal's
+    spread to the nodes summed their gradients in a varying order on two threads."""
+    from torch_geometric.data import Batch, Data
+
+    generator = torch.Generator().manual_seed(0)
+    sizes = torch.randint(2, 26, (32,), generator=generator).tolist()  # a training batch's graphs
+    graphs = [
+        Data(
+            x=torch.randn(n, 512, generator=generator) * (torch.rand(n, 1, generator=generator) < 0.5),  # 0: unexplored
+            edge_index=torch.randint(0, n, (2, 2 * n), generator=generator),
+            edge_attr=torch.randn(2 * n, 16, generator=generator),
+            goal=torch.randn(1, 512, generator=generator),
+        )
+        for n in sizes
+    ]
+    batch = Batch.from_data_list(graphs)
+    torch.manual_seed(0)
+    network = DistanceNetwork(dropout=0.0)
+
+    def gradients() -> list[torch.Tensor]:
+        network.zero_grad()
+        network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch).sum().backward()
+        return [p.grad.clone() for p in network.parameters()]
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        first, *others = [gradients() for _ in range(10)]
+    finally:
+        torch.set_num_threads(threads)
+    assert all(torch.equal(a, b) for other in others for a, b in zip(first, other))
+
+
 def _fitted(network: DistanceNetwork, batch, steps: int) -> DistanceNetwork:
     """``network`` after ``steps`` of Adam on the labelled nodes of ``batch``, in eval mode."""
     optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)

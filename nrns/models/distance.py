@@ -51,6 +51,14 @@ def label_to_distance(label: torch.Tensor, cap: float) -> torch.Tensor:
     return (1.0 - label.clamp(0.0, 1.0)) * cap
 
 
+def per_node(per_graph: torch.Tensor, batch: torch.Tensor) -> torch.Tensor:
+    """Each node's row of ``per_graph`` (``batch``: each node's graph). `index_select`, not
+    ``per_graph[batch]``: the backward of the indexing sums a graph's node gradients in an
+    order that varies from run to run on more than one CPU thread, so G_D's training with the
+    same data and seed would not give the same weights."""
+    return per_graph.index_select(0, batch)
+
+
 class DistanceNetwork(nn.Module):
     """GAT x2 (edge_dim 16, ReLU) -> concat goal feature -> MLP -> sigmoid, one value per
     node: the label of its distance to the goal, capped at ``distance_cap`` metres (paper:
@@ -113,10 +121,10 @@ class DistanceNetwork(nn.Module):
         """Predicted label of every node, or of ``nodes`` (an index or mask) only: the MLP
         runs on those alone. The first MLP layer acts on [node output, goal feature]; its
         goal half is applied once per graph, not once per node."""
-        similarity = F.cosine_similarity(x, goal[batch], dim=1)[:, None] if self.goal_similarity else None
+        similarity = F.cosine_similarity(x, per_node(goal, batch), dim=1)[:, None] if self.goal_similarity else None
         x, goal = self._standardize(x, goal)
         if self.goal_product:  # zero rows (unexplored nodes) stay zero
-            x = torch.cat([x, x[:, : goal.shape[1]] * goal[batch]], dim=1)
+            x = torch.cat([x, x[:, : goal.shape[1]] * per_node(goal, batch)], dim=1)
         if similarity is not None:
             x = torch.cat([x, similarity], dim=1)
         edge_index, edge_attr = add_self_loops(
@@ -127,7 +135,7 @@ class DistanceNetwork(nn.Module):
         if nodes is not None:
             h, batch = h[nodes], batch[nodes]
         weight_node, weight_goal = self.joint.weight[:, : self.hidden_dim], self.joint.weight[:, self.hidden_dim :]
-        joint = F.linear(h, weight_node, self.joint.bias) + F.linear(goal, weight_goal)[batch]
+        joint = F.linear(h, weight_node, self.joint.bias) + per_node(F.linear(goal, weight_goal), batch)
         return torch.sigmoid(self.out(F.relu(joint))).squeeze(1)
 
     def _standardize(self, x, goal):
@@ -174,8 +182,8 @@ def listwise_loss(predicted: torch.Tensor, true: torch.Tensor, batch: torch.Tens
     (29% of labels sit at the cap) as on the few that decide the pick."""
 
     def log_softmax(logits):
-        top = scatter(logits, batch, dim=0, dim_size=graphs, reduce="max")[batch]
-        total = scatter((logits - top).exp(), batch, dim=0, dim_size=graphs, reduce="sum")[batch]
+        top = per_node(scatter(logits, batch, dim=0, dim_size=graphs, reduce="max"), batch)
+        total = per_node(scatter((logits - top).exp(), batch, dim=0, dim_size=graphs, reduce="sum"), batch)
         return logits - top - total.log()
 
     target = log_softmax(-true / temperature).exp()
