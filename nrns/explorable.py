@@ -1,6 +1,6 @@
 """G_EA, the explorable-area heuristic: which of 9 directions are free for 3 m (or, where
 none is, for 1.5 m), from one depth image alone, and where the unexplored node of a free direction goes
-(`FRONTIER_DISTANCE` ahead). The agent and graph building on passive videos both use this
+(`FRONTIER_DISTANCE` ahead along the free ray of its 15-degree sector nearest its centre). The agent and graph building on passive videos both use this
 module, so that, with the same `ExplorableAreaConfig`, the frontier a G_D is trained on is
 the one it is asked about.
 
@@ -21,10 +21,35 @@ from typing import Optional
 
 import numpy as np
 
+from nrns.errors import ConfigError
 from nrns.geometry import Pose2, compose
 
 DIRECTIONS_DEG = (0.0, 15.0, -15.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0)
 FRONTIER_DISTANCE = 1.0  # metres from a node to the unexplored node of a free direction
+SECTOR_DEG = 15.0  # each direction stands for the 15 degrees around it
+
+
+def sector_bearings(rays: int) -> np.ndarray:
+    """(directions, rays) bearings in degrees that G_EA tests: ``rays`` spread evenly over
+    each direction's sector, the direction's own ray first, then outward (``rays`` 1: the
+    paper's one ray per direction). Finer rays find a corridor narrower than the spacing of
+    the directions at a metre (0.26 m): the agent turns in 15-degree steps, so without them
+    it only ever tests the same bearings (docs/results.md, twenty-first pass)."""
+    spacing = SECTOR_DEG / rays
+    offsets = sorted((k * spacing for k in range(-(rays // 2), rays // 2 + 1)), key=abs)
+    return np.array(DIRECTIONS_DEG)[:, None] + np.array(offsets)[None, :]
+
+
+def check_sector_rays(rays: int, key: str) -> None:
+    if rays < 1 or rays % 2 == 0:
+        raise ConfigError(f"{key} is {rays}, expected an odd number of at least 1 (the direction's own ray first)")
+
+
+def first_free_bearings(free: np.ndarray, bearings: np.ndarray) -> np.ndarray:
+    """Radians: per direction with a free ray (``free``, like ``bearings``: directions x
+    rays) the first of them."""
+    rows = np.flatnonzero(free.any(axis=1))
+    return np.radians(bearings[rows, np.argmax(free[rows], axis=1)])
 
 
 def frontier_spot(origin: Pose2, bearing: float) -> Pose2:
@@ -51,6 +76,9 @@ class ExplorableAreaConfig:
         cell_size: metres per cell of the top-down map.
         min_points: points a cell needs to count as an obstacle (rejects stray pixels).
         pixel_stride: use every n-th pixel row and column.
+        sector_rays: rays tested per direction, over its 15-degree sector (odd; 1: the
+            paper's single ray); a direction is free when one of them is, and its node goes
+            along the free one nearest the direction (`sector_bearings`).
     """
 
     distance: float = 3.0
@@ -61,6 +89,10 @@ class ExplorableAreaConfig:
     cell_size: float = 0.05
     min_points: int = 2
     pixel_stride: int = 2
+    sector_rays: int = 1
+
+    def __post_init__(self) -> None:
+        check_sector_rays(self.sector_rays, "explorable_area.sector_rays")
 
 
 def back_project(depth: np.ndarray, hfov_deg: float, sensor_height: float, stride: int = 1) -> np.ndarray:
@@ -124,17 +156,19 @@ def _corridor_masks(
 def free_directions(
     depth: np.ndarray, hfov_deg: float, sensor_height: float, config: ExplorableAreaConfig = ExplorableAreaConfig()
 ) -> np.ndarray:
-    """Angles (radians, left positive) among [0, +-15, +-30, +-45, +-60] degrees with
-    ``config.distance`` metres of free space (or, where there are none, with
-    ``config.fallback_distance``), judged from the depth image."""
+    """Angles (radians, left positive), one per direction of [0, +-15, +-30, +-45, +-60]
+    degrees with a ray of ``config.distance`` metres of free space in its sector (or, where
+    there are none, of ``config.fallback_distance``), judged from the depth image."""
     points = back_project(depth, hfov_deg, sensor_height, config.pixel_stride)
     counts = top_down_map(points, config)
     occupied = counts >= config.min_points
+    bearings = sector_bearings(config.sector_rays)
+    free = np.zeros(bearings.shape, dtype=bool)
     for distance in (config.distance, config.fallback_distance):
         if distance is None:
             break
-        masks = _corridor_masks(counts.shape, config.cell_size, distance, config.clearance, DIRECTIONS_DEG)
-        free = ~(masks & occupied[None]).any(axis=(1, 2))
+        masks = _corridor_masks(counts.shape, config.cell_size, distance, config.clearance, tuple(bearings.ravel()))
+        free = ~(masks & occupied[None]).any(axis=(1, 2)).reshape(bearings.shape)
         if free.any():
             break
-    return np.radians(np.array(DIRECTIONS_DEG)[free])
+    return first_free_bearings(free, bearings)

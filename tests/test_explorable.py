@@ -119,3 +119,50 @@ def test_a_doorway_between_the_rays_is_found(clearance, found):
     depth = wall_with_a_door(2.0, (-0.08, 0.72))
     free = degrees(free_directions(depth, HFOV, SENSOR, ExplorableAreaConfig(clearance=clearance)))
     assert (0 in free or 15 in free) == found
+
+
+@pytest.mark.parametrize("rays, found", [(1, []), (5, [3, 9])])
+def test_a_narrow_doorway_between_the_directions_is_found_by_rays_over_their_sectors(rays, found):
+    """A doorway 0.45 m wide 2 m ahead, centred 7.5 degrees left: the straight-ahead ray and
+    the one 15 degrees left both pass within the clearance of its frame; of the rays 3
+    degrees apart over each direction's sector the 3-degree one (straight ahead's) and the
+    9-degree one (15 degrees left's) pass through, and each direction's node goes along its
+    free ray nearest it."""
+    depth = wall_with_a_door(2.0, (0.04, 0.49))
+    config = ExplorableAreaConfig(fallback_distance=None, sector_rays=rays)
+    free = degrees(free_directions(depth, HFOV, SENSOR, config))
+    assert [b for b in free if -10 < b < 25] == found
+
+
+@pytest.mark.parametrize("rays, found", [(1, []), (5, [6])])
+def test_the_oracle_finds_a_corridor_between_its_directions(rays, found):
+    """The world's floor is a strip 0.08 m wide (for the agent's centre) along 6 degrees
+    left: no direction's spot a metre out is on it; of the rays 3 degrees apart over the
+    sectors only the 6-degree one's is."""
+    from nrns.agent.modules import GroundTruth, ModuleContext, OracleExplorableArea
+    from nrns.geometry import Pose2
+    from nrns.sim.config import CameraConfig
+    from nrns.sim.protocol import Observation
+
+    along = np.array([math.cos(math.radians(6)), math.sin(math.radians(6))])
+
+    class Strip:
+        true_pose = Pose2(0.0, 0.0, 0.0)
+
+        def is_navigable(self, xy):
+            return abs(float(np.cross(along, np.asarray(xy)))) <= 0.04
+
+        def geodesic_distance(self, a, b):
+            return float(np.linalg.norm(np.asarray(a) - np.asarray(b)))
+
+    origin = Pose2(0.0, 0.0, 0.0)
+    oracle = OracleExplorableArea(sector_rays=rays).build(ModuleContext(CameraConfig(), GroundTruth(Strip(), origin, origin)))
+    seen = Observation(np.zeros((H, W, 3), np.uint8), np.full((H, W), 5.0, np.float32), origin, False)
+    assert degrees(oracle(seen)) == found
+
+
+def test_sector_rays_must_be_odd():
+    from nrns.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="explorable_area.sector_rays is 4, expected an odd number"):
+        ExplorableAreaConfig(sector_rays=4)

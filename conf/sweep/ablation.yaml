@@ -22,6 +22,7 @@ oracles:
     class_path: nrns.agent.modules.OracleExplorableArea
     init_args:
       detour: 1.5
+      sector_rays: 3           # rays 5 degrees apart: a corridor between two directions (docs/results.md, twenty-first pass)
   target:
     class_path: nrns.agent.modules.OracleTarget
     init_args:

@@ -23,7 +23,15 @@ import numpy as np
 
 from nrns.agent.topomap import TopologicalMap
 from nrns.config import Configurable
-from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions, frontier_spot
+from nrns.explorable import (
+    FRONTIER_DISTANCE,
+    ExplorableAreaConfig,
+    check_sector_rays,
+    first_free_bearings,
+    free_directions,
+    frontier_spot,
+    sector_bearings,
+)
 from nrns.geometry import Pose2, compose, relative_pose
 from nrns.sim.config import CameraConfig
 from nrns.sim.protocol import Observation, Simulator
@@ -143,33 +151,41 @@ class DepthExplorableArea(ExplorableModule):
 
 class OracleExplorableArea(ExplorableModule):
     """G_EA from the world's navigation map: a direction is explorable when the spot where
-    its unexplored node would go is navigable and at most ``detour`` times as far to walk
-    to as it is away.
+    the unexplored node of a ray in its sector would go is navigable and at most ``detour``
+    times as far to walk to as it is away; the node goes along the first such ray.
 
     Args:
         detour: walking distance to the spot over its straight-line distance, at most.
+        sector_rays: rays tested per direction, as `ExplorableAreaConfig.sector_rays`.
     """
 
     kind = "oracle"
     needs_truth = True
 
-    def __init__(self, detour: float = 1.5):
+    def __init__(self, detour: float = 1.5, sector_rays: int = 1):
+        check_sector_rays(sector_rays, "explorable.init_args.sector_rays")
         self.detour = detour
+        self.sector_rays = sector_rays
 
     def build(self, context: ModuleContext) -> Callable[[Observation], np.ndarray]:
         sim = self._truth(context).sim
+        bearings = sector_bearings(self.sector_rays)
+
+        def reachable(pose: Pose2, bearing_deg: float) -> bool:
+            spot = frontier_spot(pose, math.radians(bearing_deg))
+            return sim.is_navigable(spot.xy) and (
+                sim.geodesic_distance(spot.xy, pose.xy) <= self.detour * FRONTIER_DISTANCE
+            )
 
         def explorable(observation: Observation) -> np.ndarray:
             pose = sim.true_pose
-            free = []
-            for angle in np.radians(DIRECTIONS_DEG):
-                spot = frontier_spot(pose, angle)
-                if (
-                    sim.is_navigable(spot.xy)
-                    and sim.geodesic_distance(spot.xy, pose.xy) <= self.detour * FRONTIER_DISTANCE
-                ):
-                    free.append(angle)
-            return np.array(free)
+            free = np.zeros(bearings.shape, dtype=bool)
+            for direction, rays in enumerate(bearings):
+                for ray, bearing in enumerate(rays):
+                    if reachable(pose, bearing):
+                        free[direction, ray] = True
+                        break
+            return first_free_bearings(free, bearings)
 
         return explorable
 

@@ -57,7 +57,7 @@ from nrns.agent.spec import AgentSpec
 from nrns.agent.topomap import MapConfig, TopologicalMap
 from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
 from nrns.errors import ConfigError
-from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE, ExplorableAreaConfig, free_directions
+from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE, SECTOR_DEG, ExplorableAreaConfig, free_directions
 from nrns.geometry import Pose2, body_to_world, polar_to_body, relative_pose
 from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
@@ -465,7 +465,8 @@ class NRNSAgent:
             )
             estimate = TargetEstimate(1.0, fix.distance, fix.bearing)
         directions = np.radians(DIRECTIONS_DEG)
-        free_flags = np.isclose(directions[:, None], np.reshape(free, (1, -1))).any(axis=1)
+        in_sector = np.abs(directions[:, None] - np.reshape(free, (1, -1))) <= math.radians(SECTOR_DEG / 2) + 1e-9
+        free_flags = in_sector.any(axis=1)
         self.expansion = {
             "pose": pose,
             "directions": directions,
