@@ -1,8 +1,9 @@
 """G_EA, the explorable-area heuristic: which of 9 directions are free for 3 m (or, where
-none is, for 1.5 m), from one depth image alone, and where the unexplored node of a free direction goes
-(`FRONTIER_DISTANCE` ahead along the free ray of its 15-degree sector nearest its centre). The agent and graph building on passive videos both use this
-module, so that, with the same `ExplorableAreaConfig`, the frontier a G_D is trained on is
-the one it is asked about.
+none is, for 1.5 m), from one depth image alone, and where the unexplored node of a free
+direction goes (`FRONTIER_DISTANCE` ahead along the free ray of its 15-degree sector nearest
+its centre). The agent and graph building on passive videos both use this module, so that,
+with the same `ExplorableAreaConfig`, the frontier a G_D is trained on is the one it is
+asked about.
 
 The depth image is back-projected to points, points between ``min_height`` and
 ``max_height`` above the floor are counted into a top-down grid in the body frame (as the

@@ -156,7 +156,9 @@ def test_the_oracle_finds_a_corridor_between_its_directions(rays, found):
             return float(np.linalg.norm(np.asarray(a) - np.asarray(b)))
 
     origin = Pose2(0.0, 0.0, 0.0)
-    oracle = OracleExplorableArea(sector_rays=rays).build(ModuleContext(CameraConfig(), GroundTruth(Strip(), origin, origin)))
+    oracle = OracleExplorableArea(sector_rays=rays).build(
+        ModuleContext(CameraConfig(), GroundTruth(Strip(), origin, origin))
+    )
     seen = Observation(np.zeros((H, W, 3), np.uint8), np.full((H, W), 5.0, np.float32), origin, False)
     assert degrees(oracle(seen)) == found
 

@@ -539,6 +539,31 @@ def test_a_sub_goal_g_lp_gave_up_on_is_tried_again_once_nothing_else_is_left(apa
         assert later and later[0].explored[1], "the retry got there"
 
 
+@pytest.mark.parametrize("retry_from, again", [(None, False), (0.5, True)])
+def test_a_sub_goal_g_lp_gave_up_on_is_tried_again_from_elsewhere_while_others_are_left(
+    apartment_sim, monkeypatch, retry_from, again
+):
+    """G_LP gives up on the first drive, to the node straight ahead (toward the goal), where
+    it stands; other unexplored nodes are left. With ``retry_from`` the node is tried again
+    once the agent stands that far from where the try began; without, not while others are."""
+    from nrns.agent.local_policy import LocalPolicy
+
+    real_act, calls = LocalPolicy.act, []
+
+    def act(self, odometry, depth, collided=False):
+        calls.append(odometry)
+        return Action.STOP if len(calls) == 1 else real_act(self, odometry, depth, collided)
+
+    monkeypatch.setattr(LocalPolicy, "act", act)
+    traces = watch_traces(monkeypatch)
+    spec = ORACLES.with_settings(explorable=_FrontierOnceArea(), target=_BlindTarget(), retry_from=retry_from)
+    goal_ahead(apartment_sim, spec, max_steps=60)
+    log = [line for trace in traces for line in trace.log]
+    assert "gave up on sub-goal 1" in log
+    retries = [line for line in log if line.startswith("sub-goal 1:") and "tried again: over 0.50 m" in line]
+    assert bool(retries) == again
+
+
 def test_an_explored_node_is_gone_back_to_once():
     """G_LP may stop short of a node gone back to, where the place counts as looked all
     around from: the agent does not go back to that node again (it wandered there before,

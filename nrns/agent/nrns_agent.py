@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from jsonargparse.typing import NonNegativeInt
+from jsonargparse.typing import NonNegativeInt, PositiveFloat
 
 from nrns.agent.last_mile import KEYPOINTS, LastMile, LastMileConfig
 from nrns.agent.local_policy import LocalPolicy, LocalPolicyConfig
@@ -187,6 +187,10 @@ class NRNSAgentSpec(AgentSpec):
         subgoal_retries: times a sub-goal G_LP did not reach is tried again, once no other
             unexplored node is left, from wherever the agent then is (0: never, the agent
             before; docs/results.md, eighteenth pass).
+        retry_from: metres from where each try at such a sub-goal began beyond which it is
+            a candidate again (up to ``subgoal_retries`` times) while other unexplored nodes
+            are left: the one way on that G_LP did not get through from one side, tried from
+            another (docs/results.md, twenty-first pass). None: only once none is left.
         map: topological map merging thresholds.
         local_policy: G_LP settings.
     """
@@ -206,6 +210,7 @@ class NRNSAgentSpec(AgentSpec):
         look_margin: Optional[float] = 0.1,
         look_spacing: Optional[float] = 0.5,
         subgoal_retries: NonNegativeInt = 1,
+        retry_from: Optional[PositiveFloat] = None,
         map: MapConfig = MapConfig(),
         local_policy: LocalPolicyConfig = LocalPolicyConfig(),
     ):
@@ -222,6 +227,7 @@ class NRNSAgentSpec(AgentSpec):
         self.look_margin = look_margin
         self.look_spacing = look_spacing
         self.subgoal_retries = subgoal_retries
+        self.retry_from = retry_from
         self.map = map
         self.local_policy = local_policy
 
@@ -326,6 +332,7 @@ class NRNSAgent:
         self.current: int | None = None
         self.subgoal: int | None = None
         self.failed: dict[int, int] = {}  # unexplored node: times G_LP did not get there
+        self.tried_from: dict[int, list[np.ndarray]] = {}  # unexplored node: where each try at it began
         self.revisited: set[int] = set()  # explored nodes gone back to, to look around there
         self.heading_for_goal = False
         self.goal_legs = 0  # drives toward G_T's estimates since the last sub-goal
@@ -448,6 +455,7 @@ class NRNSAgent:
         if self.subgoal is not None and not self.map.nodes[self.subgoal].explored:
             # G_LP stopped short of it (or at a snapped spot that merged elsewhere): tried.
             self.failed[self.subgoal] = self.failed.get(self.subgoal, 0) + 1
+            self.tried_from.setdefault(self.subgoal, []).append(self.local.frame.xy)
             if self.local.reached:
                 self.lines.append(f"stopped short of sub-goal {self.subgoal}, at a spot that is another node")
         self.subgoal = None
@@ -514,7 +522,7 @@ class NRNSAgent:
         predicted = self.distance(self.map, self.goal_feature)
         self.expansion["predicted"] = predicted
         open_nodes = [i for i, n in enumerate(self.map.nodes) if not n.explored and math.isfinite(predicted[i])]
-        candidates = [i for i in open_nodes if i not in self.failed]
+        candidates = [i for i in open_nodes if i not in self.failed or self._retry_from_here(i, pose)]
         spacing = self.spec.look_spacing
         may_look = self.looks < LOOKS_PER_PLACE and (
             spacing is None or not self._near_any(pose, self.surveyed, spacing)
@@ -532,6 +540,8 @@ class NRNSAgent:
         weight = self.spec.goal_matches.weight if self.spec.goal_matches else 0.0
         score = frontier_scores(predicted[candidates], travel[candidates], cue, self.spec.travel_weight, weight)
         best = candidates[int(np.argmin(score))]
+        if best in self.failed and not retry:
+            retry = f", tried again: over {self.spec.retry_from:.2f} m from where each try began"
         if self.spec.look_around and may_look and (math.isinf(self.expected) or self._no_closer(predicted[best])):
             return self._look_around(
                 pose,
@@ -546,6 +556,15 @@ class NRNSAgent:
             f"{matches}{retry}"
         )
         return self._navigate_to(observation, self.subgoal)
+
+    def _retry_from_here(self, node: int, pose: Pose2) -> bool:
+        """Whether a sub-goal G_LP did not reach may be tried again from ``pose``."""
+        far = self.spec.retry_from
+        return (
+            far is not None
+            and self.failed[node] <= self.spec.subgoal_retries
+            and all(np.linalg.norm(pose.xy - start) >= far for start in self.tried_from[node])
+        )
 
     def _seen_matches(self) -> dict[int, int]:
         """Per node joined to a matched view, the most keypoint matches with the goal image

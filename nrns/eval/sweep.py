@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Optional
 
+from jsonargparse.typing import PositiveFloat
+
 from nrns.agent.last_mile import LastMileConfig
 from nrns.agent.modules import (
     DistanceModule,
@@ -88,6 +90,8 @@ class SweepRow:
             agent's).
         approach: how this row's agent closes in on the goal (None keeps the base
             agent's): the stop checks a learned G_T needs are extra steps for an oracle.
+        retry_from: this row's ``agent.retry_from`` (None keeps the base agent's): trying
+            a given-up sub-goal again from elsewhere pays where G_D is the oracle's.
     """
 
     name: str
@@ -97,6 +101,7 @@ class SweepRow:
     distance: Optional[DistanceModule] = None
     last_mile: Optional[LastMileConfig] = None
     approach: Optional[GoalApproach] = None
+    retry_from: Optional[PositiveFloat] = None
 
     def apply(self, base: NRNSAgentSpec, oracles: Oracles, number: int) -> tuple[NRNSAgentSpec, dict[str, str]]:
         """The row's agent (row ``number`` of the sweep), and the config key each of its
@@ -112,7 +117,9 @@ class SweepRow:
             slot: "oracles." + slot if slot in swapped else f"rows[{number}].{slot}" if slot in own else "agent." + slot
             for slot in MODULE_SLOTS
         }
-        settings = {key: getattr(self, key) for key in ("last_mile", "approach") if getattr(self, key) is not None}
+        settings = {
+            key: getattr(self, key) for key in ("last_mile", "approach", "retry_from") if getattr(self, key) is not None
+        }
         return base.with_settings(**swapped, **own, **settings), keys
 
     @property
