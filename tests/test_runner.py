@@ -514,10 +514,9 @@ class _AheadOnceArea(_FrontierOnceArea):
         return free[np.isclose(free, 0.0)]
 
 
-@pytest.mark.parametrize("retries", [1, 0])
-def test_a_sub_goal_g_lp_gave_up_on_is_tried_again_once_nothing_else_is_left(apartment_sim, monkeypatch, retries):
-    """The only unexplored node is 1 m ahead and G_LP gives up on its first drive there:
-    with a retry the agent drives there again once nothing else is left, and gets there."""
+def give_up_on_the_first_drive(monkeypatch) -> list:
+    """G_LP stops at once, short of its sub-goal, on its first drive, and drives as it does
+    after; the step traces of the agents made from now on, as `watch_traces`."""
     from nrns.agent.local_policy import LocalPolicy
 
     real_act, calls = LocalPolicy.act, []
@@ -527,7 +526,14 @@ def test_a_sub_goal_g_lp_gave_up_on_is_tried_again_once_nothing_else_is_left(apa
         return Action.STOP if len(calls) == 1 else real_act(self, odometry, depth, collided)
 
     monkeypatch.setattr(LocalPolicy, "act", act)
-    traces = watch_traces(monkeypatch)
+    return watch_traces(monkeypatch)
+
+
+@pytest.mark.parametrize("retries", [1, 0])
+def test_a_sub_goal_g_lp_gave_up_on_is_tried_again_once_nothing_else_is_left(apartment_sim, monkeypatch, retries):
+    """The only unexplored node is 1 m ahead and G_LP gives up on its first drive there:
+    with a retry the agent drives there again once nothing else is left, and gets there."""
+    traces = give_up_on_the_first_drive(monkeypatch)
     spec = ORACLES.with_settings(explorable=_AheadOnceArea(), target=_BlindTarget(), subgoal_retries=retries)
     goal_ahead(apartment_sim, spec, max_steps=100)
     log = [line for trace in traces for line in trace.log]
@@ -546,16 +552,7 @@ def test_a_sub_goal_g_lp_gave_up_on_is_tried_again_from_elsewhere_while_others_a
     """G_LP gives up on the first drive, to the node straight ahead (toward the goal), where
     it stands; other unexplored nodes are left. With ``retry_from`` the node is tried again
     once the agent stands that far from where the try began; without, not while others are."""
-    from nrns.agent.local_policy import LocalPolicy
-
-    real_act, calls = LocalPolicy.act, []
-
-    def act(self, odometry, depth, collided=False):
-        calls.append(odometry)
-        return Action.STOP if len(calls) == 1 else real_act(self, odometry, depth, collided)
-
-    monkeypatch.setattr(LocalPolicy, "act", act)
-    traces = watch_traces(monkeypatch)
+    traces = give_up_on_the_first_drive(monkeypatch)
     spec = ORACLES.with_settings(explorable=_FrontierOnceArea(), target=_BlindTarget(), retry_from=retry_from)
     goal_ahead(apartment_sim, spec, max_steps=60)
     log = [line for trace in traces for line in trace.log]
