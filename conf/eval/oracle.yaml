@@ -18,6 +18,7 @@ agent:
     distance:
       class_path: nrns.agent.modules.OracleDistance
     switch_threshold: 0.5
+    retry_from: 1.0              # a given-up sub-goal tried again 1 m from where it was tried, as the sweep's oracle rows
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500
