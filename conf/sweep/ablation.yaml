@@ -32,12 +32,13 @@ oracles:
 rows:
   - name: all oracle
     oracle: [explorable, target, distance]
-    retry_from: 1.0                   # a given-up sub-goal tried again 1 m from where it was tried (val: docs/results.md, twenty-first pass)
+    retry_from: 1.0                   # rows with the oracle's G_D: a given-up sub-goal tried again 1 m away (docs/results.md, twenty-first pass)
   - name: G_EA learned
     oracle: [target, distance]
     retry_from: 1.0
   - name: G_EA + G_T learned
     oracle: [distance]
+    retry_from: 1.0
     approach: &checked_stop           # a learned G_T's stop: two near sightings, a view alike the goal's
       confirm: true
       scan: true                      # the view alike looked for all around, 15 degrees at a time
