@@ -27,7 +27,6 @@ from nrns.explorable import (
     FRONTIER_DISTANCE,
     ExplorableAreaConfig,
     check_sector_rays,
-    first_free_bearings,
     free_directions,
     frontier_spot,
     sector_bearings,
@@ -179,13 +178,8 @@ class OracleExplorableArea(ExplorableModule):
 
         def explorable(observation: Observation) -> np.ndarray:
             pose = sim.true_pose
-            free = np.zeros(bearings.shape, dtype=bool)
-            for direction, rays in enumerate(bearings):
-                for ray, bearing in enumerate(rays):
-                    if reachable(pose, bearing):
-                        free[direction, ray] = True
-                        break
-            return first_free_bearings(free, bearings)
+            first = (next((b for b in rays if reachable(pose, b)), None) for rays in bearings)
+            return np.radians([b for b in first if b is not None])
 
         return explorable
 

@@ -331,8 +331,7 @@ class NRNSAgent:
         self.map = TopologicalMap(self.spec.map)
         self.current: int | None = None
         self.subgoal: int | None = None
-        self.failed: dict[int, int] = {}  # unexplored node: times G_LP did not get there
-        self.tried_from: dict[int, list[np.ndarray]] = {}  # unexplored node: where each try at it began
+        self.failed: dict[int, list[np.ndarray]] = {}  # unexplored node: where each try G_LP did not finish began
         self.revisited: set[int] = set()  # explored nodes gone back to, to look around there
         self.heading_for_goal = False
         self.goal_legs = 0  # drives toward G_T's estimates since the last sub-goal
@@ -454,8 +453,7 @@ class NRNSAgent:
             self.view_matches[node] = len(self.goal_matcher.matches(observation.rgb)[0])
         if self.subgoal is not None and not self.map.nodes[self.subgoal].explored:
             # G_LP stopped short of it (or at a snapped spot that merged elsewhere): tried.
-            self.failed[self.subgoal] = self.failed.get(self.subgoal, 0) + 1
-            self.tried_from.setdefault(self.subgoal, []).append(self.local.frame.xy)
+            self.failed.setdefault(self.subgoal, []).append(self.local.frame.xy)
             if self.local.reached:
                 self.lines.append(f"stopped short of sub-goal {self.subgoal}, at a spot that is another node")
         self.subgoal = None
@@ -531,7 +529,7 @@ class NRNSAgent:
         if not candidates:
             if may_look:
                 return self._look_around(pose, "no unexplored node left")
-            candidates = [i for i in open_nodes if self.failed.get(i, 0) <= self.spec.subgoal_retries]
+            candidates = [i for i in open_nodes if len(self.failed.get(i, ())) <= self.spec.subgoal_retries]
             if not candidates:
                 return self._revisit(observation, travel)
             retry = ", tried again: no other unexplored node is left"
@@ -562,8 +560,8 @@ class NRNSAgent:
         far = self.spec.retry_from
         return (
             far is not None
-            and self.failed[node] <= self.spec.subgoal_retries
-            and all(np.linalg.norm(pose.xy - start) >= far for start in self.tried_from[node])
+            and len(self.failed[node]) <= self.spec.subgoal_retries
+            and all(np.linalg.norm(pose.xy - start) >= far for start in self.failed[node])
         )
 
     def _seen_matches(self) -> dict[int, int]:
