@@ -21,13 +21,14 @@ from nrns.eval.runner import RESULTS, EvalConfig, run_evaluation
 from nrns.eval.sweep import SweepRow, run_sweep
 from nrns.geometry import Pose2
 from nrns.models.behavior import BehaviorCloningNetwork
-from nrns.models.encoder_config import EncoderConfig
+from nrns.models.encoder_config import AgentEncoderConfig, EncoderConfig
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
 from nrns.viz.readback import recording_rows
 from tests.helpers import ROOT, all_oracle_agent, evaluate, fast_fit_args, rerun_verify
 
 ENCODER = EncoderConfig(input_height=48, input_width=64)
+AGENT_ENCODER = AgentEncoderConfig(input_height=48, input_width=64)
 
 
 def datasets(tiny_graphs):
@@ -73,7 +74,7 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
     save_episodes(
         episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:2]
     )
-    spec = BCAgentSpec(checkpoint=checkpoint, encoder=ENCODER)
+    spec = BCAgentSpec(checkpoint=checkpoint, encoder=AGENT_ENCODER)
     records = evaluate(spec, episodes, tmp_path / "eval", 20, record="all")
     assert len(records) == 2 and all(0 < r["metrics"]["steps"] <= 20 for r in records)
     assert "BC w/ ResNet + GRU" in (tmp_path / "eval" / "results.md").read_text()
@@ -111,7 +112,7 @@ def test_bc_with_a_metric_map_trains_and_runs_in_the_evaluator(tiny_graphs, tmp_
     save_episodes(
         episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:1]
     )
-    spec = BCMapAgentSpec(checkpoint=tmp_path / "checkpoints" / "network.pt", encoder=ENCODER)
+    spec = BCMapAgentSpec(checkpoint=tmp_path / "checkpoints" / "network.pt", encoder=AGENT_ENCODER)
     (record,) = evaluate(spec, episodes, tmp_path / "eval", 10)
     assert 0 < record["metrics"]["steps"] <= 10
     assert "BC w/ ResNet + Metric Map" in (tmp_path / "eval" / "results.md").read_text()

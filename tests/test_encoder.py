@@ -1,14 +1,17 @@
 """Encoder checkpoints, the feature cache, pose-contrastive pairs, place recognition."""
 
 import os
+import sys
 
 import numpy as np
 import pytest
 import torch
 import torchvision
 
+from nrns.agent.behavior import BCAgentSpec
+from nrns.agent.spec import AgentSpec
 from nrns.data.datamodules import pose_positive_pairs
-from nrns.errors import CheckpointError
+from nrns.errors import CheckpointError, ConfigError
 from nrns.eval.place_recognition import far_likeness, retrieval_hits
 from nrns.models.checkpoints import save_state_dict
 from nrns.models.encoder import (
@@ -19,8 +22,9 @@ from nrns.models.encoder import (
     encode_frames,
     inference_encoder,
     load_trunk,
+    onnx_trunk,
 )
-from nrns.models.encoder_config import EncoderConfig, encoder_key
+from nrns.models.encoder_config import AgentEncoderConfig, EncoderConfig, encoder_key
 
 
 def test_places365_style_checkpoint_loads(tmp_path):
@@ -87,6 +91,30 @@ def test_episode_features_encode_each_distinct_frame_once():
         assert torch.equal(first, encode_frame(config, frame))
     finally:
         hook.remove()
+
+
+def test_onnx_runtime_gives_torch_features_whatever_the_batch(tmp_path):
+    """ONNX Runtime runs the trunk the checkpoint holds: each frame's features within 1e-5 of
+    torch's, and a frame's features the same alone and in a batch."""
+    encoder = build_encoder(EncoderConfig(seed=7, input_height=48, input_width=64))
+    save_state_dict(encoder.trunk, tmp_path / "w.pt")
+    config = EncoderConfig(checkpoint=tmp_path / "w.pt", input_height=48, input_width=64)
+    frames = np.random.default_rng(1).integers(0, 256, (5, 60, 80, 3), dtype=np.uint8)
+    alone = torch.cat([encode_frame(config, frame, "onnx") for frame in frames])
+    torch.testing.assert_close(alone, torch.cat([encode_frame(config, frame) for frame in frames]), atol=1e-5, rtol=0)
+    with torch.inference_mode():
+        batched = onnx_trunk(config)(inference_encoder(config).preprocess(torch.as_tensor(frames)))
+    assert torch.equal(batched, alone)
+    assert onnx_trunk(config) is onnx_trunk(config)
+    with pytest.raises(ValueError, match="encoder runtime must be one of onnx, torch, got 'tf'"):
+        encode_frame(config, frames[0], "tf")
+
+
+def test_an_agent_on_onnx_without_onnxruntime_is_refused_before_it_runs(monkeypatch):
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)
+    spec = BCAgentSpec(encoder=AgentEncoderConfig(seed=123, input_height=48, input_width=64))
+    with pytest.raises(ConfigError, match=r"agent.encoder.runtime is onnx, which needs onnxruntime"):
+        AgentSpec.check(spec)  # the encoder's part of the check (this spec has no network file to read)
 
 
 def test_bad_checkpoints_are_named(tmp_path):

@@ -129,14 +129,14 @@ def learned_agent(folder: Path, encoder_size: tuple[int, int] = (96, 128)):
     from nrns.agent.modules import LearnedDistance, LearnedTarget
     from nrns.agent.nrns_agent import NRNSAgentSpec
     from nrns.models.distance import DistanceNetwork
-    from nrns.models.encoder_config import EncoderConfig
+    from nrns.models.encoder_config import AgentEncoderConfig
     from nrns.models.target import TargetNetwork
 
     torch.manual_seed(0)
     distance, target = folder / "distance.pt", folder / "target.pt"
     torch.save(DistanceNetwork().state_dict(), distance)
     torch.save(TargetNetwork().state_dict(), target)
-    encoder = EncoderConfig(input_height=encoder_size[0], input_width=encoder_size[1])
+    encoder = AgentEncoderConfig(input_height=encoder_size[0], input_width=encoder_size[1])
     return NRNSAgentSpec(target=LearnedTarget(target), distance=LearnedDistance(distance), encoder=encoder)
 
 

@@ -18,7 +18,7 @@ from nrns.agent.trace import StepTrace
 from nrns.models.behavior import BehaviorCloningNetwork, MetricMapBCNetwork
 from nrns.models.checkpoints import load_network
 from nrns.models.encoder import EpisodeFeatures
-from nrns.models.encoder_config import EncoderConfig
+from nrns.models.encoder_config import AgentEncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
 
@@ -34,7 +34,7 @@ class BCAgentSpec(AgentSpec):
     network_class = BehaviorCloningNetwork
     name = "BC w/ ResNet + GRU"
 
-    def __init__(self, checkpoint: Optional[Path] = None, encoder: EncoderConfig = EncoderConfig()):
+    def __init__(self, checkpoint: Optional[Path] = None, encoder: AgentEncoderConfig = AgentEncoderConfig()):
         self.checkpoint = checkpoint
         self.encoder = encoder
 
@@ -80,9 +80,9 @@ class BCMapAgentSpec(BCAgentSpec):
 
 
 class BehaviorCloningAgent:
-    def __init__(self, network: torch.nn.Module, encoder: EncoderConfig, recent: RecentMap | None = None):
+    def __init__(self, network: torch.nn.Module, encoder: AgentEncoderConfig, recent: RecentMap | None = None):
         self.network = network
-        self.features = EpisodeFeatures(encoder)
+        self.features = EpisodeFeatures(encoder, encoder.runtime)
         self.recent = recent
         self.goal = None
         self.hidden = None

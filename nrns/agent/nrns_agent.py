@@ -59,7 +59,7 @@ from nrns.agent.trace import ExpansionTrace, PlanTrace, StepTrace
 from nrns.errors import ConfigError
 from nrns.explorable import DIRECTIONS_DEG, FRONTIER_DISTANCE, SECTOR_DEG, ExplorableAreaConfig, free_directions
 from nrns.geometry import Pose2, body_to_world, polar_to_body, relative_pose
-from nrns.models.encoder_config import EncoderConfig
+from nrns.models.encoder_config import AgentEncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Action, Observation
 
@@ -200,7 +200,7 @@ class NRNSAgentSpec(AgentSpec):
         explorable: Optional[ExplorableModule] = None,
         target: Optional[TargetModule] = None,
         distance: Optional[DistanceModule] = None,
-        encoder: EncoderConfig = EncoderConfig(),
+        encoder: AgentEncoderConfig = AgentEncoderConfig(),
         switch_threshold: float = 0.5,
         approach: GoalApproach = GoalApproach(),
         last_mile: Optional[LastMileConfig] = None,
@@ -317,7 +317,7 @@ class NRNSAgent:
         if spec.needs_features:
             from nrns.models.encoder import EpisodeFeatures
 
-            self.features = EpisodeFeatures(spec.encoder)
+            self.features = EpisodeFeatures(spec.encoder, spec.encoder.runtime)
         self._start_episode(None, None, None)
 
     def _start_episode(

@@ -17,7 +17,7 @@ import numpy as np
 from nrns.agent.modules import GroundTruth
 from nrns.agent.trace import StepTrace
 from nrns.config import Configurable
-from nrns.models.encoder_config import EncoderConfig
+from nrns.models.encoder_config import AgentEncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Observation
 
@@ -35,7 +35,7 @@ class Agent(Protocol):
 class AgentSpec(Configurable):
     """An agent's config. ``encoder`` is the image encoder its networks were trained with."""
 
-    encoder: EncoderConfig
+    encoder: AgentEncoderConfig
 
     @property
     def label(self) -> str:
@@ -60,10 +60,12 @@ class AgentSpec(Configurable):
         """Read every file the agent needs (its checkpoints, the encoder's), so that a bad
         one is found before any episode runs; errors name the config key under ``key``
         (or, for a module, ``module_keys[module]`` where given)."""
-        from nrns.models.encoder import inference_encoder
+        from nrns.models.encoder import inference_encoder, onnx_trunk
 
         if self.needs_features:
             inference_encoder(self.encoder, f"{key}.encoder.checkpoint")
+            if self.encoder.runtime == "onnx":
+                onnx_trunk(self.encoder, f"{key}.encoder.runtime")
 
     def make(
         self,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
-from typing import Callable
+from typing import Callable, TypeVar
 
 import torch
 from torch import nn
@@ -78,8 +78,11 @@ def file_version(path: Path | None) -> tuple | None:
     return str(path), stat and stat.st_mtime_ns, stat and stat.st_size
 
 
-def shared(key: tuple, build: Callable[[], nn.Module]) -> nn.Module:
-    """The module ``build`` makes, made once per process and ``key``. Agents are made per
+Shared = TypeVar("Shared")
+
+
+def shared(key: tuple, build: Callable[[], Shared]) -> Shared:
+    """The module (or runtime session) ``build`` makes, made once per process and ``key``. Agents are made per
     episode and only run their networks (eval mode, inference only), so they share them:
     building and loading one costs 10-100 ms."""
     if key not in _shared:

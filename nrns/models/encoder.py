@@ -18,7 +18,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from nrns.models.checkpoints import file_version, load_state_dict, read_state_dict, shared
-from nrns.models.encoder_config import FEATURE_DIM, EncoderConfig
+from nrns.models.encoder_config import FEATURE_DIM, RUNTIMES, EncoderConfig
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -87,12 +87,28 @@ def inference_encoder(config: EncoderConfig, key: str = "agent.encoder.checkpoin
     return shared(version, lambda: build_encoder(config, key))
 
 
+def onnx_trunk(config: EncoderConfig, key: str = "agent.encoder.runtime"):
+    """The shared encoder's trunk for ONNX Runtime (`nrns.models.encoder_onnx`), made once
+    per process, checkpoint version and thread count."""
+    from nrns.models.encoder_onnx import OnnxTrunk
+
+    version = ("onnx", file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
+    encoder = inference_encoder(config)
+    return shared((*version, torch.get_num_threads()), lambda: OnnxTrunk(encoder, key))
+
+
 @torch.no_grad()
-def encode_frame(config: EncoderConfig, rgb) -> torch.Tensor:
+def encode_frame(config: EncoderConfig, rgb, runtime: str = "torch") -> torch.Tensor:
     """(1, 512) feature of one uint8 frame (H, W, 3) by the process's shared encoder
-    (`inference_encoder`): what agents call at each view."""
+    (`inference_encoder`), its trunk run by ``runtime`` (`RUNTIMES`): what agents call at
+    each view."""
+    if runtime not in RUNTIMES:
+        raise ValueError(f"encoder runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
     with torch.inference_mode():
-        return encode_frames(inference_encoder(config), torch.as_tensor(rgb)[None])
+        frames = torch.as_tensor(rgb)[None]
+        if runtime == "torch":
+            return encode_frames(inference_encoder(config), frames)
+        return onnx_trunk(config)(inference_encoder(config).preprocess(frames))
 
 
 class EpisodeFeatures:
@@ -101,11 +117,13 @@ class EpisodeFeatures:
     An agent pressed against a wall, or turning back and forth, sees the same frame again:
     the trained BC w/ ResNet + GRU had seen 59% of its frames before in the same episode on
     the val episodes, and the encoder is half of its step. A frame is known by a 128-bit
-    digest of its pixels and its shape; the features are those `encode_frame` gives, bit for
-    bit. `clear` at each episode's start keeps the memory to one episode's frames."""
+    digest of its pixels and its shape; the features are those `encode_frame` gives (by
+    ``runtime``), bit for bit. `clear` at each episode's start keeps the memory to one
+    episode's frames."""
 
-    def __init__(self, config: EncoderConfig):
+    def __init__(self, config: EncoderConfig, runtime: str = "torch"):
         self.config = config
+        self.runtime = runtime
         self.known: dict[tuple, torch.Tensor] = {}
 
     def __call__(self, rgb: np.ndarray) -> torch.Tensor:
@@ -114,7 +132,7 @@ class EpisodeFeatures:
         key = (frame.shape, hashlib.blake2b(frame.data, digest_size=16).digest())
         feature = self.known.get(key)
         if feature is None:
-            feature = self.known[key] = encode_frame(self.config, frame)
+            feature = self.known[key] = encode_frame(self.config, frame, self.runtime)
         return feature
 
     def clear(self) -> None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 from jsonargparse.typing import NonNegativeInt, PositiveInt
 
@@ -36,6 +36,23 @@ class EncoderConfig:
     @property
     def description(self) -> str:
         return f"{self.checkpoint or f'random seed {self.seed}'} ({self.input_height}x{self.input_width})"
+
+
+RUNTIMES = ("onnx", "torch")
+
+
+@dataclass
+class AgentEncoderConfig(EncoderConfig):
+    """An encoder as agents run it, one frame at a time.
+
+    Args:
+        runtime: what runs the trunk on each frame: ``onnx`` (ONNX Runtime, about 1.5x
+            faster than torch on one CPU core, features within a few 1e-6 of torch's;
+            tools/bench_encoder_runtime.py) or ``torch``. Training, graphs and feature caches
+            encode in batches with torch either way.
+    """
+
+    runtime: Literal["onnx", "torch"] = "onnx"
 
 
 def encoder_key(config: EncoderConfig) -> str:
