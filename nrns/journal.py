@@ -92,10 +92,11 @@ def run_journaled(
     initializer: Callable | None = None,
     initargs: Iterable = (),
     on_record: Callable[[dict], None] | None = None,
+    batches: bool = False,
 ) -> None:
     """``work(item)`` (a picklable function, run after ``initializer(*initargs)``) for every
-    pending item; each record it returns is appended to ``journal``, then passed to
-    ``on_record``. ``workers`` None uses every core."""
+    pending item; each record it returns (with ``batches``, each of the list it returns) is
+    appended to ``journal``, then passed to ``on_record``. ``workers`` None uses every core."""
     workers = max(1, min(workers or os.cpu_count() or 1, len(pending) or 1))
     try:
         handle = open(journal, "a")
@@ -103,7 +104,11 @@ def run_journaled(
         raise RunFolderError(f"{journal}: cannot write: {error.strerror or error}") from error
     with handle:
 
-        def finish(record: dict) -> None:
+        def finish(result) -> None:
+            for record in result if batches else [result]:
+                journal_one(record)
+
+        def journal_one(record: dict) -> None:
             try:
                 handle.write(json.dumps(record, sort_keys=True) + "\n")
                 handle.flush()

@@ -16,8 +16,8 @@ from nrns.agent.nrns_agent import NRNSAgentSpec
 from nrns.cli import main as cli
 from nrns.data.datamodules import BehaviorData
 from nrns.errors import CheckpointError, ConfigError
-from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, save_episodes
-from nrns.eval.runner import RESULTS, EvalConfig, run_evaluation
+from nrns.eval.episodes import EpisodeGenerationConfig, generate_episodes, load_episodes, save_episodes
+from nrns.eval.runner import RESULTS, EvalConfig, episode_seed, lockstep_groups, run_episode, run_evaluation
 from nrns.eval.sweep import SweepRow, run_sweep
 from nrns.geometry import Pose2
 from nrns.models.behavior import BehaviorCloningNetwork
@@ -77,6 +77,15 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
     spec = BCAgentSpec(checkpoint=checkpoint, encoder=AGENT_ENCODER)
     records = evaluate(spec, episodes, tmp_path / "eval", 20, record="all")
     assert len(records) == 2 and all(0 < r["metrics"]["steps"] <= 20 for r in records)
+    # The two episodes of one scene ran side by side, their frames encoded together: each as alone.
+    both = load_episodes(episodes)
+    assert lockstep_groups(WorldConfig(), spec, both) == [tuple(both)]
+    alone = [run_episode(apartment_sim, spec, WorldConfig(), e, episode_seed(0, e.episode_id), 20) for e in both]
+    assert [r["metrics"] for r in records] == [r["metrics"] for r in alone]
+    torch_spec = BCAgentSpec(
+        checkpoint=checkpoint, encoder=AgentEncoderConfig(input_height=48, input_width=64, runtime="torch")
+    )
+    assert lockstep_groups(WorldConfig(), torch_spec, both) == [(e,) for e in both]
     assert "BC w/ ResNet + GRU" in (tmp_path / "eval" / "results.md").read_text()
     # Recordings of a map-less agent: what it saw and where it went, no graph.
     recordings = sorted((tmp_path / "eval" / "recordings").glob("*.rrd"))

@@ -20,6 +20,7 @@ from nrns.models.encoder import (
     build_encoder,
     encode_frame,
     encode_frames,
+    encode_new_frames,
     inference_encoder,
     load_trunk,
     onnx_trunk,
@@ -108,6 +109,19 @@ def test_onnx_runtime_gives_torch_features_whatever_the_batch(tmp_path):
     assert onnx_trunk(config) is onnx_trunk(config)
     with pytest.raises(ValueError, match="encoder runtime must be one of onnx, torch, got 'tf'"):
         encode_frame(config, frames[0], "tf")
+
+
+def test_new_frames_of_several_episodes_encoded_together_get_their_features_alone():
+    config = EncoderConfig(seed=8, input_height=48, input_width=64)
+    frames = np.random.default_rng(2).integers(0, 256, (3, 60, 80, 3), dtype=np.uint8)
+    caches = [EpisodeFeatures(config, "onnx") for _ in frames]
+    known = caches[1](frames[1])
+    assert encode_new_frames(caches, list(frames)) == [1, 0, 1]
+    for cache, frame in zip(caches, frames):
+        assert torch.equal(cache(frame), encode_frame(config, frame, "onnx"))
+    assert caches[1](frames[1]) is known
+    with pytest.raises(ValueError, match="only by one encoder on ONNX Runtime"):
+        encode_new_frames([EpisodeFeatures(config, "torch")], [frames[0]])
 
 
 def test_an_agent_on_onnx_without_onnxruntime_is_refused_before_it_runs(monkeypatch):

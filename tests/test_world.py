@@ -33,6 +33,22 @@ def test_same_seed_same_first_frame_and_different_seeds_differ(apartment_sim):
     assert not np.array_equal(first.rgb, other.rgb)
 
 
+def test_a_twin_runs_its_own_episode_in_the_same_scene(apartment_sim):
+    apartment_sim.reset("apartment_00005", seed=3)
+    twin = apartment_sim.twin()
+    assert twin.building is apartment_sim.building and twin.navigation_map() is apartment_sim.navigation_map()
+    pose = apartment_sim.true_pose
+    twin.reset("apartment_00005", seed=4)
+    assert twin.building is apartment_sim.building, "the scene is not loaded again"
+    assert twin.true_pose != pose
+    for _ in range(3):
+        twin.step(Action.TURN_LEFT)
+    assert apartment_sim.true_pose == pose
+    again = apartment_sim.step(Action.TURN_LEFT)
+    np.testing.assert_array_equal(again.rgb, twin.render(apartment_sim.true_pose)[0])
+    assert relative_pose(pose, apartment_sim.true_pose).heading == pytest.approx(math.radians(15))
+
+
 @pytest.mark.parametrize("distance", [0.75, 2.0, 4.5])
 def test_depth_to_a_wall_at_a_known_distance(apartment_sim, distance):
     room = Building("apartment", 0, 2.6, (Room("office", 0.0, 0.0, 6.0, 4.0),), (), (), ())

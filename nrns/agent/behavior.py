@@ -42,6 +42,10 @@ class BCAgentSpec(AgentSpec):
     def label(self) -> str:
         return f"{self.name} ({self.checkpoint})"
 
+    @property
+    def encodes_every_frame(self) -> bool:
+        return True
+
     def checkpoints(self) -> dict[str, Path | None]:
         return {"checkpoint": self.checkpoint}
 

@@ -52,6 +52,14 @@ class AgentSpec(Configurable):
         """Whether any of its networks reads image features (else it skips the encoder)."""
         return True
 
+    @property
+    def encodes_every_frame(self) -> bool:
+        """Whether its agents encode each new frame they see at each step, first thing in
+        `Agent.act`, through their ``features`` (`nrns.models.encoder.EpisodeFeatures`): the
+        evaluator then runs several episodes side by side and encodes their frames in one
+        batch (`nrns.eval.runner.run_lockstep`)."""
+        return False
+
     def checkpoints(self) -> dict[str, Path | None]:
         """Every checkpoint the agent reads, by its config key below ``agent``."""
         raise NotImplementedError

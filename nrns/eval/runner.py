@@ -77,86 +77,143 @@ RECORD_MODES = get_args(RecordMode)
 RECORDINGS = "recordings"
 
 
-def run_episode(
-    sim,
-    spec: AgentSpec,
-    world: WorldConfig,
-    episode: Episode,
-    seed: int,
-    max_steps: int,
-    record: RecordMode = "none",
-    recordings: Path | None = None,
-    settings: Sequence[str] = (),
-) -> dict:
-    """One episode: reset at the start pose, render the goal image, act until stop or
-    ``max_steps``; returns the episode's record. With ``record`` ``all`` (or ``failures``,
-    for an episode that fails by the NRNS rule) it is also written to
-    ``recordings/<episode_id>.rrd``, with ``settings`` in its metadata."""
-    check_record(record, recordings)
-    began = time.perf_counter()
-    obs = sim.reset(episode.scene_id, episode.start, seed=seed)
-    goal_rgb, _ = sim.render(episode.goal)
-    truth = GroundTruth(sim, episode.start, episode.goal) if spec.needs_truth else None
-    agent = spec.make(world.camera, world.agent, truth=truth, seed=seed, max_steps=max_steps)
-    agent.reset(goal_rgb)
-    goal = episode.goal.xy
-    recorder = None
-    if record != "none":
-        from nrns.viz.episode import EpisodeRecorder, PendingRecording
+class EpisodeRun:
+    """One episode, a step at a time: reset at the start pose, render the goal image, act
+    until stop or ``max_steps`` (`run_episode` runs one to its end, `run_lockstep` several
+    side by side). With ``record`` ``all`` (or ``failures``, for an episode that fails by
+    the NRNS rule) it is also written to ``recordings/<episode_id>.rrd``, with ``settings``
+    in its metadata. ``seconds`` counts the time spent on it alone."""
 
-        info = [
-            f"scene: {episode.scene_id}",
-            f"setting: {episode.path_type}, {episode.difficulty}",
-            f"geodesic distance: {episode.geodesic_distance:.2f} m",
-            f"start: {pose_text(episode.start)}",
-            f"goal: {pose_text(episode.goal)}",
-            f"seed: {seed}",
-            *settings,
-        ]
-        path, navmap = Path(recordings) / f"{episode.episode_id}.rrd", sim.navigation_map()
+    def __init__(
+        self,
+        sim,
+        spec: AgentSpec,
+        world: WorldConfig,
+        episode: Episode,
+        seed: int,
+        max_steps: int,
+        record: RecordMode = "none",
+        recordings: Path | None = None,
+        settings: Sequence[str] = (),
+    ):
+        check_record(record, recordings)
+        began = time.perf_counter()
+        self.sim, self.episode, self.seed, self.max_steps, self.record = sim, episode, seed, max_steps, record
+        self.observation = sim.reset(episode.scene_id, episode.start, seed=seed)
+        goal_rgb, _ = sim.render(episode.goal)
+        truth = GroundTruth(sim, episode.start, episode.goal) if spec.needs_truth else None
+        self.agent = spec.make(world.camera, world.agent, truth=truth, seed=seed, max_steps=max_steps)
+        self.agent.reset(goal_rgb)
+        self.recorder = None
+        if record != "none":
+            from nrns.viz.episode import EpisodeRecorder, PendingRecording
 
-        def make() -> EpisodeRecorder:
-            return EpisodeRecorder(path, episode, navmap, goal_rgb, info)
+            info = [
+                f"scene: {episode.scene_id}",
+                f"setting: {episode.path_type}, {episode.difficulty}",
+                f"geodesic distance: {episode.geodesic_distance:.2f} m",
+                f"start: {pose_text(episode.start)}",
+                f"goal: {pose_text(episode.goal)}",
+                f"seed: {seed}",
+                *settings,
+            ]
+            path, navmap = Path(recordings) / f"{episode.episode_id}.rrd", sim.navigation_map()
 
-        recorder = PendingRecording(make) if record == "failures" else make()
-    positions, collisions, called_stop = [sim.true_pose.xy], 0, False
-    try:
-        for step in range(max_steps):
-            trace = agent.act(obs)
-            if recorder is not None:
-                recorder.step(step, obs, sim.true_pose, trace, collisions)
+            def make() -> EpisodeRecorder:
+                return EpisodeRecorder(path, episode, navmap, goal_rgb, info)
+
+            self.recorder = PendingRecording(make) if record == "failures" else make()
+        self.positions, self.collisions, self.called_stop = [sim.true_pose.xy], 0, False
+        self.done = max_steps == 0
+        self.seconds = time.perf_counter() - began
+
+    def advance(self) -> None:
+        """One step: the agent acts on the observation, the simulator moves (or it stops)."""
+        began = time.perf_counter()
+        try:
+            step = len(self.positions) - 1
+            trace = self.agent.act(self.observation)
+            if self.recorder is not None:
+                self.recorder.step(step, self.observation, self.sim.true_pose, trace, self.collisions)
             if trace.action == Action.STOP:
-                called_stop = True
-                break
-            obs = sim.step(trace.action)
-            positions.append(sim.true_pose.xy)
-            collisions += obs.collided
+                self.called_stop = self.done = True
+                return
+            self.observation = self.sim.step(trace.action)
+            self.positions.append(self.sim.true_pose.xy)
+            self.collisions += self.observation.collided
+            self.done = step + 1 >= self.max_steps
+        except BaseException:
+            self.abandon()
+            raise
+        finally:
+            self.seconds += time.perf_counter() - began
+
+    def abandon(self) -> None:
+        """Drop its recording (a run cut short records nothing)."""
+        if self.recorder is not None:
+            self.recorder.close(keep=False)
+
+    def result(self) -> dict:
+        """The episode's record (its recording written where ``record`` keeps it)."""
+        began = time.perf_counter()
+        episode, goal = self.episode, self.episode.goal.xy
+        outcome = EpisodeTrace(
+            np.array(self.positions),
+            goal,
+            episode.geodesic_distance,
+            self.called_stop,
+            self.collisions,
+            lambda p: self.sim.geodesic_distance(p, goal),
+            self.max_steps,
+        )
+        result = {
+            "episode_id": episode.episode_id,
+            "scene_id": episode.scene_id,
+            "path_type": episode.path_type,
+            "difficulty": episode.difficulty,
+            "seed": self.seed,
+            "metrics": {k: round(v, 6) for k, v in evaluate(outcome).items()},
+            "seconds": round(self.seconds + time.perf_counter() - began, 3),
+        }
+        if self.recorder is not None:
+            keep = self.record == "all" or result["metrics"]["success"] < 1.0
+            self.recorder.finish(len(self.positions) - 1, self.sim.true_pose, self.collisions, result, keep)
+        return result
+
+
+def run_episode(sim, spec: AgentSpec, world: WorldConfig, episode: Episode, seed: int, max_steps: int, *args) -> dict:
+    """One episode to its end (`EpisodeRun`, whose arguments it takes); returns its record."""
+    run = EpisodeRun(sim, spec, world, episode, seed, max_steps, *args)
+    while not run.done:
+        run.advance()
+    return run.result()
+
+
+def run_lockstep(sims: Sequence, spec: AgentSpec, world: WorldConfig, episodes, seeds, max_steps: int, *args):
+    """Episodes side by side, each on its own simulator (of one scene, `twin`s sharing its
+    renderer), a step of each in turn, for agents that encode every new frame
+    (`AgentSpec.encodes_every_frame`): each round's new frames are encoded in one batch,
+    which ONNX Runtime makes about twice as cheap per frame and gives each frame the features
+    it has alone, so every record is the one `run_episode` gives (its ``seconds`` share the
+    batch's time by frame). Returns the records in episode order."""
+    from nrns.models.encoder import encode_new_frames
+
+    runs = []
+    try:
+        for sim, episode, seed in zip(sims, episodes, seeds):
+            runs.append(EpisodeRun(sim, spec, world, episode, seed, max_steps, *args))
+        while active := [run for run in runs if not run.done]:
+            began = time.perf_counter()
+            encoded = encode_new_frames([run.agent.features for run in active], [run.observation.rgb for run in active])
+            share = (time.perf_counter() - began) / max(len(encoded), 1)
+            for run, new in zip(active, encoded):
+                run.seconds += share * new
+                run.advance()
+        return [run.result() for run in runs]
     except BaseException:
-        if recorder is not None:
-            recorder.close(keep=False)
+        for run in runs:
+            run.abandon()
         raise
-    outcome = EpisodeTrace(
-        np.array(positions),
-        goal,
-        episode.geodesic_distance,
-        called_stop,
-        collisions,
-        lambda p: sim.geodesic_distance(p, goal),
-        max_steps,
-    )
-    result = {
-        "episode_id": episode.episode_id,
-        "scene_id": episode.scene_id,
-        "path_type": episode.path_type,
-        "difficulty": episode.difficulty,
-        "seed": seed,
-        "metrics": {k: round(v, 6) for k, v in evaluate(outcome).items()},
-        "seconds": round(time.perf_counter() - began, 3),
-    }
-    if recorder is not None:
-        keep = record == "all" or result["metrics"]["success"] < 1.0
-        recorder.finish(len(positions) - 1, sim.true_pose, collisions, result, keep)
-    return result
 
 
 def check_record(record: str, recordings: Path | None) -> None:
@@ -200,20 +257,33 @@ def _init_worker(
     )
 
 
-def _run(episode: Episode) -> dict:
+def _run(group: tuple[Episode, ...]) -> list[dict]:
+    """The records of a group of episodes (`lockstep_groups`): side by side where it holds
+    more than one."""
     w = _worker
-    seed = episode_seed(w["config"].seed, episode.episode_id)
-    return run_episode(
-        w["sim"],
-        w["spec"],
-        w["world"],
-        episode,
-        seed,
-        w["config"].max_steps,
-        w["record"],
-        w["recordings"],
-        w["settings"],
-    )
+    seeds = [episode_seed(w["config"].seed, episode.episode_id) for episode in group]
+    rest = (w["config"].max_steps, w["record"], w["recordings"], w["settings"])
+    if len(group) == 1:
+        return [run_episode(w["sim"], w["spec"], w["world"], group[0], seeds[0], *rest)]
+    sim = w["sim"]
+    sim.load(group[0].scene_id)
+    return run_lockstep([sim, *(sim.twin() for _ in group[1:])], w["spec"], w["world"], group, seeds, *rest)
+
+
+LOCKSTEP = 12  # episodes of one scene run side by side, for agents that encode every frame
+
+
+def lockstep_groups(world: WorldConfig, spec: AgentSpec, episodes: Sequence[Episode]) -> list[tuple[Episode, ...]]:
+    """The episodes in work items: up to `LOCKSTEP` of a scene together (in their order)
+    where the agent encodes every new frame on ONNX Runtime in the embedded world (whose
+    simulators can `twin`), else one each."""
+    together = world.habitat is None and spec.encodes_every_frame and spec.encoder.runtime == "onnx"
+    if not together:
+        return [(episode,) for episode in episodes]
+    by_scene: dict[str, list[Episode]] = {}
+    for episode in episodes:
+        by_scene.setdefault(episode.scene_id, []).append(episode)
+    return [tuple(e[i : i + LOCKSTEP]) for e in by_scene.values() for i in range(0, len(e), LOCKSTEP)]
 
 
 def select_episodes(config: EvalConfig) -> list[Episode]:
@@ -412,7 +482,8 @@ def _evaluate(world, spec, config, out, episodes, journal, workers, progress, re
         bar.update(1)
         bar.set_postfix(success=f"{np.mean([r['metrics']['success'] for r in done.values()]):.2f}")
 
-    run_journaled(journal, pending, _run, workers, _init_worker, (world, spec, config, record, out), finished)
+    groups = lockstep_groups(world, spec, pending)
+    run_journaled(journal, groups, _run, workers, _init_worker, (world, spec, config, record, out), finished, True)
     bar.close()
     return [done[e.episode_id] for e in episodes]
 

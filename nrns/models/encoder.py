@@ -129,7 +129,7 @@ class EpisodeFeatures:
     def __call__(self, rgb: np.ndarray) -> torch.Tensor:
         """(1, 512) feature of one uint8 frame (H, W, 3); callers must not change it in place."""
         frame = np.ascontiguousarray(rgb)
-        key = (frame.shape, hashlib.blake2b(frame.data, digest_size=16).digest())
+        key = frame_key(frame)
         feature = self.known.get(key)
         if feature is None:
             feature = self.known[key] = encode_frame(self.config, frame, self.runtime)
@@ -137,6 +137,31 @@ class EpisodeFeatures:
 
     def clear(self) -> None:
         self.known.clear()
+
+
+def frame_key(frame: np.ndarray) -> tuple:
+    """What tells a contiguous frame from another: its shape and a digest of its pixels."""
+    return frame.shape, hashlib.blake2b(frame.data, digest_size=16).digest()
+
+
+@torch.no_grad()
+def encode_new_frames(caches: list[EpisodeFeatures], frames: list[np.ndarray]) -> list[int]:
+    """File in each cache (all of one encoder on ONNX Runtime) the features of its frame
+    where it has none yet, the new frames encoded in one batch (each gets the features it
+    gets alone); returns how many each cache got (0 or 1)."""
+    frames = [np.ascontiguousarray(rgb) for rgb in frames]
+    keys = [frame_key(frame) for frame in frames]
+    new = [i for i, (cache, key) in enumerate(zip(caches, keys)) if key not in cache.known]
+    if new:
+        config = caches[new[0]].config
+        if any(caches[i].config != config or caches[i].runtime != "onnx" for i in new):
+            raise ValueError("frames are encoded together only by one encoder on ONNX Runtime")
+        with torch.inference_mode():
+            batch = torch.as_tensor(np.stack([frames[i] for i in new]))
+            features = onnx_trunk(config)(inference_encoder(config).preprocess(batch))
+        for i, feature in zip(new, features):
+            caches[i].known[keys[i]] = feature[None].clone()
+    return [int(i in new) for i in range(len(caches))]
 
 
 def encode_frames(encoder: ResNetEncoder, rgb, batch_size: int = 64) -> torch.Tensor:

@@ -57,6 +57,16 @@ class EmbeddedSimulator:
         self._scene = None if isinstance(scene, Building) else scene
         return building
 
+    def twin(self) -> EmbeddedSimulator:
+        """Another simulator in the scene loaded here, with an episode of its own (pose,
+        odometry, noise), sharing this one's building, navigation map and renderer: episodes
+        of one scene side by side, the scene loaded once (`nrns.eval.runner.run_lockstep`)."""
+        if self.building is None:
+            raise RuntimeError("twin() called before load()")
+        twin = EmbeddedSimulator(self.config)
+        twin.renderer, twin.building, twin.navmap, twin._scene = self.renderer, self.building, self.navmap, self._scene
+        return twin
+
     # ----------------------------------------------------------------- episodes
     def reset(self, scene: str | Building, pose: Pose2 | None = None, seed: int = 0) -> Observation:
         self.load(scene)
