@@ -52,7 +52,7 @@ def all_oracle_agent(**settings) -> NRNSAgentSpec:
     )
 
 
-def evaluate(spec, episodes: Path, out: Path, max_steps: int, record: str = "none") -> list[dict]:
+def evaluate(spec, episodes: Path, out: Path, max_steps: int, record: str = "none", lockstep: int = 1) -> list[dict]:
     """`run_evaluation` of ``spec`` on an episode file in the default world, in this process."""
     from nrns.eval.runner import EvalConfig, run_evaluation
     from nrns.sim.config import WorldConfig
@@ -60,7 +60,7 @@ def evaluate(spec, episodes: Path, out: Path, max_steps: int, record: str = "non
     return run_evaluation(
         WorldConfig(),
         spec,
-        EvalConfig(episodes=episodes, max_steps=max_steps),
+        EvalConfig(episodes=episodes, max_steps=max_steps, lockstep=lockstep),
         out,
         workers=1,
         progress=False,

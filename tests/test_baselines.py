@@ -75,17 +75,18 @@ def test_bc_fast_dev_run_through_the_cli_and_the_agent_runs_in_the_evaluator(tin
         episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:2]
     )
     spec = BCAgentSpec(checkpoint=checkpoint, encoder=AGENT_ENCODER)
-    records = evaluate(spec, episodes, tmp_path / "eval", 20, record="all")
+    records = evaluate(spec, episodes, tmp_path / "eval", 20, record="all", lockstep=12)
     assert len(records) == 2 and all(0 < r["metrics"]["steps"] <= 20 for r in records)
     # The two episodes of one scene ran side by side, their frames encoded together: each as alone.
     both = load_episodes(episodes)
-    assert lockstep_groups(WorldConfig(), spec, both) == [tuple(both)]
+    assert lockstep_groups(WorldConfig(), spec, both, 12) == [tuple(both)]
+    assert lockstep_groups(WorldConfig(), spec, both, 1) == [(e,) for e in both]
     alone = [run_episode(apartment_sim, spec, WorldConfig(), e, episode_seed(0, e.episode_id), 20) for e in both]
     assert [r["metrics"] for r in records] == [r["metrics"] for r in alone]
     torch_spec = BCAgentSpec(
         checkpoint=checkpoint, encoder=AgentEncoderConfig(input_height=48, input_width=64, runtime="torch")
     )
-    assert lockstep_groups(WorldConfig(), torch_spec, both) == [(e,) for e in both]
+    assert lockstep_groups(WorldConfig(), torch_spec, both, 12) == [(e,) for e in both]
     assert "BC w/ ResNet + GRU" in (tmp_path / "eval" / "results.md").read_text()
     # Recordings of a map-less agent: what it saw and where it went, no graph.
     recordings = sorted((tmp_path / "eval" / "recordings").glob("*.rrd"))
