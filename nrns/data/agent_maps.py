@@ -216,7 +216,7 @@ def _collect(episode) -> dict:
     metrics, so that the journal reads as an evaluation's)."""
     from nrns.eval import runner
 
-    record = runner._run(episode)
+    (record,) = runner._run((episode,))
     maps = runner._worker["spec"].distance.recorder.maps()
     maps.save(_worker["out"] / MAPS / f"{episode.episode_id}.npz")
     return {
