@@ -93,8 +93,13 @@ def onnx_trunk(config: EncoderConfig, key: str = "agent.encoder.runtime"):
     from nrns.models.encoder_onnx import OnnxTrunk
 
     version = ("onnx", file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
-    encoder = inference_encoder(config)
-    return shared((*version, torch.get_num_threads()), lambda: OnnxTrunk(encoder, key))
+    return shared((*version, torch.get_num_threads()), lambda: OnnxTrunk(inference_encoder(config), key))
+
+
+def onnx_features(config: EncoderConfig, frames: torch.Tensor) -> torch.Tensor:
+    """(B, 512) features of uint8 frames (B, H, W, 3), preprocessed as torch does, the trunk
+    on ONNX Runtime (a frame's features are the same in any batch)."""
+    return onnx_trunk(config)(inference_encoder(config).preprocess(frames))
 
 
 @torch.no_grad()
@@ -108,7 +113,7 @@ def encode_frame(config: EncoderConfig, rgb, runtime: str = "torch") -> torch.Te
         frames = torch.as_tensor(rgb)[None]
         if runtime == "torch":
             return encode_frames(inference_encoder(config), frames)
-        return onnx_trunk(config)(inference_encoder(config).preprocess(frames))
+        return onnx_features(config, frames)
 
 
 class EpisodeFeatures:
@@ -158,7 +163,7 @@ def encode_new_frames(caches: list[EpisodeFeatures], frames: list[np.ndarray]) -
             raise ValueError("frames are encoded together only by one encoder on ONNX Runtime")
         with torch.inference_mode():
             batch = torch.as_tensor(np.stack([frames[i] for i in new]))
-            features = onnx_trunk(config)(inference_encoder(config).preprocess(batch))
+            features = onnx_features(config, batch)
         for i, feature in zip(new, features):
             caches[i].known[keys[i]] = feature[None].clone()
     return [int(i in new) for i in range(len(caches))]
