@@ -1,8 +1,8 @@
 """`nrns reproduce`: the whole study in one resumable command.
 
 Each stage is the `nrns` command a user would run by hand (printed before it runs): passive
-videos of train and val scenes, encoder pretraining, graphs, G_T, G_D and the two BC
-baselines (ResNet + GRU, ResNet + Metric Map), test episodes, a sweep (Table 3's, with the
+videos of train and val scenes, encoder pretraining, graphs, G_T, G_D and the BC
+baselines (ResNet + GRU and ResNet + Metric Map, or those chosen), test episodes, a sweep (Table 3's, with the
 last-mile and random-frontier rows, or Tables 1/2's), the BC evaluations, and the learned
 agent of other studies on this study's episodes (Table 4: train on one world family, test on
 another). ``OUT/stages.jsonl`` journals every finished stage with its command line; a rerun
@@ -38,6 +38,7 @@ def _conf(*parts: str) -> str:
 
 STAGES = "stages.jsonl"
 MODULES = ("encoder", "target", "distance")  # the learned agent's trained networks
+BC_MODELS = {"bc": "BC w/ ResNet + GRU", "bc_map": "BC w/ ResNet + Metric Map"}  # configs and table rows
 
 
 @dataclass(frozen=True)
@@ -100,6 +101,26 @@ class StudyTraining:
 
     epochs: int = 10
     samples_per_scene: int = 1000
+
+
+@dataclass(frozen=True)
+class StudyBaselines(StudyTraining):
+    """The BC baselines and their training, the same for each.
+
+    Args:
+        epochs: training epochs (the best by validation accuracy is exported).
+        samples_per_scene: segments drawn per video.
+        models: which baselines run: ``bc`` (BC w/ ResNet + GRU), ``bc_map`` (BC w/ ResNet +
+            Metric Map).
+    """
+
+    epochs: int = 10
+    samples_per_scene: int = 50
+    models: tuple[str, ...] = tuple(BC_MODELS)
+
+    def __post_init__(self) -> None:
+        if not self.models or not set(self.models) <= set(BC_MODELS):
+            raise ValueError(f"bc.models {list(self.models)}: expected one or more of {list(BC_MODELS)}")
 
 
 @dataclass(frozen=True)
@@ -172,7 +193,7 @@ def study_stages(
     encoder: StudyEncoder,
     target: StudyTraining,
     distance: StudyTraining,
-    bc: StudyTraining | None,
+    bc: StudyBaselines | None,
     episodes: StudyEpisodes,
     evaluation: StudyEvaluation,
     out: Path,
@@ -182,7 +203,7 @@ def study_stages(
     pretrained encoder (known once it is trained); ``bc`` None leaves out the BC baselines.
     Episodes and evaluations of episode seed N go to ``OUT/seed<N>/``."""
     out = Path(out)
-    baselines = BC_MODELS if bc is not None else {}
+    baselines = [model for model in BC_MODELS if bc is not None and model in bc.models]
     data, train, tested = out / "data", out / "train", out / f"seed{episodes.seed}"
     family = videos.world_args()
     videos_config = _conf("data", "apartment_videos.yaml")
@@ -364,9 +385,6 @@ class StageError(InputError):
     """A stage's command failed; the stages before it stay done."""
 
 
-BC_MODELS = {"bc": "BC w/ ResNet + GRU", "bc_map": "BC w/ ResNet + Metric Map"}  # configs and table rows
-
-
 def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) -> None:
     """``OUT/results.md`` and ``OUT/results.csv`` (and the same in ``OUT/seed<N>/``): every
     sweep row, the BC baselines and the finished transfer rows, from their per-episode records."""
@@ -398,7 +416,7 @@ def reproduce(
     encoder: StudyEncoder = StudyEncoder(),
     target: StudyTraining = StudyTraining(epochs=30, samples_per_scene=10000),
     distance: StudyTraining = StudyTraining(epochs=10, samples_per_scene=1000),
-    bc: StudyTraining | None = StudyTraining(epochs=10, samples_per_scene=50),
+    bc: StudyBaselines | None = StudyBaselines(),
     episodes: StudyEpisodes = StudyEpisodes(),
     evaluation: StudyEvaluation = StudyEvaluation(),
     out: Path = Path("runs/reproduce"),
@@ -413,8 +431,8 @@ def reproduce(
         encoder: the encoder's pretraining.
         target: G_T's training (samples: pairs per scene).
         distance: G_D's training (samples: sub-graphs per scene).
-        bc: the BC baselines' training, each (samples: segments per video); null leaves
-            the baselines out (a "w/ noise" study, whose tables have only NRNS).
+        bc: the BC baselines and their training; null leaves them out (a "w/ noise"
+            study, whose tables have only NRNS).
         episodes: test episodes (another seed: other starts and goals, in OUT/seed<N>/).
         evaluation: step limit, workers and recordings of every evaluation.
         out: the study's folder.

@@ -81,9 +81,17 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
 
 
 def test_study_commands_of_the_other_tables(tmp_path):
-    from nrns.pipeline import StudyEncoder, StudyEpisodes, StudyEvaluation, StudyTraining, StudyVideos, study_stages
+    from nrns.pipeline import (
+        StudyBaselines,
+        StudyEncoder,
+        StudyEpisodes,
+        StudyEvaluation,
+        StudyTraining,
+        StudyVideos,
+        study_stages,
+    )
 
-    def commands(videos: StudyVideos, evaluation: StudyEvaluation, bc=StudyTraining()) -> dict[str, str]:
+    def commands(videos: StudyVideos, evaluation: StudyEvaluation, bc=StudyBaselines()) -> dict[str, str]:
         parts = (StudyEncoder(), StudyTraining(), StudyTraining(), bc, StudyEpisodes(), evaluation)
         return {s.name: s.command for s in study_stages(videos, *parts, out=tmp_path, encoder_key="k")}
 
@@ -97,5 +105,9 @@ def test_study_commands_of_the_other_tables(tmp_path):
     without_bc = commands(StudyVideos(noise=True), StudyEvaluation(rows="table1"), bc=None)
     assert not [s for s in without_bc if "bc" in s], "bc: null trains and runs no BC baseline"
     assert set(noisy_home) - set(without_bc) == {"train bc", "train bc_map", "bc evaluation", "bc_map evaluation"}
+    gru_only = commands(StudyVideos(), StudyEvaluation(), bc=StudyBaselines(models=("bc",)))
+    assert set(table3) - set(gru_only) == {"train bc_map", "bc_map evaluation"}, "bc.models: the baselines chosen"
+    with pytest.raises(ValueError, match=r"bc.models \['bc', 'gru'\]: expected one or more of \['bc', 'bc_map'\]"):
+        StudyBaselines(models=("bc", "gru"))
     with pytest.raises(ValueError, match=r"evaluation.rows 'tabel1' is not a config of conf/sweep/"):
         StudyEvaluation(rows="tabel1")
