@@ -22,6 +22,7 @@ distance:
 bc:
   epochs: 10
   samples_per_scene: 50
+  models: [bc]         # BC w/ ResNet + GRU, the paper's stronger baseline; [bc, bc_map] adds + Metric Map (~25 min)
 episodes:
   scenes: 50
   per_setting: 100
