@@ -5,7 +5,6 @@ back forgives only what a kill can do: a last line cut short."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import multiprocessing
 import os
@@ -85,24 +84,6 @@ def read_journal(path: Path, parse: Callable[[Path, int, str], dict]) -> list[di
     return records
 
 
-ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-@contextlib.contextmanager
-def one_thread_per_worker():
-    """Worker processes started inside it load their math libraries (OpenMP, OpenBLAS,
-    MKL read these variables when they load) on one thread each: there is a worker per
-    core, and a library's idle threads spin against the other workers' cores. A variable
-    already set is kept."""
-    added = [name for name in ONE_THREAD if name not in os.environ]
-    os.environ.update({name: "1" for name in added})
-    try:
-        yield
-    finally:
-        for name in added:
-            os.environ.pop(name, None)
-
-
 def run_journaled(
     journal: Path,
     pending: Sequence,
@@ -143,8 +124,8 @@ def run_journaled(
             for item in pending:
                 finish(work(item))
         elif pending:
-            with one_thread_per_worker():
-                pool = multiprocessing.get_context("spawn").Pool(workers, initializer, tuple(initargs))
-            with pool:
+            with multiprocessing.get_context("spawn").Pool(
+                workers, initializer=initializer, initargs=tuple(initargs)
+            ) as pool:
                 for record in pool.imap_unordered(work, pending, chunksize=1):
                     finish(record)

@@ -584,17 +584,3 @@ def test_an_explored_node_is_gone_back_to_once():
         lines += agent.lines
     assert lines[0].startswith("no unexplored node left here: back to node 0")
     assert lines[1] == "no unexplored node left anywhere: turn"
-
-
-def test_workers_start_with_one_thread_per_math_library(tmp_path, monkeypatch):
-    """A worker per core: OpenMP, OpenBLAS and MKL load on one thread in each, unless the
-    user set their variable; the parent's environment is left as it was."""
-    from nrns.journal import ONE_THREAD, run_journaled
-
-    for name in ONE_THREAD:
-        monkeypatch.delenv(name, raising=False)
-    monkeypatch.setenv("MKL_NUM_THREADS", "3")
-    seen = []
-    run_journaled(tmp_path / "threads.jsonl", list(ONE_THREAD), os.getenv, workers=2, on_record=seen.append)
-    assert sorted(seen) == ["1", "1", "3"]
-    assert "OMP_NUM_THREADS" not in os.environ and "OPENBLAS_NUM_THREADS" not in os.environ

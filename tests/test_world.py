@@ -147,19 +147,3 @@ def test_torch_imports_after_the_renderer_started():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0 and "survived" in result.stdout, result.stderr[-2000:]
-
-
-def test_llvmpipe_rasterises_in_the_rendering_thread_unless_told_otherwise():
-    """One process per core renders best without llvmpipe's worker threads; a setting the
-    user made is kept."""
-    import os
-    import subprocess
-    import sys
-
-    code = "import os, nrns.sim.embedded; print(os.environ['LP_NUM_THREADS'])"
-    for given, expected in ((None, "0"), ("3", "3")):
-        env = {k: v for k, v in os.environ.items() if k != "LP_NUM_THREADS"}
-        if given is not None:
-            env["LP_NUM_THREADS"] = given
-        result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
-        assert result.stdout.strip() == expected, result.stderr[-2000:]

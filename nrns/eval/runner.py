@@ -259,13 +259,10 @@ _worker: dict = {}
 def _init_worker(
     world: WorldConfig, spec: AgentSpec, config: EvalConfig, record: str = "none", out: Path | None = None
 ) -> None:
-    """One simulator per worker; torch and OpenCV on one thread, since the evaluator runs
-    one worker per core (several threads per worker spin against each other's cores)."""
-    import cv2
-
+    """One simulator per worker; torch on one thread, since the evaluator runs one worker
+    per core (several threads per worker spin against each other's cores)."""
     from nrns.sim import make_simulator
 
-    cv2.setNumThreads(1)
     if spec.needs_features:
         import torch
 
