@@ -1,9 +1,9 @@
 """`nrns reproduce`: the whole study in one resumable command.
 
 Each stage is the `nrns` command a user would run by hand (printed before it runs): passive
-videos of train and val scenes, encoder pretraining, graphs, G_T, G_D and the BC
-baselines (ResNet + GRU and ResNet + Metric Map, or those chosen), test episodes, a sweep (Table 3's, with the
-last-mile and random-frontier rows, or Tables 1/2's), the BC evaluations, and the learned
+videos of train and val scenes, encoder pretraining, graphs, G_T, G_D and the BC baselines
+(ResNet + GRU and ResNet + Metric Map, or those chosen), test episodes, a sweep (Table 3's,
+with the last-mile and random-frontier rows, or Tables 1/2's), the BC evaluations, and the learned
 agent of other studies on this study's episodes (Table 4: train on one world family, test on
 another). ``OUT/stages.jsonl`` journals every finished stage with its command line; a rerun
 skips those whose command line is the same, and a stage whose command changed runs again
@@ -96,7 +96,7 @@ class StudyTraining:
 
     Args:
         epochs: training epochs (the best by the module's metric is exported).
-        samples_per_scene: training samples drawn per scene (BC: segments per video).
+        samples_per_scene: training samples drawn per scene.
     """
 
     epochs: int = 10
