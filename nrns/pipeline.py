@@ -37,6 +37,7 @@ def _conf(*parts: str) -> str:
 
 
 STAGES = "stages.jsonl"
+ALL_SEEDS = "all_seeds"  # the tables over every episode seed of a study
 MODULES = ("encoder", "target", "distance")  # the learned agent's trained networks
 BC_MODELS = {"bc": "BC w/ ResNet + GRU", "bc_map": "BC w/ ResNet + Metric Map"}  # configs and table rows
 
@@ -385,30 +386,49 @@ class StageError(InputError):
     """A stage's command failed; the stages before it stay done."""
 
 
-def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) -> None:
-    """``OUT/results.md`` and ``OUT/results.csv`` (and the same in ``OUT/seed<N>/``): every
-    sweep row, the BC baselines and the finished transfer rows, from their per-episode records."""
+def study_journals(stages: list[Stage]) -> dict[str, Path]:
+    """Each table row's results journal, relative to a seed folder (``OUT/seed<N>/``): the
+    sweep's rows, the BC baselines and the other studies' agents (Table 4), in that order."""
     from nrns.config import parse_command
     from nrns.eval.commands import sweep
-    from nrns.eval.runner import RESULTS, finished_records
-    from nrns.eval.sweep import SweepRow, write_sweep_tables
+    from nrns.eval.runner import RESULTS
 
     sweep_argv = next(stage.argv for stage in stages if stage.name == "sweep")
-    rows = list(parse_command("nrns sweep", sweep, sweep_argv[1:]).kwargs["rows"])
-    tested = Path(out) / f"seed{episodes.seed}"
+    rows = parse_command("nrns sweep", sweep, sweep_argv[1:]).kwargs["rows"]
+    journals = {row.name: Path("sweep") / row.slug / RESULTS for row in rows}
     names = {stage.name for stage in stages}
-    records = {row.name: list(finished_records(tested / "sweep" / row.slug / RESULTS).values()) for row in rows}
-    for model, row in ((m, row) for m, row in BC_MODELS.items() if f"{m} evaluation" in names):
-        records[row] = list(finished_records(tested / model / RESULTS).values())
-        rows.append(SweepRow(row))
+    journals |= {row: Path(model) / RESULTS for model, row in BC_MODELS.items() if f"{model} evaluation" in names}
     for stage in (stage for stage in stages if stage.name.startswith("transfer ")):
-        folder = Path(stage.argv[stage.argv.index("--out") + 1])  # named as the other study
-        if (folder / RESULTS).is_file():
-            records[transfer_row(folder)] = list(finished_records(folder / RESULTS).values())
-            rows.append(SweepRow(transfer_row(folder)))
+        other = Path(stage.argv[stage.argv.index("--out") + 1]).name  # named as the other study
+        journals[transfer_row(Path(other))] = Path("transfer") / other / RESULTS
+    return journals
+
+
+def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) -> None:
+    """``OUT/results.md`` and ``OUT/results.csv`` (and the same in ``OUT/seed<N>/``): every
+    row whose evaluation has begun (an other study's agent waits for its training), from
+    their per-episode records. Once more than one episode seed has been run,
+    ``OUT/all_seeds/`` holds the same tables over the episodes of every seed."""
+    from nrns.eval.runner import finished_records
+    from nrns.eval.sweep import SweepRow, write_sweep_tables
+
+    out = Path(out)
+    journals = study_journals(stages)
     settings = [f"{stage.name}: `{stage.command}`" for stage in stages]
-    for folder in (tested, Path(out)):
-        write_sweep_tables(folder, rows, records, settings)
+
+    def write(folders: list[Path], tables: list[Path], lines: list[str]) -> None:
+        names = [name for name, journal in journals.items() if any((f / journal).is_file() for f in folders)]
+        records = {name: [r for f in folders for r in finished_records(f / journals[name]).values()] for name in names}
+        for table in tables:
+            write_sweep_tables(table, [SweepRow(name) for name in names], records, lines)
+
+    tested = out / f"seed{episodes.seed}"
+    write([tested], [tested, out], settings)
+    seeds = sorted((f for f in out.glob("seed*") if f.is_dir() and f.name[4:].isdigit()), key=lambda f: int(f.name[4:]))
+    if len(seeds) > 1:
+        pooled = f"episodes of every seed run, pooled: {', '.join(f.name for f in seeds)}"
+        (out / ALL_SEEDS).mkdir(exist_ok=True)
+        write(seeds, [out / ALL_SEEDS], [pooled, *settings])
 
 
 def reproduce(

@@ -3,6 +3,7 @@ and a rerun redoes nothing."""
 
 import csv
 import json
+from pathlib import Path
 
 import pytest
 
@@ -111,3 +112,56 @@ def test_study_commands_of_the_other_tables(tmp_path):
         StudyBaselines(models=("bc", "gru"))
     with pytest.raises(ValueError, match=r"evaluation.rows 'tabel1' is not a config of conf/sweep/"):
         StudyEvaluation(rows="tabel1")
+
+
+def test_study_tables_pool_the_episode_seeds_run(tmp_path):
+    from nrns.eval.runner import RESULTS
+    from nrns.pipeline import (
+        ALL_SEEDS,
+        StudyBaselines,
+        StudyEncoder,
+        StudyEpisodes,
+        StudyEvaluation,
+        StudyTraining,
+        StudyVideos,
+        study_journals,
+        study_stages,
+        write_study_tables,
+    )
+
+    def stages(seed: int):
+        parts = (StudyEncoder(), StudyTraining(), StudyTraining(), StudyBaselines(models=("bc",)))
+        return study_stages(StudyVideos(), *parts, StudyEpisodes(seed=seed), StudyEvaluation(), tmp_path, "k")
+
+    def journal(seed: int, path, successes: list[int]) -> None:
+        metrics = {"success": 0.0, "spl": 0.0, "habitat_success": 0.0, "habitat_spl": 0.0, "steps": 9.0}
+        lines = [
+            json.dumps(
+                {"episode_id": f"scene_ep{i:04d}", "path_type": "straight", "difficulty": "easy"}
+                | {"metrics": metrics | {"success": float(s), "spl": 0.5 * s}}
+            )
+            for i, s in enumerate(successes)
+        ]
+        (tmp_path / f"seed{seed}" / path).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / f"seed{seed}" / path).write_text("\n".join(lines) + "\n")
+
+    journals = study_journals(stages(0))
+    assert list(journals)[-1] == "BC w/ ResNet + GRU" and journals["all learned"] == Path("sweep/all_learned") / RESULTS
+    for path in journals.values():
+        journal(0, path, [1, 1])
+    write_study_tables(tmp_path, stages(0), StudyEpisodes(seed=0))
+    assert not (tmp_path / ALL_SEEDS).exists(), "one seed: nothing to pool"
+    for path in journals.values():
+        journal(1, path, [0, 0, 1])  # the same episode ids as seed 0's: other episodes all the same
+    write_study_tables(tmp_path, stages(1), StudyEpisodes(seed=1))
+
+    def cell(folder, agent: str) -> tuple[str, str]:
+        rows = csv.DictReader((folder / "results.csv").open())
+        (row,) = [r for r in rows if r["agent"] == agent and (r["path_type"], r["difficulty"]) == ("straight", "easy")]
+        return row["episodes"], row["success"]
+
+    assert cell(tmp_path, "all learned") == ("3", "0.333333"), "OUT/results.csv: the seed just run"
+    assert cell(tmp_path / "seed0", "all learned") == ("2", "1.0")
+    assert cell(tmp_path / ALL_SEEDS, "all learned") == ("5", "0.6"), "every seed's episodes, pooled"
+    assert cell(tmp_path / ALL_SEEDS, "BC w/ ResNet + GRU") == ("5", "0.6")
+    assert "pooled: seed0, seed1" in (tmp_path / ALL_SEEDS / "results.md").read_text()
