@@ -8,7 +8,19 @@ from pathlib import Path
 import pytest
 
 from nrns.cli import main as cli
-from nrns.pipeline import STAGES
+from nrns.pipeline import (
+    ALL_SEEDS,
+    STAGES,
+    StudyBaselines,
+    StudyEncoder,
+    StudyEpisodes,
+    StudyEvaluation,
+    StudyTraining,
+    StudyVideos,
+    study_journals,
+    study_stages,
+    write_study_tables,
+)
 
 
 def tracked_study(uri: str):
@@ -81,20 +93,15 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
     assert (tmp_path / STAGES).read_text().splitlines() == journal
 
 
-def test_study_commands_of_the_other_tables(tmp_path):
-    from nrns.pipeline import (
-        StudyBaselines,
-        StudyEncoder,
-        StudyEpisodes,
-        StudyEvaluation,
-        StudyTraining,
-        StudyVideos,
-        study_stages,
-    )
+def default_stages(out, videos=StudyVideos(), evaluation=StudyEvaluation(), bc=StudyBaselines(), seed=0):
+    """The study's stages with the default training settings (the encoder's key "k")."""
+    parts = (StudyEncoder(), StudyTraining(), StudyTraining(), bc, StudyEpisodes(seed=seed), evaluation)
+    return study_stages(videos, *parts, out=out, encoder_key="k")
 
+
+def test_study_commands_of_the_other_tables(tmp_path):
     def commands(videos: StudyVideos, evaluation: StudyEvaluation, bc=StudyBaselines()) -> dict[str, str]:
-        parts = (StudyEncoder(), StudyTraining(), StudyTraining(), bc, StudyEpisodes(), evaluation)
-        return {s.name: s.command for s in study_stages(videos, *parts, out=tmp_path, encoder_key="k")}
+        return {s.name: s.command for s in default_stages(tmp_path, videos, evaluation, bc)}
 
     table3 = commands(StudyVideos(), StudyEvaluation())
     assert "conf/sweep/ablation.yaml" in table3["sweep"] and "table1" not in table3["sweep"]
@@ -116,22 +123,9 @@ def test_study_commands_of_the_other_tables(tmp_path):
 
 def test_study_tables_pool_the_episode_seeds_run(tmp_path):
     from nrns.eval.runner import RESULTS
-    from nrns.pipeline import (
-        ALL_SEEDS,
-        StudyBaselines,
-        StudyEncoder,
-        StudyEpisodes,
-        StudyEvaluation,
-        StudyTraining,
-        StudyVideos,
-        study_journals,
-        study_stages,
-        write_study_tables,
-    )
 
     def stages(seed: int):
-        parts = (StudyEncoder(), StudyTraining(), StudyTraining(), StudyBaselines(models=("bc",)))
-        return study_stages(StudyVideos(), *parts, StudyEpisodes(seed=seed), StudyEvaluation(), tmp_path, "k")
+        return default_stages(tmp_path, bc=StudyBaselines(models=("bc",)), seed=seed)
 
     def journal(seed: int, path, successes: list[int]) -> None:
         metrics = {"success": 0.0, "spl": 0.0, "habitat_success": 0.0, "habitat_spl": 0.0, "steps": 9.0}
