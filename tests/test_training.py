@@ -188,6 +188,33 @@ def test_a_decision_on_an_agent_map_is_scored_among_its_unexplored_nodes():
     assert (hit, regret) == (1.0, 0.0)
 
 
+def test_the_ranking_check_scores_means_gaps_and_noisy_truth_on_hand_made_samples():
+    import importlib.util
+    from types import SimpleNamespace
+
+    spec = importlib.util.spec_from_file_location("check", ROOT / "tools" / "check_distance_ranking.py")
+    check = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(check)
+    # Two samples: spots 1-2 of graph 0 (true 2.0 and 2.3 m), spots 4-5 of graph 1 (1.0, 3.0 m).
+    batch = SimpleNamespace(
+        distance=torch.tensor([0.5, 2.0, 2.3, 0.2, 1.0, 3.0]),
+        frontier=torch.tensor([False, True, True, False, True, True]),
+        spot=torch.ones(6, dtype=torch.bool),
+        batch=torch.tensor([0, 0, 0, 1, 1, 1]),
+        num_graphs=2,
+    )
+    first = torch.tensor([9.0, 3.0, 1.0, 9.0, 1.0, 2.0])  # wrong on graph 0, right on graph 1
+    second = torch.tensor([9.0, 1.0, 2.0, 9.0, 4.0, 2.0])  # right on graph 0, wrong on graph 1
+    assert check.spot_rank_accuracy([batch], [first]) == check.spot_rank_accuracy([batch], [second]) == 0.5
+    mean = [(first + second) / 2]  # graph 0: 2.0 against 1.5; graph 1: 2.5 against 2.0
+    assert check.spot_rank_accuracy([batch], mean) == 0.0, "two G_Ds wrong on other samples can be wrong together"
+    np.testing.assert_allclose(check.closest_gaps([batch]), [0.3, 2.0], rtol=1e-6)
+    assert check.spot_rank_accuracy([batch], check.noisy_truth([batch], 0.0)) == 1.0
+    noisy = [check.spot_rank_accuracy([batch], check.noisy_truth([batch], 0.3, seed)) for seed in range(200)]
+    # 0.3 m on each of graph 0's spots, 0.3 m apart, flips its pick 24% of the time, graph 1's almost never
+    assert 0.82 < np.mean(noisy) < 0.94
+
+
 def test_networks_shapes_and_head_on_selected_nodes():
     from torch_geometric.data import Batch, Data
 
