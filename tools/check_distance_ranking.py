@@ -85,8 +85,8 @@ def main() -> None:
         mean = [torch.stack([distances[b] for distances in predicted]).mean(0) for b in range(len(batches))]
         print(f"rank accuracy {spot_rank_accuracy(batches, mean):.3f}  the mean of their predicted distances")
     gaps = closest_gaps(batches)
-    quartiles = ", ".join(f"{q:.2f}" for q in np.quantile(gaps, [0.1, 0.25, 0.5, 0.75, 0.9]))
-    print(f"{len(gaps)} samples with two spots or more; gap between the two closest, 10/25/50/75/90%: {quartiles} m")
+    quantiles = ", ".join(f"{q:.2f}" for q in np.quantile(gaps, [0.1, 0.25, 0.5, 0.75, 0.9]))
+    print(f"{len(gaps)} samples with two spots or more; gap between the two closest, 10/25/50/75/90%: {quantiles} m")
     for sigma in args.sigmas:
         accuracy = np.mean([spot_rank_accuracy(batches, noisy_truth(batches, sigma, seed)) for seed in range(5)])
         print(f"rank accuracy {accuracy:.3f}  truth + N(0, {sigma} m), five draws")
