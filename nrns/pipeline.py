@@ -38,6 +38,7 @@ def _conf(*parts: str) -> str:
 
 STAGES = "stages.jsonl"
 ALL_SEEDS = "all_seeds"  # the tables over every episode seed of a study
+SEED_FOLDER = "seed"  # OUT/seed<N>/: the episodes of seed N and their evaluations
 MODULES = ("encoder", "target", "distance")  # the learned agent's trained networks
 BC_MODELS = {"bc": "BC w/ ResNet + GRU", "bc_map": "BC w/ ResNet + Metric Map"}  # configs and table rows
 
@@ -205,7 +206,7 @@ def study_stages(
     Episodes and evaluations of episode seed N go to ``OUT/seed<N>/``."""
     out = Path(out)
     baselines = [model for model in BC_MODELS if bc is not None and model in bc.models]
-    data, train, tested = out / "data", out / "train", out / f"seed{episodes.seed}"
+    data, train, tested = out / "data", out / "train", out / f"{SEED_FOLDER}{episodes.seed}"
     family = videos.world_args()
     videos_config = _conf("data", "apartment_videos.yaml")
     size = ["--encoder.input_height", str(encoder.input_height), "--encoder.input_width", str(encoder.input_width)]
@@ -399,8 +400,8 @@ def study_journals(stages: list[Stage]) -> dict[str, Path]:
     names = {stage.name for stage in stages}
     journals |= {row: Path(model) / RESULTS for model, row in BC_MODELS.items() if f"{model} evaluation" in names}
     for stage in (stage for stage in stages if stage.name.startswith("transfer ")):
-        other = Path(stage.argv[stage.argv.index("--out") + 1]).name  # named as the other study
-        journals[transfer_row(Path(other))] = Path("transfer") / other / RESULTS
+        folder = Path(stage.argv[stage.argv.index("--out") + 1])  # named as the other study
+        journals[transfer_row(folder)] = Path("transfer") / folder.name / RESULTS
     return journals
 
 
@@ -422,9 +423,10 @@ def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) 
         for table in tables:
             write_sweep_tables(table, [SweepRow(name) for name in names], records, lines)
 
-    tested = out / f"seed{episodes.seed}"
+    tested = out / f"{SEED_FOLDER}{episodes.seed}"
     write([tested], [tested, out], settings)
-    seeds = sorted((f for f in out.glob("seed*") if f.is_dir() and f.name[4:].isdigit()), key=lambda f: int(f.name[4:]))
+    numbered = [(f.name[len(SEED_FOLDER) :], f) for f in out.glob(f"{SEED_FOLDER}*") if f.is_dir()]
+    seeds = [f for _, f in sorted((int(n), f) for n, f in numbered if n.isdigit())]
     if len(seeds) > 1:
         pooled = f"episodes of every seed run, pooled: {', '.join(f.name for f in seeds)}"
         (out / ALL_SEEDS).mkdir(exist_ok=True)
