@@ -230,38 +230,6 @@ def test_a_stop_needs_a_view_alike_the_goal_image(apartment_sim, stop_similarity
     assert metrics["habitat_success"] == (1.0 if stop_similarity < 0 else 0.0)
 
 
-class _ReachTarget(OracleTarget):
-    """The oracle G_T with a reach network that always answers ``reach``."""
-
-    gives_reach = True
-
-    def __init__(self, reach: float):
-        super().__init__()
-        self.reach = reach
-
-    def build(self, context):
-        oracle = super().build(context)
-
-        def target(current_feature, goal_feature, observation):
-            estimate = oracle(current_feature, goal_feature, observation)
-            return TargetEstimate(estimate.switch, estimate.distance, estimate.bearing, self.reach)
-
-        return target
-
-
-@pytest.mark.parametrize("reach", [0.7, 0.2])
-def test_a_stop_needs_g_t_to_place_the_goal_within_reach(apartment_sim, monkeypatch, reach):
-    """Where G_T's reach network answers at least ``stop_reach`` the oracle agent stops at
-    the goal; below it, a scan there looks for a view it accepts, finds none, and the agent
-    explores on and never stops."""
-    traces = watch_traces(monkeypatch)
-    spec = ORACLES.with_settings(target=_ReachTarget(reach), approach=GoalApproach(stop_reach=0.5, scan=True))
-    metrics = goal_ahead(apartment_sim, spec, max_steps=120)
-    assert metrics["habitat_success"] == (1.0 if reach >= 0.5 else 0.0)
-    refused = [line for trace in traces for line in trace.log if "within reach at 0.20 (a stop needs 0.5)" in line]
-    assert bool(refused) == (reach < 0.5)
-
-
 class _SightedOnceTarget(OracleTarget):
     """A G_T that answers as the oracle until it places the goal within reach once, and
     never sees the goal again after."""
@@ -479,15 +447,11 @@ def test_a_place_looked_all_around_from_is_not_looked_around_again(apartment_sim
     assert (looks_again(traces, spec.map.merge_distance) > 0) == (look_spacing is None)
 
 
-def test_a_scan_needs_a_check_to_stop_on():
-    from nrns.agent.modules import LearnedTarget
+def test_a_scan_needs_a_likeness_to_stop_on():
+    from nrns.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="approach.scan needs approach.stop_similarity or a G_T with a reach"):
-        NRNSAgentSpec(approach=GoalApproach(scan=True))
-    with pytest.raises(ConfigError, match="approach.scan needs approach.closed_loop"):
-        GoalApproach(scan=True, closed_loop=False, stop_similarity=0.9)
-    reach = LearnedTarget(Path("target.pt"), reach_checkpoint=Path("reach.pt"))
-    assert NRNSAgentSpec(target=reach, approach=GoalApproach(scan=True)).checkpoints()["target.reach_checkpoint"]
+    with pytest.raises(ConfigError, match="approach.scan needs approach.stop_similarity"):
+        GoalApproach(scan=True)
 
 
 def test_sign_test_on_known_values():

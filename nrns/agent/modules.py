@@ -89,11 +89,7 @@ class ExplorableModule(Module):
 
 class TargetModule(Module):
     """G_T: ``build(context)(current_feature, goal_feature, observation)`` gives a
-    `TargetEstimate`; with ``gives_reach``, its ``reach`` too."""
-
-    @property
-    def gives_reach(self) -> bool:
-        return False
+    `TargetEstimate`."""
 
     def build(
         self, context: ModuleContext
@@ -196,7 +192,6 @@ class TargetEstimate:
     switch: float  # probability that the goal is in sight
     distance: float  # metres from the current pose
     bearing: float  # radians, left positive
-    reach: float | None = None  # probability that the goal is within reach (None: not estimated)
 
 
 class LearnedTarget(LearnedModule, TargetModule):
@@ -204,56 +199,23 @@ class LearnedTarget(LearnedModule, TargetModule):
 
     Args:
         checkpoint: network.pt of a trained G_T (conf/train/target.yaml).
-        reach_checkpoint: network.pt of a second G_T trained for the goal within reach
-            (conf/train/target_reach.yaml: within 1 m of the goal camera, facing within 45
-            deg of it); its switch is the estimate's ``reach``, which a stop needs at
-            ``approach.stop_reach`` or more. None: no such check.
     """
-
-    def __init__(self, checkpoint: Optional[Path] = None, reach_checkpoint: Optional[Path] = None):
-        super().__init__(checkpoint)
-        self.reach_checkpoint = reach_checkpoint
-
-    @property
-    def gives_reach(self) -> bool:
-        return self.reach_checkpoint is not None
-
-    def checkpoints(self) -> dict[str, Path | None]:
-        reach = {"reach_checkpoint": self.reach_checkpoint} if self.gives_reach else {}
-        return {**super().checkpoints(), **reach}
 
     def network_class(self):
         from nrns.models.target import TargetNetwork
 
         return TargetNetwork
 
-    def reach_network(self, key: str | None = None):
-        from nrns.models.checkpoints import load_network
-        from nrns.models.target import TargetNetwork
-
-        return load_network(TargetNetwork, self.reach_checkpoint, key or f"{type(self).__name__}.reach_checkpoint")
-
-    def check(self, key: str) -> None:
-        super().check(key)
-        if self.gives_reach:
-            self.reach_network(f"{key}.reach_checkpoint")
-
     def build(self, context: ModuleContext):
         import torch
 
         network = self.network()
-        reach = self.reach_network() if self.gives_reach else None
 
         def target(current_feature, goal_feature, observation) -> TargetEstimate:
-            pair = torch.as_tensor(current_feature)[None], torch.as_tensor(goal_feature)[None]
             with torch.inference_mode():
-                out = network(*pair)
-                within = None if reach is None else float(torch.sigmoid(reach(*pair)["switch_logit"])[0])
+                out = network(torch.as_tensor(current_feature)[None], torch.as_tensor(goal_feature)[None])
             return TargetEstimate(
-                float(torch.sigmoid(out["switch_logit"])[0]),
-                float(out["distance"][0]),
-                float(out["bearing"][0]),
-                within,
+                float(torch.sigmoid(out["switch_logit"])[0]), float(out["distance"][0]), float(out["bearing"][0])
             )
 
         return target

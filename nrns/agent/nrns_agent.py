@@ -131,15 +131,11 @@ class GoalApproach:
         head_back_to_goal: on the way back, go on from that place to where G_T placed the
             goal from it (as far as G_LP gets) before stopping: the head back otherwise
             ends where G_T saw the goal, 1-2 m from it (docs/results.md, sixteenth pass).
-        stop_reach: G_T's probability that the goal is within reach (`TargetEstimate.reach`,
-            where G_T gives one: `LearnedTarget.reach_checkpoint`) that a stop needs as well;
-            below it, the agent looks around (or scans) as for a view not alike the goal.
-        scan: where a stop waits only on the view (its likeness, or G_T's reach), turn all
-            around one body turn at a time and stop at the first view that passes, instead of
-            looking around in quarter turns (which see headings up to 45 deg from the goal
-            camera's, where likeness tells little: docs/results.md, tenth pass); after a full
-            turn without one, explore on and scan no more at that place. A scan needs
-            ``stop_similarity`` or G_T's reach.
+        scan: where a stop waits only on the view's likeness, turn all around one body turn
+            at a time and stop at the first view at least ``stop_similarity`` alike the goal
+            image, instead of looking around in quarter turns (which see headings up to 45
+            deg from the goal camera's, where likeness tells little: docs/results.md, tenth
+            pass); after a full turn without one, explore on and scan no more at that place.
     """
 
     closed_loop: bool = True
@@ -150,14 +146,13 @@ class GoalApproach:
     stop_similarity: Optional[float] = None
     head_back: bool = False
     head_back_to_goal: bool = False
-    stop_reach: float = 0.5
     scan: bool = False
 
     def __post_init__(self) -> None:
         if self.head_back_to_goal and not self.head_back:
             raise ConfigError("approach.head_back_to_goal needs approach.head_back: true")
-        if self.scan and not self.closed_loop:
-            raise ConfigError("approach.scan needs approach.closed_loop: true")
+        if self.scan and (self.stop_similarity is None or not self.closed_loop):
+            raise ConfigError("approach.scan needs approach.stop_similarity and approach.closed_loop: true")
 
 
 class NRNSAgentSpec(AgentSpec):
@@ -235,11 +230,6 @@ class NRNSAgentSpec(AgentSpec):
         self.retry_from = retry_from
         self.map = map
         self.local_policy = local_policy
-        if approach.scan and approach.stop_similarity is None and not self.target.gives_reach:
-            raise ConfigError(
-                "approach.scan needs approach.stop_similarity or a G_T with a reach network "
-                "(target.init_args.reach_checkpoint): it stops at the first view that passes them"
-            )
 
     @property
     def modules(self) -> dict[str, ExplorableModule | TargetModule | DistanceModule]:
@@ -501,10 +491,11 @@ class NRNSAgent:
             if near and not confirmed:
                 sighting += f", within {approach.stop_distance:.2f} m for the first time"
             if near and confirmed:
-                unlike = self._view_refusal(feature, estimate)
-                if unlike is None:
+                similarity = cosine_similarity(feature, self.goal_feature)
+                if approach.stop_similarity is None or similarity >= approach.stop_similarity:
                     self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
                     return Action.STOP
+                unlike = f"the view is {similarity:.2f} alike the goal image (a stop needs {approach.stop_similarity})"
                 if approach.scan:
                     if not self._near_any(pose, self.scanned):
                         return self._start_scan(pose, f"{sighting}, but {unlike}")
@@ -624,33 +615,19 @@ class NRNSAgent:
         self.lines.append(f"{reason}: scan all around")
         return Action.TURN_LEFT
 
-    def _view_refusal(self, feature: np.ndarray | None, estimate: TargetEstimate) -> str | None:
-        """Why the view does not let the agent stop where G_T places the goal near (None: it
-        does): its likeness to the goal image below ``stop_similarity``, or G_T's reach below
-        ``stop_reach``."""
-        approach = self.spec.approach
-        if approach.stop_similarity is not None:
-            similarity = cosine_similarity(feature, self.goal_feature)
-            if not similarity >= approach.stop_similarity:
-                return f"the view is {similarity:.2f} alike the goal image (a stop needs {approach.stop_similarity})"
-        if estimate.reach is not None and estimate.reach < approach.stop_reach:
-            return f"G_T places the goal within reach at {estimate.reach:.2f} (a stop needs {approach.stop_reach})"
-        return None
-
     def _scan_step(self, observation: Observation) -> Action:
-        """STOP at a view that passes the stop's checks (`_view_refusal`); otherwise turn on,
-        and after the last view expand and decide again (the place is scanned: a stop there
-        is not waited for again)."""
-        feature = self._encode(observation.rgb)
-        unlike = self._view_refusal(feature, self.target(feature, self.goal_feature, observation))
-        if unlike is None:
+        """STOP at a view alike the goal image; otherwise turn on, and after the last view
+        expand and decide again (the place is scanned: a stop there is not waited for again)."""
+        similarity = cosine_similarity(self._encode(observation.rgb), self.goal_feature)
+        threshold = self.spec.approach.stop_similarity
+        if similarity >= threshold:
             self.scan_views = 0
-            self.lines.append("scanning: the view passes the stop's checks: stop")
+            self.lines.append(f"scanning: the view is {similarity:.2f} alike the goal image (>= {threshold}): stop")
             return Action.STOP
         self.scan_views -= 1
         if self.scan_views:
             return Action.TURN_LEFT
-        self.lines.append(f"scanned all around, no view passed the stop's checks (the last: {unlike})")
+        self.lines.append(f"scanned all around, no view {threshold} alike the goal image")
         return self._expand_and_decide(observation)
 
     def _revisit(self, observation: Observation, travel: np.ndarray) -> Action:
