@@ -40,7 +40,7 @@ from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import AgentConfig, WorldConfig
 from nrns.sim.embedded.world import EmbeddedSimulator
 
-BANDS = ((0.0, 0.5), (0.5, 0.75), (0.75, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 3.0))
+BANDS = ((0.0, 0.5), (0.5, 0.75), (0.75, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 3.0), (3.0, 4.0))
 STOP_DISTANCE = GoalApproach().stop_distance
 
 
@@ -137,6 +137,9 @@ def probe(
     print("|---|" + "---|" * len(BANDS))
     for name, stops in rules.items():
         print(f"| {name} | " + " | ".join(f"{stops[band].mean():.2f}" for band in bands) + " |")
+    fired = switch >= switch_threshold
+    medians = [f"{np.median(g_t_distance[band & fired]):.2f}" if (band & fired).any() else "-" for band in bands]
+    print("| G_T's median distance where it fires (m) | " + " | ".join(medians) + " |")
     errors = np.abs(fix_distance - true)
     medians = [f"{np.median(errors[band & has_fix]):.2f}" if (band & has_fix).any() else "-" for band in bands]
     print("| fix's median error (m) | " + " | ".join(medians) + " |")
