@@ -424,23 +424,6 @@ def test_g_t_exports_the_best_auc_among_epochs_that_meet_the_false_positive_targ
     assert TargetModule.monitor == ("val/selection", "max")
 
 
-def test_g_t_regresses_distance_on_the_pairs_asked_for():
-    """The distance and bearing heads learn from the goals in sight (the paper's), or from
-    every goal in view within ``regress_within``, in sight or not; nothing else."""
-    from nrns.models.target import TargetModule
-
-    batch = {  # in sight 0.5 m; in view 2.5 m, not in sight; in view 5 m; behind 1 m
-        "switch": torch.tensor([1.0, 0.0, 0.0, 0.0]),
-        "in_view": torch.tensor([True, True, True, False]),
-        "distance": torch.tensor([0.5, 2.5, 5.0, 1.0]),
-    }
-    assert TargetModule()._regressed(batch).tolist() == [True, False, False, False]
-    in_view = TargetModule(regress_on="in_view", regress_within=3.5)
-    assert in_view._regressed(batch).tolist() == [True, True, False, False]
-    with pytest.raises(ValueError, match="regress_on: expected one of"):
-        TargetModule(regress_on="all")
-
-
 def test_the_best_epoch_is_exported_not_the_last(tmp_path):
     from types import SimpleNamespace
 

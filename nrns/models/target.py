@@ -43,7 +43,6 @@ class TargetNetwork(nn.Module):
 
 DISTANCE_BANDS = ((0.0, 1.0), (1.0, 2.25), (2.25, 3.5))  # metres: the sight rule's tiers
 CLOSE_NEGATIVE_BAND = (2.0, 4.0)  # metres: in view and near, yet not in sight
-REGRESSION_PAIRS = ("positives", "in_view")
 
 
 class TargetModule(StagedModule):
@@ -63,12 +62,6 @@ class TargetModule(StagedModule):
         max_fpr: the ``switch_fpr_2_4m`` an exported epoch should meet: ``val/selection``,
             which picks the exported epoch, is the AUC, less 1 where the epoch misses it
             (that rate moves by several points from one epoch to the next).
-        regress_on: the pairs the distance and bearing heads learn from: ``positives`` (the
-            goal in sight, the paper's) or ``in_view`` (every pair whose goal position lies
-            inside the field of view within ``regress_within`` metres, in sight or not):
-            three positives in four lie within 1 m, and a head trained on them alone places
-            goals 2-3 m away at under 1 m (docs/results.md, twenty-fifth pass).
-        regress_within: metres within which ``in_view`` pairs train the heads.
     """
 
     monitor = ("val/selection", "max")
@@ -80,20 +73,14 @@ class TargetModule(StagedModule):
         weight_decay: float = 0.0,
         threshold: float = 0.5,
         max_fpr: float = 0.10,
-        regress_on: str = "positives",
-        regress_within: float = 3.5,
     ):
         super().__init__()
-        if regress_on not in REGRESSION_PAIRS:
-            raise ValueError(f"TargetModule regress_on: expected one of {REGRESSION_PAIRS}, got {regress_on!r}")
         self.save_hyperparameters(ignore=["network"])
         self.network = network if network is not None else TargetNetwork()
         self.lr = lr
         self.weight_decay = weight_decay
         self.threshold = threshold
         self.max_fpr = max_fpr
-        self.regress_on = regress_on
-        self.regress_within = regress_within
         self.close_negatives = torch.zeros(2)  # (fired, all) this validation epoch
         metrics = (
             ("acc", lambda: BinaryAccuracy(threshold=threshold)),
@@ -108,22 +95,16 @@ class TargetModule(StagedModule):
     def _step(self, batch, stage: str):
         out = self.network(batch["current"], batch["goal"])
         switch = batch["switch"]
-        regressed = self._regressed(batch)
+        positive = switch > 0.5
         loss = F.binary_cross_entropy_with_logits(out["switch_logit"], switch)
-        if regressed.any():
-            loss = loss + F.smooth_l1_loss(out["distance"][regressed], batch["distance"][regressed])
-            loss = loss + F.smooth_l1_loss(out["bearing"][regressed], batch["bearing"][regressed])
+        if positive.any():
+            loss = loss + F.smooth_l1_loss(out["distance"][positive], batch["distance"][positive])
+            loss = loss + F.smooth_l1_loss(out["bearing"][positive], batch["bearing"][positive])
         size = len(switch)
         self.log(f"{stage}/loss", loss, batch_size=size, prog_bar=stage == "train", sync_dist=stage != "train")
         if stage != "train":
             self._diagnostics(out, batch, stage)
         return loss
-
-    def _regressed(self, batch) -> torch.Tensor:
-        """The pairs of ``batch`` whose distance and bearing the heads learn (``regress_on``)."""
-        if self.regress_on == "positives":
-            return batch["switch"] > 0.5
-        return batch["in_view"] & (batch["distance"] <= self.regress_within)
 
     def _diagnostics(self, out, batch, stage: str) -> None:
         switch, distance = batch["switch"], batch["distance"]
