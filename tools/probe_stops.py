@@ -137,12 +137,13 @@ def probe(
     print("|---|" + "---|" * len(BANDS))
     for name, stops in rules.items():
         print(f"| {name} | " + " | ".join(f"{stops[band].mean():.2f}" for band in bands) + " |")
-    fired = switch >= switch_threshold
-    medians = [f"{np.median(g_t_distance[band & fired]):.2f}" if (band & fired).any() else "-" for band in bands]
-    print("| G_T's median distance where it fires (m) | " + " | ".join(medians) + " |")
-    errors = np.abs(fix_distance - true)
-    medians = [f"{np.median(errors[band & has_fix]):.2f}" if (band & has_fix).any() else "-" for band in bands]
-    print("| fix's median error (m) | " + " | ".join(medians) + " |")
+
+    def band_medians(name: str, values: np.ndarray, where: np.ndarray) -> None:
+        medians = [f"{np.median(values[band & where]):.2f}" if (band & where).any() else "-" for band in bands]
+        print(f"| {name} | " + " | ".join(medians) + " |")
+
+    band_medians("G_T's median distance where it fires (m)", g_t_distance, switch >= switch_threshold)
+    band_medians("fix's median error (m)", np.abs(fix_distance - true), has_fix)
     sim.close()
 
 
