@@ -16,21 +16,18 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch_geometric.utils import scatter
 
 from nrns.data.datamodules import DistanceData
 from nrns.models.checkpoints import load_network
-from nrns.models.distance import DistanceNetwork, frontier_ranking, label_to_distance
+from nrns.models.distance import DistanceNetwork, label_to_distance, spot_ranking
 
 
 def spot_rank_accuracy(batches: list, predicted: list[torch.Tensor]) -> float:
     """Share of samples with a G_EA spot whose lowest predicted spot is a truly closest one
-    (`frontier_ranking`, ties shared), ``predicted`` the distances of each batch's nodes."""
+    (`spot_ranking`, ties shared), ``predicted`` the distances of each batch's nodes."""
     hits = []
     for batch, distance in zip(batches, predicted):
-        spots = batch.frontier & batch.spot
-        hit, _ = frontier_ranking(distance, batch.distance, spots, batch.batch, batch.num_graphs)
-        with_spots = scatter(spots.float(), batch.batch, dim=0, dim_size=batch.num_graphs, reduce="sum") > 0
+        hit, _, with_spots = spot_ranking(distance, batch)
         hits.append(hit[with_spots])
     return torch.cat(hits).mean().item()
 

@@ -174,6 +174,16 @@ def frontier_ranking(
     return hits, chance
 
 
+def spot_ranking(predicted: torch.Tensor, batch):
+    """`frontier_ranking` over each graph's G_EA spots alone (the frontier an agent has) of
+    ``batch`` (a PyG batch of `DistanceData` samples), ``predicted`` its nodes' distances.
+    Returns (hits, chance, with_spots): the last says which graphs have a spot at all."""
+    spots = batch.frontier & batch.spot
+    hits, chance = frontier_ranking(predicted, batch.distance, spots, batch.batch, batch.num_graphs)
+    with_spots = scatter(spots.float(), batch.batch, dim=0, dim_size=batch.num_graphs, reduce="sum") > 0
+    return hits, chance, with_spots
+
+
 def listwise_loss(predicted: torch.Tensor, true: torch.Tensor, batch: torch.Tensor, graphs: int, temperature: float):
     """ListNet's cross-entropy between each graph's frontier softmax over -predicted / T and
     the one over -true / T (distances in metres; ``batch``: each node's graph), averaged over
@@ -272,9 +282,7 @@ class DistanceModule(StagedModule):
             hits, chance = frontier_ranking(predicted, batch.distance, batch.frontier, batch.batch, size)
             self.log(f"{stage}/rank_acc", hits.mean(), batch_size=size, prog_bar=True, sync_dist=True)
             self.log(f"{stage}/rank_chance", chance.mean(), batch_size=size, sync_dist=True)
-            spots = batch.frontier & batch.spot
-            hits, chance = frontier_ranking(predicted, batch.distance, spots, batch.batch, size)
-            with_spots = scatter(spots.float(), batch.batch, dim=0, dim_size=size, reduce="sum") > 0
+            hits, chance, with_spots = spot_ranking(predicted, batch)
             if with_spots.any():  # the frontier an agent has: G_EA's spots only
                 count = int(with_spots.sum())
                 self.log(f"{stage}/rank_acc_spots", hits[with_spots].mean(), batch_size=count, sync_dist=True)
@@ -282,9 +290,7 @@ class DistanceModule(StagedModule):
                 # The same with each graph given the one before's goal: what G_D ranks without
                 # looking at the goal (the shape of the walk alone).
                 other = self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal.roll(1, 0), batch.batch)
-                hits, _ = frontier_ranking(
-                    label_to_distance(other, self.distance_cap), batch.distance, spots, batch.batch, size
-                )
+                hits, _, _ = spot_ranking(label_to_distance(other, self.distance_cap), batch)
                 self.log(
                     f"{stage}/rank_acc_spots_other_goal", hits[with_spots].mean(), batch_size=count, sync_dist=True
                 )
