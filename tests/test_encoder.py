@@ -2,6 +2,7 @@
 
 import os
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from nrns.agent.behavior import BCAgentSpec
 from nrns.agent.spec import AgentSpec
 from nrns.data.datamodules import pose_positive_pairs
 from nrns.errors import CheckpointError, ConfigError
-from nrns.eval.place_recognition import far_likeness, retrieval_hits
+from nrns.eval.place_recognition import far_likeness, retrieval_hits, separation_auc, stop_likeness
 from nrns.models.checkpoints import save_state_dict
 from nrns.models.encoder import (
     EpisodeFeatures,
@@ -242,3 +243,43 @@ def test_far_likeness_follows_distance_only_when_the_features_do():
     reversed_likeness[0] = following[0]
     correlation, alike, _, _ = far_likeness(reversed_likeness, poses, video, stride=100)
     assert correlation == pytest.approx(-1.0) and alike == pytest.approx(7.0)
+
+
+def test_stop_likeness_separates_stop_worthy_pairs_from_far_ones():
+    """A query (video 0) and other-video frames: one 0.5 m away facing the same way (near),
+    one 0.5 m away turned 90 degrees (neither side), 2 m and 3 m away (far), 6 m away and one of
+    the query's own video (neither)."""
+    poses = np.array([[0, 0, 0], [0.5, 0, 0], [0.5, 0, np.pi / 2], [2, 0, 0], [3, 0, 0], [6, 0, 0], [0.2, 0, 0]])
+    video = np.array([0, 1, 1, 1, 1, 1, 0])
+    angle = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.0])
+    features = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    near, far = stop_likeness(features, poses, video, stride=100)
+    np.testing.assert_allclose(near, [np.cos(0.1)])
+    np.testing.assert_allclose(far, [np.cos(0.3), np.cos(0.4)])
+    assert separation_auc(near, far) == 1.0
+    assert separation_auc(far, near) == 0.0
+    assert separation_auc(np.array([0.5, 0.9]), np.array([0.5])) == 0.75, "a tie counts half"
+    assert np.isnan(separation_auc(near, np.zeros(0)))
+
+
+def test_place_recognition_prints_the_stop_likeness_of_each_encoder(tiny_graphs, capsys):
+    from nrns.cli import main as cli
+
+    dataset = Path(tiny_graphs["val"]).parent.parent
+    cli(
+        [
+            "eval",
+            "place-recognition",
+            "--dataset",
+            str(dataset),
+            "--encoder.input_height",
+            "48",
+            "--encoder.input_width",
+            "64",
+            "--stop_thresholds",
+            "[0.9, 0.99]",
+        ]
+    )
+    lines = [line for line in capsys.readouterr().out.splitlines() if "stop likeness" in line]
+    assert len(lines) == 2, "one line for the random encoder and one for this one"
+    assert "AUC" in lines[0] and "0.9: " in lines[0] and "0.99: " in lines[0]

@@ -231,15 +231,20 @@ def place_recognition(
     dataset: Path = Path("runs/data/apartment_videos_val"),
     encoder: EncoderConfig = EncoderConfig(),
     stride: PositiveInt = 3,
+    stop_thresholds: tuple[float, ...] = (0.94, 0.95, 0.96, 0.97, 0.98),
 ) -> None:
-    """Print same-place retrieval recall@1 on a dataset of held-out scenes, and whether
-    likeness follows distance among frames 1-8 m away (what G_D's goal needs), for the given
-    encoder and for a randomly initialised one at the same resolution.
+    """Print same-place retrieval recall@1 on a dataset of held-out scenes, whether likeness
+    follows distance among frames 1-8 m away (what G_D's goal needs), and how well likeness
+    tells frames where a stop would succeed from those 1.5-4 m away (what the agent's
+    `approach.stop_similarity` needs), for the given encoder and for a randomly initialised
+    one at the same resolution.
 
     Args:
         dataset: dataset folder (generated videos: true poses say which frames show the same place).
         encoder: the encoder to evaluate (its checkpoint, seed and input size).
         stride: every stride-th frame is a query.
+        stop_thresholds: likeness thresholds at which to print the share of stop-worthy
+            pairs (within 1 m and 45 degrees) and of pairs 1.5-4 m away at or above them.
     """
     from nrns.data.shards import VideoDataset
     from nrns.eval.place_recognition import place_scores
@@ -255,4 +260,10 @@ def place_recognition(
             f"likeness-nearness rank correlation {scores.far_correlation:.3f}, the most alike "
             f"{scores.far_alike_distance:.2f} m away (mean {scores.far_mean_distance:.2f} m), "
             f"{scores.far_queries} queries; encoder {config.description}"
+        )
+        shares = ", ".join("{:g}: {:.3f} / {:.4f}".format(t, *scores.stop_shares(t)) for t in sorted(stop_thresholds))
+        print(
+            f"{'':>12}  stop likeness: AUC {scores.stop_auc:.3f} of {len(scores.stop_near)} pairs within 1 m and "
+            f"45 deg against {len(scores.stop_far)} pairs 1.5-4 m away; at or above each threshold, "
+            f"near / far: {shares}"
         )

@@ -11,6 +11,12 @@ goal, none of them the goal's place. `far_likeness` asks whether likeness still 
 distance there: among the other videos' frames ``far`` metres away (1-8 m by default), the
 rank correlation of likeness with nearness (0 when the features tell nothing), and how far
 the most alike of them is against their mean.
+
+`stop_likeness` asks what the agent's likeness check (`approach.stop_similarity`) must tell
+apart: the query's likeness to the other videos' frames where a stop would succeed (within
+1 m and 45 degrees) against those where it would fail (1.5-4 m away, any heading). Its AUC, and
+the share of each side above a threshold, say which `stop_similarity` a new encoder needs
+without an agent run.
 """
 
 from __future__ import annotations
@@ -80,10 +86,51 @@ def far_likeness(
     return correlation, alike, mean, queries
 
 
+def stop_likeness(
+    features: np.ndarray,
+    poses: np.ndarray,
+    video: np.ndarray,
+    stride: int,
+    near: tuple[float, float] = (1.0, 45.0),
+    far: tuple[float, float] = (1.5, 4.0),
+) -> tuple[np.ndarray, np.ndarray]:
+    """Within one scene (as `retrieval_hits`' inputs): the likeness of each query to the other
+    videos' frames within ``near`` (metres, degrees) of it, and to those whose distance lies
+    in ``far`` (metres, any heading)."""
+    features, distance = _unit_rows(features), _pair_distance(poses)
+    queries = np.arange(0, len(features), stride)
+    likeness, distance = features[queries] @ features.T, distance[queries]
+    turn = np.abs(np.angle(np.exp(1j * (poses[queries, None, 2] - poses[None, :, 2]))))
+    other_video = video[queries, None] != video[None, :]
+    is_near = other_video & (distance <= near[0]) & (turn <= math.radians(near[1]))
+    is_far = other_video & (distance >= far[0]) & (distance <= far[1])
+    return likeness[is_near], likeness[is_far]
+
+
+def separation_auc(near: np.ndarray, far: np.ndarray) -> float:
+    """The chance that a near pair is more alike than a far one (ties count half)."""
+    if not len(near) or not len(far):
+        return float("nan")
+    ranks = _ranks_with_ties(np.concatenate([near, far]))
+    return float((ranks[: len(near)].sum() - len(near) * (len(near) + 1) / 2) / (len(near) * len(far)))
+
+
+def _ranks_with_ties(values: np.ndarray) -> np.ndarray:
+    """1-based ranks, tied values given their mean rank."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
+    ends = np.r_[starts[1:], len(values)]
+    ranks = np.empty(len(values))
+    ranks[order] = np.repeat((starts + ends + 1) / 2.0, ends - starts)
+    return ranks
+
+
 @dataclass(frozen=True)
 class PlaceScores:
     """An encoder's retrieval on held-out scenes: same-place recall@1 over ``queries``, and
-    `far_likeness` (means over ``far_queries``)."""
+    `far_likeness` (means over ``far_queries``), and `stop_likeness`' two sides over the
+    dataset (``stop_near``, ``stop_far``)."""
 
     recall: float
     queries: int
@@ -91,6 +138,16 @@ class PlaceScores:
     far_alike_distance: float
     far_mean_distance: float
     far_queries: int
+    stop_near: np.ndarray
+    stop_far: np.ndarray
+
+    @property
+    def stop_auc(self) -> float:
+        return separation_auc(self.stop_near, self.stop_far)
+
+    def stop_shares(self, threshold: float) -> tuple[float, float]:
+        """(share of near pairs, share of far pairs) at least ``threshold`` alike."""
+        return float(np.mean(self.stop_near >= threshold)), float(np.mean(self.stop_far >= threshold))
 
 
 def place_scores(
@@ -107,6 +164,7 @@ def place_scores(
         by_scene[entry["scene"]].append(entry["video_id"])
     hits = queries = 0
     far = np.zeros(4)
+    stop_near, stop_far = [], []
     for video_ids in by_scene.values():
         features = np.concatenate([store.get(v) for v in video_ids])
         poses = np.concatenate([dataset.motion(v)["true_pose"] for v in video_ids])
@@ -114,6 +172,16 @@ def place_scores(
         scene_hits, scene_queries = retrieval_hits(features, poses, video, stride, max_distance, max_heading_deg)
         hits, queries = hits + scene_hits, queries + scene_queries
         far += far_likeness(features, poses, video, stride)
+        scene_near, scene_far = stop_likeness(features, poses, video, stride)
+        stop_near.append(scene_near)
+        stop_far.append(scene_far)
     nan = float("nan")
     per_query = far[:3] / far[3] if far[3] else np.full(3, nan)
-    return PlaceScores(hits / queries if queries else nan, queries, *map(float, per_query), int(far[3]))
+    return PlaceScores(
+        hits / queries if queries else nan,
+        queries,
+        *map(float, per_query),
+        int(far[3]),
+        np.concatenate(stop_near) if stop_near else np.zeros(0),
+        np.concatenate(stop_far) if stop_far else np.zeros(0),
+    )
