@@ -41,13 +41,29 @@ def _pair_distance(poses: np.ndarray) -> np.ndarray:
     return np.linalg.norm(poses[:, None, :2] - poses[None, :, :2], axis=-1)
 
 
+def _pair_turn(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """(len(first), len(second)) radians between the poses' headings, 0 to pi."""
+    return np.abs(np.angle(np.exp(1j * (first[:, None, 2] - second[None, :, 2]))))
+
+
+def _ranks(values: np.ndarray) -> np.ndarray:
+    """1-based ranks, tied values given their mean rank."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
+    ends = np.r_[starts[1:], len(values)]
+    ranks = np.empty(len(values))
+    ranks[order] = np.repeat((starts + ends + 1) / 2.0, ends - starts)
+    return ranks
+
+
 def retrieval_hits(
     features: np.ndarray, poses: np.ndarray, video: np.ndarray, stride: int, max_distance: float, max_heading_deg: float
 ) -> tuple[int, int]:
     """(right retrievals, queries) within one scene: features (N, D), true poses (N, 3) and
     the video each frame belongs to (N,)."""
     features, distance = _unit_rows(features), _pair_distance(poses)
-    turn = np.abs(np.angle(np.exp(1j * (poses[:, None, 2] - poses[None, :, 2]))))
+    turn = _pair_turn(poses, poses)
     same_place = (distance <= max_distance) & (turn <= math.radians(max_heading_deg))
     other_video = video[:, None] != video[None, :]
     similarity = np.where(other_video, features @ features.T, -np.inf)
@@ -57,10 +73,6 @@ def retrieval_hits(
             queries += 1
             hits += bool(same_place[q, int(np.argmax(similarity[q]))])
     return hits, queries
-
-
-def _ranks(values: np.ndarray) -> np.ndarray:
-    return np.argsort(np.argsort(values)).astype(float)
 
 
 def far_likeness(
@@ -100,7 +112,7 @@ def stop_likeness(
     features, distance = _unit_rows(features), _pair_distance(poses)
     queries = np.arange(0, len(features), stride)
     likeness, distance = features[queries] @ features.T, distance[queries]
-    turn = np.abs(np.angle(np.exp(1j * (poses[queries, None, 2] - poses[None, :, 2]))))
+    turn = _pair_turn(poses[queries], poses)
     other_video = video[queries, None] != video[None, :]
     is_near = other_video & (distance <= near[0]) & (turn <= math.radians(near[1]))
     is_far = other_video & (distance >= far[0]) & (distance <= far[1])
@@ -111,19 +123,8 @@ def separation_auc(near: np.ndarray, far: np.ndarray) -> float:
     """The chance that a near pair is more alike than a far one (ties count half)."""
     if not len(near) or not len(far):
         return float("nan")
-    ranks = _ranks_with_ties(np.concatenate([near, far]))
+    ranks = _ranks(np.concatenate([near, far]))
     return float((ranks[: len(near)].sum() - len(near) * (len(near) + 1) / 2) / (len(near) * len(far)))
-
-
-def _ranks_with_ties(values: np.ndarray) -> np.ndarray:
-    """1-based ranks, tied values given their mean rank."""
-    order = np.argsort(values, kind="stable")
-    ordered = values[order]
-    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
-    ends = np.r_[starts[1:], len(values)]
-    ranks = np.empty(len(values))
-    ranks[order] = np.repeat((starts + ends + 1) / 2.0, ends - starts)
-    return ranks
 
 
 @dataclass(frozen=True)
