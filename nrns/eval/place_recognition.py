@@ -26,6 +26,8 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
+import torch
+from torchmetrics.functional.classification import binary_auroc
 
 from nrns.data.features import FeatureStore
 from nrns.data.shards import VideoDataset
@@ -47,14 +49,7 @@ def _pair_turn(first: np.ndarray, second: np.ndarray) -> np.ndarray:
 
 
 def _ranks(values: np.ndarray) -> np.ndarray:
-    """1-based ranks, tied values given their mean rank."""
-    order = np.argsort(values, kind="stable")
-    ordered = values[order]
-    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
-    ends = np.r_[starts[1:], len(values)]
-    ranks = np.empty(len(values))
-    ranks[order] = np.repeat((starts + ends + 1) / 2.0, ends - starts)
-    return ranks
+    return np.argsort(np.argsort(values)).astype(float)
 
 
 def retrieval_hits(
@@ -123,8 +118,9 @@ def separation_auc(near: np.ndarray, far: np.ndarray) -> float:
     """The chance that a near pair is more alike than a far one (ties count half)."""
     if not len(near) or not len(far):
         return float("nan")
-    ranks = _ranks(np.concatenate([near, far]))
-    return float((ranks[: len(near)].sum() - len(near) * (len(near) + 1) / 2) / (len(near) * len(far)))
+    likeness = torch.as_tensor(np.concatenate([near, far]))
+    is_near = torch.cat([torch.ones(len(near), dtype=torch.long), torch.zeros(len(far), dtype=torch.long)])
+    return float(binary_auroc(likeness, is_near))
 
 
 @dataclass(frozen=True)
