@@ -76,6 +76,23 @@ class StudyVideos:
 
 
 @dataclass(frozen=True)
+class EncoderFinetune:
+    """FixRes: the pretrained encoder trained on at the size the agent runs it at, from the
+    pretraining's last epoch (its weights and projection head; a fit of its own, whose best
+    epoch is exported).
+
+    Args:
+        epochs: training epochs at this size.
+        input_height: encoder input rows, the agent's, the graphs' and BC's.
+        input_width: encoder input columns.
+    """
+
+    epochs: int = 1
+    input_height: int = 96
+    input_width: int = 128
+
+
+@dataclass(frozen=True)
 class StudyEncoder:
     """Self-supervised encoder pretraining.
 
@@ -84,12 +101,28 @@ class StudyEncoder:
         input_height: encoder input rows.
         input_width: encoder input columns.
         batch_size: pairs per batch.
+        finetune: None: the pretrained encoder is the agent's, at its input size; or FixRes
+            epochs at a larger size (pretraining in ``train/encoder_pretrain/``, the agent's
+            encoder in ``train/encoder/`` either way).
+        stop_similarities: per sweep row, the likeness with the goal image its stop needs
+            with this encoder (`nrns sweep --stop_similarities`); None keeps the rows' own,
+            chosen for the 48x64 encoder. The number belongs to the encoder: `nrns eval
+            place-recognition` prints what share of near and far views each passes.
     """
 
     epochs: int = 5
     input_height: int = 48
     input_width: int = 64
     batch_size: int = 64
+    finetune: EncoderFinetune | None = None
+    stop_similarities: dict[str, float] | None = None
+
+    @property
+    def agent_size(self) -> tuple[int, int]:
+        """The input rows and columns of the encoder the agent, graphs and BC run."""
+        if self.finetune is None:
+            return self.input_height, self.input_width
+        return self.finetune.input_height, self.finetune.input_width
 
 
 @dataclass(frozen=True)
@@ -151,8 +184,8 @@ class StudyEvaluation:
         rows: the sweep's rows: None for Table 3's (conf/sweep/ablation.yaml), or a config
             under conf/sweep/ whose rows replace them (``table1``: Tables 1/2's learned agent
             and random frontier).
-        transfer: folders of other studies whose learned agent (encoder, G_T, G_D, with this
-            study's encoder input size) also runs on this study's episodes, one row each
+        transfer: folders of other studies whose learned agent (encoder, at the input size
+            it was trained at last, G_T, G_D) also runs on this study's episodes, one row each
             (Table 4).
     """
 
@@ -209,15 +242,18 @@ def study_stages(
     data, train, tested = out / "data", out / "train", out / f"{SEED_FOLDER}{episodes.seed}"
     family = videos.world_args()
     videos_config = _conf("data", "apartment_videos.yaml")
-    size = ["--encoder.input_height", str(encoder.input_height), "--encoder.input_width", str(encoder.input_width)]
+    height, width = encoder.agent_size
+    size = ["--encoder.input_height", str(height), "--encoder.input_width", str(width)]
     checkpoint = ["--encoder.checkpoint", str(train / "encoder" / "checkpoints" / "network.pt"), *size]
     graphs = {split: data / split / "graphs" / encoder_key for split in ("train", "val")}
     quiet = ["--trainer.enable_progress_bar", "false"]
     rows = ["--config", _conf("sweep", f"{evaluation.rows}.yaml")] if evaluation.rows else []
+    likeness = ["--stop_similarities", json.dumps(encoder.stop_similarities)] if encoder.stop_similarities else []
 
-    def fit(model: str, settings: StudyTraining, data_args: list[str]) -> Stage:
+    def fit(model: str, settings: StudyTraining, data_args: list[str], folder: str = "", name: str = "") -> Stage:
+        """`nrns train fit` of conf/train/<model>.yaml into ``train/<folder or model>``."""
         return Stage(
-            f"train {model}",
+            name or f"train {model}",
             [
                 "train",
                 "fit",
@@ -227,10 +263,39 @@ def study_stages(
                 "--trainer.max_epochs",
                 str(settings.epochs),
                 "--trainer.default_root_dir",
-                str(train / model),
+                str(train / (folder or model)),
                 *quiet,
             ],
         )
+
+    def frame_pairs(input_height: int, input_width: int) -> list[str]:
+        """The encoder's data and input size."""
+        return [
+            "--data.init_args.train_dataset",
+            str(data / "train"),
+            "--data.init_args.val_dataset",
+            str(data / "val"),
+            "--model.init_args.network.init_args.input_height",
+            str(input_height),
+            "--model.init_args.network.init_args.input_width",
+            str(input_width),
+            "--data.init_args.batch_size",
+            str(encoder.batch_size),
+        ]
+
+    pretraining = frame_pairs(encoder.input_height, encoder.input_width)
+    if encoder.finetune is None:
+        encoder_stages = [fit("encoder", StudyTraining(encoder.epochs), pretraining)]
+    else:
+        pretrained = train / "encoder_pretrain" / "checkpoints" / "last.ckpt"
+        encoder_stages = [
+            fit("encoder", StudyTraining(encoder.epochs), pretraining, "encoder_pretrain", "pretrain encoder"),
+            fit(
+                "encoder",
+                StudyTraining(encoder.finetune.epochs),
+                [*frame_pairs(*encoder.agent_size), "--model.init_args.init_checkpoint", str(pretrained)],
+            ),
+        ]
 
     def behaviour_data(settings: StudyTraining) -> list[str]:
         return [
@@ -251,12 +316,29 @@ def study_stages(
     ]
     episode_file = tested / "episodes" / "episodes.json.gz"
 
-    def agent_args(study: Path) -> list[str]:
-        """The learned agent of ``study``: its encoder, G_T and G_D."""
+    def agent_args(study: Path, encoder_size: list[str]) -> list[str]:
+        """The learned agent of ``study``: its encoder (input size ``encoder_size``), G_T and G_D."""
         modules = [
             (f"--agent.{m}.checkpoint", str(study / "train" / m / "checkpoints" / "network.pt")) for m in MODULES
         ]
-        return [*(part for pair in modules for part in pair), *_under("agent", size)]
+        return [*(part for pair in modules for part in pair), *_under("agent", encoder_size)]
+
+    def trained_size(study: Path) -> list[str]:
+        """The input size ``study``'s encoder was trained at last (its network.pt says),
+        this study's until it exists (its stage waits for it)."""
+        from nrns.models.checkpoints import read_checkpoint
+
+        exported = study / "train" / "encoder" / "checkpoints" / "network.pt"
+        description = read_checkpoint(exported, "evaluation.transfer")[0] if exported.is_file() else None
+        if description is None:  # not yet trained, or a bare state dict that does not say
+            return size
+        init_args = description["init_args"]
+        return [
+            "--encoder.input_height",
+            str(init_args["input_height"]),
+            "--encoder.input_width",
+            str(init_args["input_width"]),
+        ]
 
     run_args = [
         "--evaluation.episodes",
@@ -281,22 +363,7 @@ def study_stages(
             + ["--videos.scenes", str(videos.val_scenes), "--videos.videos_per_scene", str(videos.val_videos_per_scene)]
             + ["--out", str(data / "val")],
         ),
-        fit(
-            "encoder",
-            StudyTraining(encoder.epochs),
-            [
-                "--data.init_args.train_dataset",
-                str(data / "train"),
-                "--data.init_args.val_dataset",
-                str(data / "val"),
-                "--model.init_args.network.init_args.input_height",
-                str(encoder.input_height),
-                "--model.init_args.network.init_args.input_width",
-                str(encoder.input_width),
-                "--data.init_args.batch_size",
-                str(encoder.batch_size),
-            ],
-        ),
+        *encoder_stages,
         Stage("graphs train", ["data", "graphs", "--dataset", str(data / "train"), *checkpoint]),
         Stage("graphs val", ["data", "graphs", "--dataset", str(data / "val"), *checkpoint]),
         fit("target", target, [*graph_data, "--data.init_args.samples_per_scene", str(target.samples_per_scene)]),
@@ -310,7 +377,16 @@ def study_stages(
         ),
         Stage(
             "sweep",
-            ["sweep", "--config", _conf("sweep", "ablation.yaml"), *rows, *family, *agent_args(out), *run_args]
+            [
+                "sweep",
+                "--config",
+                _conf("sweep", "ablation.yaml"),
+                *rows,
+                *family,
+                *likeness,
+                *agent_args(out, size),
+                *run_args,
+            ]
             + ["--out", str(tested / "sweep")],
         ),
         *(
@@ -326,7 +402,14 @@ def study_stages(
         *(
             Stage(
                 f"transfer {Path(other).name}",
-                ["eval", "run", "--config", _conf("eval", "nrns.yaml"), *family, *agent_args(Path(other))]
+                [
+                    "eval",
+                    "run",
+                    "--config",
+                    _conf("eval", "nrns.yaml"),
+                    *family,
+                    *agent_args(Path(other), trained_size(Path(other))),
+                ]
                 + [*run_args, "--out", str(tested / "transfer" / Path(other).name)],
                 needs=tuple(Path(other) / "train" / m / "checkpoints" / "network.pt" for m in MODULES),
             )
@@ -468,12 +551,12 @@ def reproduce(
     parts = (videos, encoder, target, distance, bc, episodes, evaluation, out)
     params = config_params((out / "config.yaml").read_text()) if (out / "config.yaml").is_file() else {}
     with tracked(tracking, out, f"reproduce {out.name}", command_line(out), params=params) as run:
-        first = study_stages(*parts, encoder_key="")[:3]  # up to the encoder, whose weights name the graphs
-        run_stages(first, out / STAGES, main)
+        first = study_stages(*parts, encoder_key="")
+        trains_encoder = [stage.name for stage in first].index("train encoder")
+        run_stages(first[: trains_encoder + 1], out / STAGES, main)  # the encoder's weights name the graphs
+        height, width = encoder.agent_size
         trained = EncoderConfig(
-            checkpoint=out / "train" / "encoder" / "checkpoints" / "network.pt",
-            input_height=encoder.input_height,
-            input_width=encoder.input_width,
+            checkpoint=out / "train" / "encoder" / "checkpoints" / "network.pt", input_height=height, input_width=width
         )
         stages = study_stages(*parts, encoder_key=encoder_key(trained))
         done = run_stages(stages, out / STAGES, main)

@@ -226,6 +226,24 @@ def test_the_ablation_sweeps_learned_g_t_rows_scan_for_a_view_alike():
     assert rows["all oracle"].approach == GoalApproach()
 
 
+def test_another_encoders_stop_likeness_replaces_the_rows_own_where_named(capsys):
+    from nrns.config import parse_command
+    from nrns.eval.commands import sweep
+    from nrns.eval.sweep import with_stop_similarities
+
+    argv = ["--config", str(ROOT / "conf/sweep/ablation.yaml")]
+    argv += ["--stop_similarities", '{"all learned": 0.97, "all learned + last mile": 0.94}']
+    parsed = parse_command("nrns sweep", sweep, argv).kwargs
+    rows = {row.name: row for row in with_stop_similarities(parsed["rows"], parsed["stop_similarities"])}
+    assert rows["all learned"].approach.stop_similarity == 0.97 and rows["all learned"].approach.scan
+    assert rows["all learned + last mile"].approach.stop_similarity == 0.94
+    assert rows["random frontier"].approach.stop_similarity == 0.96, "a row not named keeps its own"
+    with pytest.raises(ConfigError, match=r"names no row of the sweep: \['all lerned'\]"):
+        with_stop_similarities(parsed["rows"], {"all lerned": 0.97})
+    with pytest.raises(ConfigError, match=r"rows\[0\] \(all oracle\) a likeness, but its approach checks none"):
+        with_stop_similarities(parsed["rows"], {"all oracle": 0.97})
+
+
 def test_a_sweep_row_can_close_in_on_the_goal_its_own_way():
     from nrns.agent.nrns_agent import GoalApproach
     from nrns.eval.sweep import Oracles

@@ -212,6 +212,21 @@ def test_the_same_place_seen_again_is_no_negative():
     assert same.nonzero().tolist() == [[0, 1], [1, 0]]
 
 
+def test_a_fine_tune_starts_from_a_training_checkpoint_at_another_input_size(tmp_path):
+    from nrns.models.pretrain import ContrastivePretraining
+
+    torch.manual_seed(0)
+    pretrained = ContrastivePretraining(network=ResNetEncoder(48, 64))
+    torch.save({"state_dict": pretrained.state_dict(), "epoch": 4}, tmp_path / "last.ckpt")
+    finetune = ContrastivePretraining(network=ResNetEncoder(96, 128), init_checkpoint=tmp_path / "last.ckpt")
+    assert finetune.network.input_size == (96, 128)
+    for name, weights in pretrained.state_dict().items():
+        assert torch.equal(finetune.state_dict()[name], weights), f"{name}: the encoder and its projection head"
+    save_state_dict(ResNetEncoder(48, 64), tmp_path / "network.pt")
+    with pytest.raises(CheckpointError, match=r"network.pt: not a checkpoint of ContrastivePretraining \(model"):
+        ContrastivePretraining(init_checkpoint=tmp_path / "network.pt")  # the trunk alone: no projection head
+
+
 def test_graded_loss_asks_likeness_to_fall_with_distance_within_a_video():
     from nrns.models.pretrain import ContrastivePretraining
 

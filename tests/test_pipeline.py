@@ -6,11 +6,14 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from nrns.cli import main as cli
+from nrns.models.checkpoints import read_checkpoint
 from nrns.pipeline import (
     ALL_SEEDS,
     STAGES,
+    EncoderFinetune,
     StudyBaselines,
     StudyEncoder,
     StudyEpisodes,
@@ -43,6 +46,9 @@ TOY = [
     "--videos.val_videos_per_scene=2",
     "--encoder.epochs=1",
     "--encoder.batch_size=8",
+    "--encoder.finetune.epochs=1",  # FixRes: one epoch more at the agent's size
+    "--encoder.finetune.input_height=56",
+    "--encoder.finetune.input_width=72",
     "--target.epochs=1",
     "--target.samples_per_scene=50",
     "--distance.epochs=1",
@@ -71,7 +77,7 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
     assert cli(["reproduce", *args]) == 0
     assert "[wait] nrns eval run" in capsys.readouterr().out, "a study not yet trained waits, the rest runs"
     journal = (tmp_path / STAGES).read_text().splitlines()
-    assert len(journal) == 14
+    assert len(journal) == 15
     table = list(csv.DictReader((tmp_path / "results.csv").open()))
     agents = {row["agent"] for row in table}
     bc = {"BC w/ ResNet + GRU", "BC w/ ResNet + Metric Map"}
@@ -79,11 +85,24 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
     assert "all learned, modules of other" in agents, "a study's agent on this study's episodes (Table 4)"
     transfer = (tmp_path / "seed0" / "transfer" / "other" / "config.yaml").read_text()
     assert str(tmp_path / "other" / "train" / "distance" / "checkpoints" / "network.pt") in transfer
+    other_encoder = yaml.safe_load(transfer)["agent"]["init_args"]["encoder"]
+    assert (other_encoder["input_height"], other_encoder["input_width"]) == (56, 72), "the size it was trained at"
     assert (tmp_path / "seed0" / "results.md").read_text() == (tmp_path / "results.md").read_text()
     exported = json.loads((tmp_path / "train" / "target" / "checkpoints" / "network.json").read_text())
     assert exported["monitor"] == "val/selection", "G_T's epoch is chosen by AUC among those meeting the FPR"
+    finetuned = read_checkpoint(tmp_path / "train" / "encoder" / "checkpoints" / "network.pt", "encoder")[0]
+    assert finetuned["init_args"] == {"input_height": 56, "input_width": 72}, "the agent's encoder: FixRes's"
+    assert list((tmp_path / "data" / "train" / "graphs").glob("*-56x72")), "graphs of the fine-tuned encoder"
     study, children = tracked_study(uri)
-    assert {"train encoder", "train target", "train distance", "train bc", "train bc_map", "sweep sweep"} <= children
+    assert {
+        "train encoder_pretrain",
+        "train encoder",
+        "train target",
+        "train distance",
+        "train bc",
+        "train bc_map",
+        "sweep sweep",
+    } <= children
     assert {"eval bc", "eval bc_map", "eval other"} <= children
     assert study.data.metrics["seconds/train target"] > 0
     assert cli(["reproduce", *args]) == 0
@@ -119,6 +138,27 @@ def test_study_commands_of_the_other_tables(tmp_path):
         StudyBaselines(models=("bc", "gru"))
     with pytest.raises(ValueError, match=r"evaluation.rows 'tabel1' is not a config of conf/sweep/"):
         StudyEvaluation(rows="tabel1")
+
+
+def test_fixres_pretrains_at_one_size_and_runs_everything_after_at_the_other(tmp_path):
+    encoder = StudyEncoder(5, 48, 64, finetune=EncoderFinetune(1, 96, 128), stop_similarities={"all learned": 0.97})
+    parts = (encoder, StudyTraining(), StudyTraining(), StudyBaselines(models=("bc",)), StudyEpisodes())
+    stages = study_stages(StudyVideos(), *parts, StudyEvaluation(), out=tmp_path, encoder_key="k")
+    names = [stage.name for stage in stages]
+    assert names.index("pretrain encoder") + 1 == names.index("train encoder") < names.index("graphs train")
+    commands = {stage.name: stage.command for stage in stages}
+    pretrain, finetune = commands["pretrain encoder"], commands["train encoder"]
+    assert f"--trainer.default_root_dir {tmp_path}/train/encoder_pretrain " in pretrain
+    assert "init_args.input_height 48 " in pretrain and "--trainer.max_epochs 5 " in pretrain
+    start = f"--model.init_args.init_checkpoint {tmp_path}/train/encoder_pretrain/checkpoints/last.ckpt"
+    assert start in finetune and "--ckpt_path" not in finetune, "a fit of its own from those weights, no resume"
+    assert "init_args.input_height 96 " in finetune and "--trainer.max_epochs 1 " in finetune
+    assert f"--trainer.default_root_dir {tmp_path}/train/encoder " in finetune, "the agent's encoder where it always is"
+    for name in ("graphs train", "graphs val", "train bc", "sweep", "bc evaluation"):
+        assert f"{tmp_path}/train/encoder/checkpoints/network.pt" in commands[name], name
+        assert "input_height 96 " in commands[name] and "input_width 128" in commands[name], name
+        assert "input_height 48" not in commands[name], name
+    assert """--stop_similarities '{"all learned": 0.97}'""" in commands["sweep"], "the encoder's own likeness"
 
 
 def test_study_tables_pool_the_episode_seeds_run(tmp_path):

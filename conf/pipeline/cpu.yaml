@@ -13,6 +13,15 @@ encoder:
   epochs: 5
   input_height: 48
   input_width: 64
+  finetune:            # FixRes: one epoch more at the size the agent runs it at (docs/results.md, twenty-sixth pass)
+    epochs: 1
+    input_height: 96
+    input_width: 128
+  stop_similarities:   # its likeness runs higher: each row's stop at the far share of the 48x64 encoder's (twenty-seventh pass)
+    G_EA + G_T learned: 0.97
+    all learned: 0.97
+    random frontier: 0.97
+    all learned + last mile: 0.94
 target:
   epochs: 30
   samples_per_scene: 10000
@@ -20,7 +29,7 @@ distance:
   epochs: 6            # best rank accuracy at epochs 3-5 of 10 in every run so far
   samples_per_scene: 1000
 bc:
-  epochs: 10
+  epochs: 6            # val loss lowest at epoch 5 of 10, accuracy within 0.005 of epoch 9's (twenty-seventh pass)
   samples_per_scene: 50
   models: [bc]         # BC w/ ResNet + GRU, the paper's stronger baseline; [bc, bc_map] adds + Metric Map (~25 min)
 episodes:

@@ -15,7 +15,7 @@ from nrns.agent.spec import AgentSpec
 from nrns.errors import ConfigError
 from nrns.eval.episodes import EpisodeGenerationConfig
 from nrns.eval.runner import EvalConfig, RecordMode, prepare_evaluation
-from nrns.eval.sweep import TABLE3_ROWS, Oracles, SweepRow, prepare_sweep
+from nrns.eval.sweep import TABLE3_ROWS, Oracles, SweepRow, prepare_sweep, with_stop_similarities
 from nrns.models.encoder_config import EncoderConfig
 from nrns.sim.config import WorldConfig
 from nrns.tracking import TrackingConfig
@@ -112,6 +112,7 @@ def sweep(
     record: RecordMode = "failures",
     tracking: TrackingConfig = TrackingConfig(),
     shard: Optional[str] = None,
+    stop_similarities: Optional[dict[str, float]] = None,
 ) -> None:
     """Evaluate a grid of agents (the paper's Table 3 by default) over all six settings
     and write one table, OUT/results.md and OUT/results.csv (resumable: rerun to finish).
@@ -129,6 +130,9 @@ def sweep(
         tracking: the MLflow runs: the sweep's, with one child per row.
         shard: ``K/N``: every row runs only shard K of N of its episodes (as `nrns eval
             run --shard`); the last shard to finish writes the tables.
+        stop_similarities: per row name, the likeness its stop needs, replacing the row's
+            ``approach.stop_similarity``: the rows' numbers were chosen for one encoder, and
+            another needs its own (`nrns eval place-recognition`; docs/evaluation.md).
     """
     from nrns.eval.sweep import run_sweep
     from nrns.journal import Shard
@@ -137,7 +141,7 @@ def sweep(
     run_sweep(
         world,
         agent,
-        rows,
+        with_stop_similarities(rows, stop_similarities or {}),
         evaluation,
         out,
         workers=workers,
@@ -154,9 +158,8 @@ def _prepare_sweep(kwargs) -> None:
     from nrns.journal import Shard
 
     Shard.parse(kwargs["shard"])
-    prepare_sweep(
-        kwargs["world"], kwargs["agent"], kwargs["rows"], kwargs["evaluation"], kwargs["out"], kwargs["oracles"]
-    )
+    rows = with_stop_similarities(kwargs["rows"], kwargs["stop_similarities"] or {})
+    prepare_sweep(kwargs["world"], kwargs["agent"], rows, kwargs["evaluation"], kwargs["out"], kwargs["oracles"])
 
 
 sweep.prepare = _prepare_sweep

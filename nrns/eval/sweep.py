@@ -10,7 +10,7 @@ oracle; G_EA learned; G_EA and G_T learned; all learned). A row runs into its ow
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal, Optional
 
@@ -125,6 +125,26 @@ class SweepRow:
     @property
     def slug(self) -> str:
         return re.sub(r"[^a-z0-9]+", "_", self.name.lower()).strip("_")
+
+
+def with_stop_similarities(rows: list[SweepRow], thresholds: dict[str, float]) -> list[SweepRow]:
+    """``rows`` with the likeness a stop needs replaced in those ``thresholds`` names: the
+    number belongs to the encoder (`nrns eval place-recognition` prints what each passes),
+    so another encoder needs its own in every row that checks likeness."""
+    names = [row.name for row in rows]
+    unknown = sorted(set(thresholds) - set(names))
+    if unknown:
+        raise ConfigError(f"stop_similarities names no row of the sweep: {unknown}; its rows are {names}")
+    replaced = []
+    for number, row in enumerate(rows):
+        if row.name in thresholds:
+            if row.approach is None or row.approach.stop_similarity is None:
+                raise ConfigError(
+                    f"stop_similarities gives rows[{number}] ({row.name}) a likeness, but its approach checks none"
+                )
+            row = replace(row, approach=replace(row.approach, stop_similarity=thresholds[row.name]))
+        replaced.append(row)
+    return replaced
 
 
 TABLE3_ROWS = [

@@ -15,11 +15,13 @@ it runs on any passive video, RealEstate10K included (pairs:
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import torch
 from torch import nn
 from torch.nn import functional as F
 
+from nrns.models.checkpoints import load_state_dict, read_state_dict
 from nrns.models.encoder import ResNetEncoder
 from nrns.models.encoder_config import FEATURE_DIM
 from nrns.models.staged import StagedModule
@@ -56,6 +58,11 @@ class ContrastivePretraining(StagedModule):
             tell near from far beyond the same place, which G_D's goal needs. Batches drawn
             within one scene (`FramePairData.batches: scene`) hold several pairs per video.
         distance_scale: metres over which the graded targets fall by e.
+        init_checkpoint: a training checkpoint of this module (``.ckpt``) whose weights,
+            encoder and projection head, the fit starts from, at this run's input size:
+            FixRes, a short fine-tune at the size the agent runs the encoder at after
+            pretraining at a smaller, cheaper one (docs/learning.md). A fresh fit, not a
+            resume: its own epochs alone decide which is exported.
     """
 
     monitor = ("val/pair_acc", "max")
@@ -70,9 +77,10 @@ class ContrastivePretraining(StagedModule):
         negative_heading_deg: float = 45.0,
         distance_weight: float = 0.0,
         distance_scale: float = 1.0,
+        init_checkpoint: Path | None = None,
     ):
         super().__init__()
-        self.save_hyperparameters(ignore=["network"])
+        self.save_hyperparameters(ignore=["network", "init_checkpoint"])
         self.network = network if network is not None else ResNetEncoder()
         self.projection = nn.Sequential(nn.Linear(FEATURE_DIM, 512), nn.ReLU(), nn.Linear(512, projection_dim))
         self.temperature = temperature
@@ -81,6 +89,9 @@ class ContrastivePretraining(StagedModule):
         self.negative_heading = math.radians(negative_heading_deg)
         self.distance_weight = distance_weight
         self.distance_scale = distance_scale
+        if init_checkpoint is not None:
+            key = "model.init_args.init_checkpoint"
+            load_state_dict(self, read_state_dict(init_checkpoint, key), init_checkpoint, key)
 
     def same_place(self, places: torch.Tensor) -> torch.Tensor:
         """(B, B) whether pairs i and j (places: video, x, y, heading) are of one video
