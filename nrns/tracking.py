@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -34,6 +35,7 @@ DEFAULT_URI = "sqlite:///runs/mlflow.db"
 RUN_FILE = "mlflow.json"
 PARENT_TAG = "mlflow.parentRunId"
 MAX_PARAM_LENGTH = 6000  # MLflow's limit on a param's value
+PARAM_KEY_REFUSED = re.compile(r"[^A-Za-z0-9_\-. :/]")  # MLflow's params: alphanumerics, _ - . space : /
 
 
 @dataclass(frozen=True)
@@ -97,11 +99,12 @@ def experiment_id(client, uri: str, name: str) -> str:
 
 
 def flatten(value, prefix: str = "") -> dict[str, str]:
-    """A config as dotted keys and string values (lists as JSON), as MLflow params."""
+    """A config as dotted keys and string values (lists as JSON), as MLflow params; a
+    character MLflow refuses in a key (a sweep row's name, ``G_EA + G_T learned``) becomes ``_``."""
     if isinstance(value, dict):
         flat = {}
         for key, item in value.items():
-            flat.update(flatten(item, f"{prefix}{key}."))
+            flat.update(flatten(item, f"{prefix}{PARAM_KEY_REFUSED.sub('_', str(key))}."))
         return flat
     text = json.dumps(value, default=str) if isinstance(value, (list, tuple)) else str(value)
     return {prefix.rstrip("."): text[:MAX_PARAM_LENGTH]}

@@ -49,6 +49,7 @@ TOY = [
     "--encoder.finetune.epochs=1",  # FixRes: one epoch more at the agent's size
     "--encoder.finetune.input_height=56",
     "--encoder.finetune.input_width=72",
+    '--encoder.stop_similarities={"all learned": 0.97}',  # its own likeness for a row of table1's
     "--target.epochs=1",
     "--target.samples_per_scene=50",
     "--distance.epochs=1",
@@ -83,6 +84,8 @@ def test_reproduce_runs_every_stage_once_and_writes_every_row(tmp_path, capsys):
     bc = {"BC w/ ResNet + GRU", "BC w/ ResNet + Metric Map"}
     assert agents >= {"all learned", "random frontier", *bc} and "all oracle" not in agents, "Tables 1/2's rows"
     assert "all learned, modules of other" in agents, "a study's agent on this study's episodes (Table 4)"
+    swept = yaml.safe_load((tmp_path / "seed0" / "sweep" / "config.yaml").read_text())
+    assert swept["stop_similarities"] == {"all learned": 0.97}
     transfer = (tmp_path / "seed0" / "transfer" / "other" / "config.yaml").read_text()
     assert str(tmp_path / "other" / "train" / "distance" / "checkpoints" / "network.pt") in transfer
     other_encoder = yaml.safe_load(transfer)["agent"]["init_args"]["encoder"]

@@ -25,6 +25,9 @@ def test_a_config_flattens_to_dotted_params():
         "agent.init_args.rows": "[1, 2]",
         "out": "None",
     }
+    assert flatten({"stop_similarities": {"G_EA + G_T learned": 0.97}}) == {
+        "stop_similarities.G_EA _ G_T learned": "0.97"
+    }, "MLflow refuses '+' in a key"
 
 
 def test_a_sweep_is_a_parent_run_with_a_child_per_row(tmp_path, apartment_sim):
