@@ -217,11 +217,20 @@ def test_a_fine_tune_starts_from_a_training_checkpoint_at_another_input_size(tmp
 
     torch.manual_seed(0)
     pretrained = ContrastivePretraining(network=ResNetEncoder(48, 64))
-    torch.save({"state_dict": pretrained.state_dict(), "epoch": 4}, tmp_path / "last.ckpt")
+    adam = pretrained.configure_optimizers()
+    pretrained.projection(torch.randn(2, 512)).sum().backward()
+    adam.step()
+    checkpoint = {"state_dict": pretrained.state_dict(), "optimizer_states": [adam.state_dict()]}
+    torch.save(checkpoint, tmp_path / "last.ckpt")
     finetune = ContrastivePretraining(network=ResNetEncoder(96, 128), init_checkpoint=tmp_path / "last.ckpt")
     assert finetune.network.input_size == (96, 128)
     for name, weights in pretrained.state_dict().items():
         assert torch.equal(finetune.state_dict()[name], weights), f"{name}: the encoder and its projection head"
+    moments = finetune.configure_optimizers().state_dict()["state"]
+    assert moments.keys() == adam.state_dict()["state"].keys() and moments, "Adam's moments carry over"
+    torch.save({"state_dict": pretrained.state_dict()}, tmp_path / "weights_only.ckpt")
+    with pytest.raises(CheckpointError, match="weights_only.ckpt: no optimizer state"):
+        ContrastivePretraining(network=ResNetEncoder(96, 128), init_checkpoint=tmp_path / "weights_only.ckpt")
     save_state_dict(ResNetEncoder(48, 64), tmp_path / "network.pt")
     with pytest.raises(CheckpointError, match=r"network.pt: not a checkpoint of ContrastivePretraining \(model"):
         ContrastivePretraining(init_checkpoint=tmp_path / "network.pt")  # the trunk alone: no projection head

@@ -21,6 +21,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from nrns.errors import CheckpointError
 from nrns.models.checkpoints import load_state_dict, read_state_dict
 from nrns.models.encoder import ResNetEncoder
 from nrns.models.encoder_config import FEATURE_DIM
@@ -59,10 +60,13 @@ class ContrastivePretraining(StagedModule):
             within one scene (`FramePairData.batches: scene`) hold several pairs per video.
         distance_scale: metres over which the graded targets fall by e.
         init_checkpoint: a training checkpoint of this module (``.ckpt``) whose weights,
-            encoder and projection head, the fit starts from, at this run's input size:
-            FixRes, a short fine-tune at the size the agent runs the encoder at after
-            pretraining at a smaller, cheaper one (docs/learning.md). A fresh fit, not a
-            resume: its own epochs alone decide which is exported.
+            encoder and projection head, and Adam's state the fit starts from, at this run's
+            input size: FixRes, a short fine-tune at the size the agent runs the encoder at
+            after pretraining at a smaller, cheaper one (docs/learning.md). A fresh fit, not
+            a resume: its own epochs alone decide which is exported. Adam's moments carry
+            over because a fresh Adam's first steps move every weight by about ``lr``: the
+            epoch at 96x128 reached a val pair accuracy of 0.722 without them, 0.774 with
+            (docs/results.md, twenty-seventh pass).
     """
 
     monitor = ("val/pair_acc", "max")
@@ -89,9 +93,22 @@ class ContrastivePretraining(StagedModule):
         self.negative_heading = math.radians(negative_heading_deg)
         self.distance_weight = distance_weight
         self.distance_scale = distance_scale
+        self.init_optimizer = None
         if init_checkpoint is not None:
             key = "model.init_args.init_checkpoint"
             load_state_dict(self, read_state_dict(init_checkpoint, key), init_checkpoint, key)
+            states = torch.load(init_checkpoint, map_location="cpu", weights_only=True).get("optimizer_states")
+            if not states:
+                raise CheckpointError(
+                    f"{init_checkpoint}: no optimizer state; expected a .ckpt of nrns train fit ({key})"
+                )
+            self.init_optimizer = states[0]
+
+    def configure_optimizers(self):
+        optimizer = super().configure_optimizers()
+        if self.init_optimizer is not None:
+            optimizer.load_state_dict(self.init_optimizer)
+        return optimizer
 
     def same_place(self, places: torch.Tensor) -> torch.Tensor:
         """(B, B) whether pairs i and j (places: video, x, y, heading) are of one video
