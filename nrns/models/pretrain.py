@@ -65,8 +65,8 @@ class ContrastivePretraining(StagedModule):
             after pretraining at a smaller, cheaper one (docs/learning.md). A fresh fit, not
             a resume: its own epochs alone decide which is exported. Adam's moments carry
             over because a fresh Adam's first steps move every weight by about ``lr``: the
-            epoch at 96x128 reached a val pair accuracy of 0.722 without them, 0.774 with
-            (docs/results.md, twenty-seventh pass).
+            epoch at 96x128 reached a val pair accuracy of 0.722 without them, 0.751 with
+            them and 0.774 resumed (704 pairs; docs/results.md, twenty-seventh pass).
     """
 
     monitor = ("val/pair_acc", "max")
