@@ -218,6 +218,11 @@ class Stage:
         return "nrns " + shlex.join(self.argv)
 
 
+def _encoder_size(height: int, width: int) -> list[str]:
+    """The encoder's input size as command-line options."""
+    return ["--encoder.input_height", str(height), "--encoder.input_width", str(width)]
+
+
 def _under(prefix: str, options: list[str]) -> list[str]:
     """Command-line options moved under ``prefix``: ``--encoder.x`` -> ``--agent.encoder.x``."""
     return [f"--{prefix}.{option[2:]}" if option.startswith("--") else option for option in options]
@@ -242,8 +247,7 @@ def study_stages(
     data, train, tested = out / "data", out / "train", out / f"{SEED_FOLDER}{episodes.seed}"
     family = videos.world_args()
     videos_config = _conf("data", "apartment_videos.yaml")
-    height, width = encoder.agent_size
-    size = ["--encoder.input_height", str(height), "--encoder.input_width", str(width)]
+    size = _encoder_size(*encoder.agent_size)
     checkpoint = ["--encoder.checkpoint", str(train / "encoder" / "checkpoints" / "network.pt"), *size]
     graphs = {split: data / split / "graphs" / encoder_key for split in ("train", "val")}
     quiet = ["--trainer.enable_progress_bar", "false"]
@@ -332,13 +336,7 @@ def study_stages(
         description = read_checkpoint(exported, "evaluation.transfer")[0] if exported.is_file() else None
         if description is None:  # not yet trained, or a bare state dict that does not say
             return size
-        init_args = description["init_args"]
-        return [
-            "--encoder.input_height",
-            str(init_args["input_height"]),
-            "--encoder.input_width",
-            str(init_args["input_width"]),
-        ]
+        return _encoder_size(description["init_args"]["input_height"], description["init_args"]["input_width"])
 
     run_args = [
         "--evaluation.episodes",
