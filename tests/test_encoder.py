@@ -271,15 +271,20 @@ def test_far_likeness_follows_distance_only_when_the_features_do():
 
 def test_stop_likeness_separates_stop_worthy_pairs_from_far_ones():
     """A query (video 0) and other-video frames: one 0.5 m away facing the same way (near),
-    one 0.5 m away turned 90 degrees (neither side), 2 m and 3 m away (far), 6 m away and one of
-    the query's own video (neither)."""
-    poses = np.array([[0, 0, 0], [0.5, 0, 0], [0.5, 0, np.pi / 2], [2, 0, 0], [3, 0, 0], [6, 0, 0], [0.2, 0, 0]])
-    video = np.array([0, 1, 1, 1, 1, 1, 0])
-    angle = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.0])
+    one 0.5 m away turned 90 degrees (neither side), 2 m and 3 m away facing the same way and
+    1.8 m away turned 90 degrees (far), 6 m away and one of the query's own video (neither). A
+    failing side narrowed to 1-2.5 m within 45 degrees keeps only the frame 2 m away."""
+    poses = np.array(
+        [[0, 0, 0], [0.5, 0, 0], [0.5, 0, np.pi / 2], [2, 0, 0], [3, 0, 0], [6, 0, 0], [0.2, 0, 0], [1.8, 0, np.pi / 2]]
+    )
+    video = np.array([0, 1, 1, 1, 1, 1, 0, 1])
+    angle = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.0, 0.6])
     features = np.stack([np.cos(angle), np.sin(angle)], axis=1)
     near, far = stop_likeness(features, poses, video, stride=100)
     np.testing.assert_allclose(near, [np.cos(0.1)])
-    np.testing.assert_allclose(far, [np.cos(0.3), np.cos(0.4)])
+    np.testing.assert_allclose(far, [np.cos(0.3), np.cos(0.4), np.cos(0.6)])
+    _, facing = stop_likeness(features, poses, video, stride=100, far=(1.0, 2.5), far_heading_deg=45.0)
+    np.testing.assert_allclose(facing, [np.cos(0.3)])
     assert separation_auc(near, far) == 1.0
     assert separation_auc(far, near) == 0.0
     assert separation_auc(np.array([0.5, 0.9]), np.array([0.5])) == 0.75, "a tie counts half"
@@ -307,3 +312,10 @@ def test_place_recognition_prints_the_stop_likeness_of_each_encoder(tiny_graphs,
     lines = [line for line in capsys.readouterr().out.splitlines() if "stop likeness" in line]
     assert len(lines) == 2, "one line for the random encoder and one for this one"
     assert "AUC" in lines[0] and "0.9: " in lines[0] and "0.99: " in lines[0]
+    assert "1.5-4 m away at any heading" in lines[0]
+    band = ["--stop_far", "[1.0, 2.0]", "--stop_far_heading_deg", "45"]
+    cli(["eval", "place-recognition", "--dataset", str(dataset), "--stride", "9", *band])
+    lines = [line for line in capsys.readouterr().out.splitlines() if "stop likeness" in line]
+    assert len(lines) == 2 and "1-2 m away within 45 deg" in lines[1]
+    assert cli(["eval", "place-recognition", "--dataset", str(dataset), "--stop_far", "[2.0, 1.0]"]) == 2
+    assert "stop_far: expected a band (min, max) of metres" in capsys.readouterr().err

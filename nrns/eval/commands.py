@@ -235,10 +235,12 @@ def place_recognition(
     encoder: EncoderConfig = EncoderConfig(),
     stride: PositiveInt = 3,
     stop_thresholds: tuple[float, ...] = (0.94, 0.95, 0.96, 0.97, 0.98),
+    stop_far: tuple[float, float] = (1.5, 4.0),
+    stop_far_heading_deg: float = 180.0,
 ) -> None:
     """Print same-place retrieval recall@1 on a dataset of held-out scenes, whether likeness
     follows distance among frames 1-8 m away (what G_D's goal needs), and how well likeness
-    tells frames where a stop would succeed from those 1.5-4 m away (what the agent's
+    tells frames where a stop would succeed from those where it would fail (what the agent's
     `approach.stop_similarity` needs), for the given encoder and for a randomly initialised
     one at the same resolution.
 
@@ -247,8 +249,16 @@ def place_recognition(
         encoder: the encoder to evaluate (its checkpoint, seed and input size).
         stride: every stride-th frame is a query.
         stop_thresholds: likeness thresholds at which to print the share of stop-worthy
-            pairs (within 1 m and 45 degrees) and of pairs 1.5-4 m away at or above them.
+            pairs (within 1 m and 45 degrees) and of failing pairs at or above them.
+        stop_far: the failing pairs' distance band (metres): 1.5-4 m by default; 1-2 m is where
+            the agent's premature stops end.
+        stop_far_heading_deg: the failing pairs' largest heading difference (180: any heading;
+            45 with a 1-2 m band: facing the goal, just too far).
     """
+    if stop_far[0] > stop_far[1] or stop_far[0] < 0:
+        raise ConfigError(f"stop_far: expected a band (min, max) of metres with 0 <= min <= max, got {stop_far}")
+    if not 0 < stop_far_heading_deg <= 180:
+        raise ConfigError(f"stop_far_heading_deg: expected degrees in (0, 180], got {stop_far_heading_deg}")
     from nrns.data.shards import VideoDataset
     from nrns.eval.place_recognition import place_scores
 
@@ -256,8 +266,9 @@ def place_recognition(
     random_init = EncoderConfig(
         checkpoint=None, seed=encoder.seed, input_height=encoder.input_height, input_width=encoder.input_width
     )
+    facing = "at any heading" if stop_far_heading_deg >= 180 else f"within {stop_far_heading_deg:g} deg"
     for name, config in (("random init", random_init), ("this encoder", encoder)):
-        scores = place_scores(data, config, stride)
+        scores = place_scores(data, config, stride, stop_far=stop_far, stop_far_heading_deg=stop_far_heading_deg)
         print(
             f"{name:>12}: recall@1 {scores.recall:.3f} over {scores.queries} queries; frames 1-8 m away: "
             f"likeness-nearness rank correlation {scores.far_correlation:.3f}, the most alike "
@@ -267,6 +278,7 @@ def place_recognition(
         shares = ", ".join("{:g}: {:.3f} / {:.4f}".format(t, *scores.stop_shares(t)) for t in sorted(stop_thresholds))
         print(
             f"{'':>12}  stop likeness: AUC {scores.stop_auc:.3f} of {len(scores.stop_near)} pairs within 1 m and "
-            f"45 deg against {len(scores.stop_far)} pairs 1.5-4 m away; at or above each threshold, "
+            f"45 deg against {len(scores.stop_far)} pairs {stop_far[0]:g}-{stop_far[1]:g} m away {facing}; "
+            f"at or above each threshold, "
             f"near / far: {shares}"
         )

@@ -14,9 +14,10 @@ the most alike of them is against their mean.
 
 `stop_likeness` asks what the agent's likeness check (`approach.stop_similarity`) must tell
 apart: the query's likeness to the other videos' frames where a stop would succeed (within
-1 m and 45 degrees) against those where it would fail (1.5-4 m away, any heading). Its AUC, and
-the share of each side above a threshold, say which `stop_similarity` a new encoder needs
-without an agent run.
+1 m and 45 degrees) against those where it would fail (1.5-4 m away, any heading, by default).
+Its AUC, and the share of each side above a threshold, say which `stop_similarity` a new
+encoder needs without an agent run. The failing side can be narrowed to the band where the
+agent's premature stops happen (say 1-2 m and within 45 degrees: facing the goal, just too far).
 """
 
 from __future__ import annotations
@@ -100,17 +101,18 @@ def stop_likeness(
     stride: int,
     near: tuple[float, float] = (1.0, 45.0),
     far: tuple[float, float] = (1.5, 4.0),
+    far_heading_deg: float = 180.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Within one scene (as `retrieval_hits`' inputs): the likeness of each query to the other
     videos' frames within ``near`` (metres, degrees) of it, and to those whose distance lies
-    in ``far`` (metres, any heading)."""
+    in ``far`` (metres) with headings at most ``far_heading_deg`` apart."""
     features, distance = _unit_rows(features), _pair_distance(poses)
     queries = np.arange(0, len(features), stride)
     likeness, distance = features[queries] @ features.T, distance[queries]
     turn = _pair_turn(poses[queries], poses)
     other_video = video[queries, None] != video[None, :]
     is_near = other_video & (distance <= near[0]) & (turn <= math.radians(near[1]))
-    is_far = other_video & (distance >= far[0]) & (distance <= far[1])
+    is_far = other_video & (distance >= far[0]) & (distance <= far[1]) & (turn <= math.radians(far_heading_deg))
     return likeness[is_near], likeness[is_far]
 
 
@@ -153,15 +155,18 @@ def place_scores(
     stride: int = 3,
     max_distance: float = 1.0,
     max_heading_deg: float = 30.0,
+    stop_far: tuple[float, float] = (1.5, 4.0),
+    stop_far_heading_deg: float = 180.0,
 ) -> PlaceScores:
-    """`PlaceScores` of ``encoder`` on ``dataset``, scene by scene."""
+    """`PlaceScores` of ``encoder`` on ``dataset``, scene by scene; ``stop_far`` and
+    ``stop_far_heading_deg`` are `stop_likeness`' failing side."""
     store = FeatureStore(dataset, encoder).compute(progress=False)
     by_scene = defaultdict(list)
     for entry in dataset.entries:
         by_scene[entry["scene"]].append(entry["video_id"])
     hits = queries = 0
     far = np.zeros(4)
-    stop_near, stop_far = [], []
+    near_parts, far_parts = [], []
     for video_ids in by_scene.values():
         features = np.concatenate([store.get(v) for v in video_ids])
         poses = np.concatenate([dataset.motion(v)["true_pose"] for v in video_ids])
@@ -169,9 +174,11 @@ def place_scores(
         scene_hits, scene_queries = retrieval_hits(features, poses, video, stride, max_distance, max_heading_deg)
         hits, queries = hits + scene_hits, queries + scene_queries
         far += far_likeness(features, poses, video, stride)
-        scene_near, scene_far = stop_likeness(features, poses, video, stride)
-        stop_near.append(scene_near)
-        stop_far.append(scene_far)
+        scene_near, scene_far = stop_likeness(
+            features, poses, video, stride, far=stop_far, far_heading_deg=stop_far_heading_deg
+        )
+        near_parts.append(scene_near)
+        far_parts.append(scene_far)
     nan = float("nan")
     per_query = far[:3] / far[3] if far[3] else np.full(3, nan)
     return PlaceScores(
@@ -179,6 +186,6 @@ def place_scores(
         queries,
         *map(float, per_query),
         int(far[3]),
-        np.concatenate(stop_near) if stop_near else np.zeros(0),
-        np.concatenate(stop_far) if stop_far else np.zeros(0),
+        np.concatenate(near_parts) if near_parts else np.zeros(0),
+        np.concatenate(far_parts) if far_parts else np.zeros(0),
     )
