@@ -17,10 +17,10 @@ encoder:
     epochs: 1
     input_height: 96
     input_width: 128
-  stop_similarities:   # its likeness runs higher: each row's stop at the far share of the 48x64 encoder's (twenty-seventh pass)
-    G_EA + G_T learned: 0.97
-    all learned: 0.97
-    random frontier: 0.97
+  stop_similarities:   # its likeness runs higher: each row's stop where it passes the 48x64 encoder's share of views 1-2 m short of the goal, facing it (twenty-eighth pass)
+    G_EA + G_T learned: 0.975
+    all learned: 0.975
+    random frontier: 0.975
     all learned + last mile: 0.94
 target:
   epochs: 30
