@@ -279,6 +279,5 @@ def place_recognition(
         print(
             f"{'':>12}  stop likeness: AUC {scores.stop_auc:.3f} of {len(scores.stop_near)} pairs within 1 m and "
             f"45 deg against {len(scores.stop_far)} pairs {stop_far[0]:g}-{stop_far[1]:g} m away {facing}; "
-            f"at or above each threshold, "
-            f"near / far: {shares}"
+            f"at or above each threshold, near / far: {shares}"
         )
