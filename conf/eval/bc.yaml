@@ -10,4 +10,5 @@ evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500
   seed: 0
+  lockstep: 12     # a scene's episodes side by side, new frames encoded together: 1.10x with the 96x128 encoder (docs/results.md, twenty-eighth pass)
 out: runs/eval/apartment_bc
