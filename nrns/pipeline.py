@@ -218,6 +218,12 @@ class Stage:
         return "nrns " + shlex.join(self.argv)
 
 
+def seed_stage(name: str, seed: int) -> str:
+    """The name of a stage of episode seed ``seed``'s ("sweep seed1"): each seed's stages are
+    journaled apart, so switching seeds and back redoes none of them."""
+    return f"{name} {SEED_FOLDER}{seed}"
+
+
 def _encoder_size(height: int, width: int) -> list[str]:
     """The encoder's input size as command-line options."""
     return ["--encoder.input_height", str(height), "--encoder.input_width", str(width)]
@@ -368,13 +374,13 @@ def study_stages(
         fit("distance", distance, [*graph_data, "--data.init_args.samples_per_scene", str(distance.samples_per_scene)]),
         *(fit(model, bc, behaviour_data(bc)) for model in baselines),
         Stage(
-            "episodes",
+            seed_stage("episodes", episodes.seed),
             ["eval", "episodes", "--config", _conf("eval", "apartment_episodes.yaml"), *family]
             + ["--episodes.scenes", str(episodes.scenes), "--episodes.per_setting", str(episodes.per_setting)]
             + ["--episodes.seed", str(episodes.seed), "--out", str(tested / "episodes")],
         ),
         Stage(
-            "sweep",
+            seed_stage("sweep", episodes.seed),
             [
                 "sweep",
                 "--config",
@@ -389,7 +395,7 @@ def study_stages(
         ),
         *(
             Stage(
-                f"{model} evaluation",
+                seed_stage(f"{model} evaluation", episodes.seed),
                 ["eval", "run", "--config", _conf("eval", f"{model}.yaml"), *family]
                 + ["--agent.checkpoint", str(train / model / "checkpoints" / "network.pt")]
                 + _under("agent", checkpoint)
@@ -399,7 +405,7 @@ def study_stages(
         ),
         *(
             Stage(
-                f"transfer {Path(other).name}",
+                seed_stage(f"transfer {Path(other).name}", episodes.seed),
                 [
                     "eval",
                     "run",
@@ -468,18 +474,20 @@ class StageError(InputError):
     """A stage's command failed; the stages before it stay done."""
 
 
-def study_journals(stages: list[Stage]) -> dict[str, Path]:
+def study_journals(stages: list[Stage], seed: int) -> dict[str, Path]:
     """Each table row's results journal, relative to a seed folder (``OUT/seed<N>/``): the
-    sweep's rows, the BC baselines and the other studies' agents (Table 4), in that order."""
+    sweep's rows, the BC baselines and the other studies' agents (Table 4), in that order;
+    ``stages`` are those of episode seed ``seed``."""
     from nrns.config import parse_command
     from nrns.eval.commands import sweep
     from nrns.eval.runner import RESULTS
 
-    sweep_argv = next(stage.argv for stage in stages if stage.name == "sweep")
+    sweep_argv = next(stage.argv for stage in stages if stage.name == seed_stage("sweep", seed))
     rows = parse_command("nrns sweep", sweep, sweep_argv[1:]).kwargs["rows"]
     journals = {row.name: Path("sweep") / row.slug / RESULTS for row in rows}
     names = {stage.name for stage in stages}
-    journals |= {row: Path(model) / RESULTS for model, row in BC_MODELS.items() if f"{model} evaluation" in names}
+    evaluated = {model: seed_stage(f"{model} evaluation", seed) in names for model in BC_MODELS}
+    journals |= {row: Path(model) / RESULTS for model, row in BC_MODELS.items() if evaluated[model]}
     for stage in (stage for stage in stages if stage.name.startswith("transfer ")):
         folder = Path(stage.argv[stage.argv.index("--out") + 1])  # named as the other study
         journals[transfer_row(folder)] = Path("transfer") / folder.name / RESULTS
@@ -495,7 +503,7 @@ def write_study_tables(out: Path, stages: list[Stage], episodes: StudyEpisodes) 
     from nrns.eval.sweep import SweepRow, write_sweep_tables
 
     out = Path(out)
-    journals = study_journals(stages)
+    journals = study_journals(stages, episodes.seed)
     settings = [f"{stage.name}: `{stage.command}`" for stage in stages]
 
     def write(folders: list[Path], tables: list[Path], lines: list[str]) -> None:

@@ -20,6 +20,7 @@ from nrns.pipeline import (
     StudyEvaluation,
     StudyTraining,
     StudyVideos,
+    run_stages,
     study_journals,
     study_stages,
     write_study_tables,
@@ -121,22 +122,40 @@ def default_stages(out, videos=StudyVideos(), evaluation=StudyEvaluation(), bc=S
     return study_stages(videos, *parts, out=out, encoder_key="k")
 
 
+def test_switching_episode_seeds_and_back_redoes_no_stage(tmp_path):
+    ran: list[str] = []
+
+    def run(argv: list[str]) -> int:
+        ran.append(" ".join(argv[:2]))
+        return 0
+
+    for seed in (0, 1):
+        run_stages(default_stages(tmp_path, seed=seed), tmp_path / STAGES, run)
+    assert ran.count("eval episodes") == 2 and ran.count("data videos") == 2, "the shared stages once, each seed's once"
+    ran.clear()
+    journaled = run_stages(default_stages(tmp_path, seed=0), tmp_path / STAGES, run)
+    assert ran == [], "seed 0's episodes and sweep are journaled apart from seed 1's"
+    assert {"episodes seed0", "sweep seed1", "bc evaluation seed1"} <= {r["stage"] for r in journaled}
+
+
 def test_study_commands_of_the_other_tables(tmp_path):
     def commands(videos: StudyVideos, evaluation: StudyEvaluation, bc=StudyBaselines()) -> dict[str, str]:
         return {s.name: s.command for s in default_stages(tmp_path, videos, evaluation, bc)}
 
     table3 = commands(StudyVideos(), StudyEvaluation())
-    assert "conf/sweep/ablation.yaml" in table3["sweep"] and "table1" not in table3["sweep"]
-    assert all("conf/sim/apartment.yaml" in table3[s] for s in ("videos train", "episodes", "sweep", "bc evaluation"))
+    assert "conf/sweep/ablation.yaml" in table3["sweep seed0"] and "table1" not in table3["sweep seed0"]
+    tested = ("episodes seed0", "sweep seed0", "bc evaluation seed0")
+    assert all("conf/sim/apartment.yaml" in table3[s] for s in ("videos train", *tested))
     noisy_home = commands(StudyVideos(family="home", noise=True), StudyEvaluation(rows="table1"))
-    for stage in ("videos train", "videos val", "episodes", "sweep", "bc evaluation", "bc_map evaluation"):
+    for stage in ("videos train", "videos val", *tested, "bc_map evaluation seed0"):
         assert "conf/sim/home.yaml --config conf/sim/noisy.yaml" in noisy_home[stage], stage
-    assert "conf/sweep/ablation.yaml --config conf/sweep/table1.yaml" in noisy_home["sweep"]
+    assert "conf/sweep/ablation.yaml --config conf/sweep/table1.yaml" in noisy_home["sweep seed0"]
     without_bc = commands(StudyVideos(noise=True), StudyEvaluation(rows="table1"), bc=None)
     assert not [s for s in without_bc if "bc" in s], "bc: null trains and runs no BC baseline"
-    assert set(noisy_home) - set(without_bc) == {"train bc", "train bc_map", "bc evaluation", "bc_map evaluation"}
+    baselines = {"train bc", "train bc_map", "bc evaluation seed0", "bc_map evaluation seed0"}
+    assert set(noisy_home) - set(without_bc) == baselines
     gru_only = commands(StudyVideos(), StudyEvaluation(), bc=StudyBaselines(models=("bc",)))
-    assert set(table3) - set(gru_only) == {"train bc_map", "bc_map evaluation"}, "bc.models: the baselines chosen"
+    assert set(table3) - set(gru_only) == {"train bc_map", "bc_map evaluation seed0"}, "bc.models: the baselines chosen"
     with pytest.raises(ValueError, match=r"bc.models \['bc', 'gru'\]: expected one or more of \['bc', 'bc_map'\]"):
         StudyBaselines(models=("bc", "gru"))
     with pytest.raises(ValueError, match=r"evaluation.rows 'tabel1' is not a config of conf/sweep/"):
@@ -157,11 +176,11 @@ def test_fixres_pretrains_at_one_size_and_runs_everything_after_at_the_other(tmp
     assert start in finetune and "--ckpt_path" not in finetune, "a fit of its own from those weights, no resume"
     assert "init_args.input_height 96 " in finetune and "--trainer.max_epochs 1 " in finetune
     assert f"--trainer.default_root_dir {tmp_path}/train/encoder " in finetune, "the agent's encoder where it always is"
-    for name in ("graphs train", "graphs val", "train bc", "sweep", "bc evaluation"):
+    for name in ("graphs train", "graphs val", "train bc", "sweep seed0", "bc evaluation seed0"):
         assert f"{tmp_path}/train/encoder/checkpoints/network.pt" in commands[name], name
         assert "input_height 96 " in commands[name] and "input_width 128" in commands[name], name
         assert "input_height 48" not in commands[name], name
-    assert """--stop_similarities '{"all learned": 0.97}'""" in commands["sweep"], "the encoder's own likeness"
+    assert """--stop_similarities '{"all learned": 0.97}'""" in commands["sweep seed0"], "the encoder's own likeness"
 
 
 def test_study_tables_pool_the_episode_seeds_run(tmp_path):
@@ -182,7 +201,7 @@ def test_study_tables_pool_the_episode_seeds_run(tmp_path):
         (tmp_path / f"seed{seed}" / path).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / f"seed{seed}" / path).write_text("\n".join(lines) + "\n")
 
-    journals = study_journals(stages(0))
+    journals = study_journals(stages(0), 0)
     assert list(journals)[-1] == "BC w/ ResNet + GRU" and journals["all learned"] == Path("sweep/all_learned") / RESULTS
     for path in journals.values():
         journal(0, path, [1, 1])
