@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nrns.errors import InputError, RunFolderError
+from nrns.models.encoder_config import RUNTIMES
 from nrns.tracking import TrackingConfig, command_line, config_params, tracked
 
 CONF = Path(__file__).resolve().parent.parent / "conf"  # the repository's configs
@@ -187,6 +188,8 @@ class StudyEvaluation:
         transfer: folders of other studies whose learned agent (encoder, at the input size
             it was trained at last, G_T, G_D) also runs on this study's episodes, one row each
             (Table 4).
+        encoder_runtime: what runs the agents' encoder (`AgentEncoderConfig.runtime`);
+            ``onnx-int8`` calibrates on the train videos' frames.
     """
 
     max_steps: int = 500
@@ -194,8 +197,11 @@ class StudyEvaluation:
     record: str = "failures"
     rows: str | None = None
     transfer: tuple[Path, ...] = ()
+    encoder_runtime: str = "onnx"
 
     def __post_init__(self) -> None:
+        if self.encoder_runtime not in RUNTIMES:
+            raise ValueError(f"evaluation.encoder_runtime {self.encoder_runtime!r}: expected one of {list(RUNTIMES)}")
         if self.rows is not None and not (CONF / "sweep" / f"{self.rows}.yaml").is_file():
             names = sorted(p.stem for p in (CONF / "sweep").glob("*.yaml"))
             raise ValueError(f"evaluation.rows {self.rows!r} is not a config of conf/sweep/: expected one of {names}")
@@ -259,6 +265,10 @@ def study_stages(
     quiet = ["--trainer.enable_progress_bar", "false"]
     rows = ["--config", _conf("sweep", f"{evaluation.rows}.yaml")] if evaluation.rows else []
     likeness = ["--stop_similarities", json.dumps(encoder.stop_similarities)] if encoder.stop_similarities else []
+    runtime = ["--encoder.runtime", evaluation.encoder_runtime]
+    if evaluation.encoder_runtime == "onnx-int8":
+        runtime += ["--encoder.calibration", str(data / "train")]
+    runtime = _under("agent", runtime)
 
     def fit(model: str, settings: StudyTraining, data_args: list[str], folder: str = "", name: str = "") -> Stage:
         """`nrns train fit` of conf/train/<model>.yaml into ``train/<folder or model>``."""
@@ -389,6 +399,7 @@ def study_stages(
                 *family,
                 *likeness,
                 *agent_args(out, size),
+                *runtime,
                 *run_args,
             ]
             + ["--out", str(tested / "sweep")],
@@ -399,7 +410,7 @@ def study_stages(
                 ["eval", "run", "--config", _conf("eval", f"{model}.yaml"), *family]
                 + ["--agent.checkpoint", str(train / model / "checkpoints" / "network.pt")]
                 + _under("agent", checkpoint)
-                + [*run_args, "--out", str(tested / model)],
+                + [*runtime, *run_args, "--out", str(tested / model)],
             )
             for model in baselines
         ),
@@ -414,7 +425,7 @@ def study_stages(
                     *family,
                     *agent_args(Path(other), trained_size(Path(other))),
                 ]
-                + [*run_args, "--out", str(tested / "transfer" / Path(other).name)],
+                + [*runtime, *run_args, "--out", str(tested / "transfer" / Path(other).name)],
                 needs=tuple(Path(other) / "train" / m / "checkpoints" / "network.pt" for m in MODULES),
             )
             for other in evaluation.transfer

@@ -12,6 +12,7 @@ import torchvision
 from nrns.agent.behavior import BCAgentSpec
 from nrns.agent.spec import AgentSpec
 from nrns.data.datamodules import pose_positive_pairs
+from nrns.data.shards import VideoDataset
 from nrns.errors import CheckpointError, ConfigError
 from nrns.eval.place_recognition import far_likeness, retrieval_hits, separation_auc, stop_likeness
 from nrns.models.checkpoints import save_state_dict
@@ -27,6 +28,7 @@ from nrns.models.encoder import (
     onnx_trunk,
 )
 from nrns.models.encoder_config import AgentEncoderConfig, EncoderConfig, encoder_key
+from nrns.models.encoder_onnx import CALIBRATION_FRAMES, calibration_frames
 
 
 def test_places365_style_checkpoint_loads(tmp_path):
@@ -108,7 +110,7 @@ def test_onnx_runtime_gives_torch_features_whatever_the_batch(tmp_path):
         batched = onnx_trunk(config)(inference_encoder(config).preprocess(torch.as_tensor(frames)))
     assert torch.equal(batched, alone)
     assert onnx_trunk(config) is onnx_trunk(config)
-    with pytest.raises(ValueError, match="encoder runtime must be one of onnx, torch, got 'tf'"):
+    with pytest.raises(ValueError, match="encoder runtime must be one of onnx, onnx-int8, torch, got 'tf'"):
         encode_frame(config, frames[0], "tf")
 
 
@@ -123,6 +125,43 @@ def test_new_frames_of_several_episodes_encoded_together_get_their_features_alon
     assert caches[1](frames[1]) is known
     with pytest.raises(ValueError, match="only by one encoder on ONNX Runtime"):
         encode_new_frames([EpisodeFeatures(config, "torch")], [frames[0]])
+
+
+def test_int8_runtime_calibrates_on_a_dataset_and_stays_close_to_the_float_features(tiny_graphs, tmp_path):
+    """``onnx-int8`` quantizes the checkpoint's trunk on a video dataset's frames: each
+    feature within a small angle of the float graph's but not equal to it (it is quantized),
+    the same calibration frames each time, and the same features in a batch and alone."""
+    videos = {split: folder.parents[1] for split, folder in tiny_graphs.items()}
+    encoder = build_encoder(EncoderConfig(seed=11, input_height=48, input_width=64))
+    save_state_dict(encoder.trunk, tmp_path / "w.pt")
+    config = AgentEncoderConfig(
+        checkpoint=tmp_path / "w.pt", input_height=48, input_width=64, runtime="onnx-int8", calibration=videos["train"]
+    )
+    chosen = calibration_frames(videos["train"], "agent.encoder.calibration")
+    assert chosen.shape == (CALIBRATION_FRAMES, 60, 80, 3) and chosen.dtype == np.uint8
+    assert np.array_equal(chosen, calibration_frames(videos["train"], "agent.encoder.calibration"))
+    frames = np.concatenate(
+        [VideoDataset(videos["val"]).load(v).rgb[::4] for v in VideoDataset(videos["val"]).video_ids]
+    )
+    quantized = torch.cat([encode_frame(config, frame, "onnx-int8") for frame in frames])
+    exact = torch.cat([encode_frame(config, frame, "onnx") for frame in frames])
+    likeness = torch.nn.functional.cosine_similarity(quantized, exact)
+    assert likeness.min() > 0.995 and not torch.equal(quantized, exact)
+    caches = [EpisodeFeatures(config, "onnx-int8") for _ in frames[:3]]
+    assert encode_new_frames(caches, list(frames[:3])) == [1, 1, 1]
+    assert all(torch.equal(c(f), q[None]) for c, f, q in zip(caches, frames[:3], quantized[:3]))
+    trunk = onnx_trunk(config, runtime="onnx-int8")
+    assert trunk is onnx_trunk(config, runtime="onnx-int8") and trunk is not onnx_trunk(config)
+
+
+def test_int8_runtime_without_its_calibration_frames_is_refused_with_the_key(tmp_path):
+    spec = BCAgentSpec(encoder=AgentEncoderConfig(seed=12, input_height=48, input_width=64, runtime="onnx-int8"))
+    with pytest.raises(ConfigError, match=r"agent.encoder.runtime is onnx-int8, which needs agent.encoder.calibration"):
+        AgentSpec.check(spec)
+    (tmp_path / "empty").mkdir()
+    spec.encoder.calibration = tmp_path / "empty"
+    with pytest.raises(ConfigError, match=r"agent.encoder.calibration: .*empty/manifest.jsonl: manifest is missing"):
+        AgentSpec.check(spec)
 
 
 def test_an_agent_on_onnx_without_onnxruntime_is_refused_before_it_runs(monkeypatch):

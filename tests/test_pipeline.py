@@ -160,6 +160,12 @@ def test_study_commands_of_the_other_tables(tmp_path):
         StudyBaselines(models=("bc", "gru"))
     with pytest.raises(ValueError, match=r"evaluation.rows 'tabel1' is not a config of conf/sweep/"):
         StudyEvaluation(rows="tabel1")
+    int8 = commands(StudyVideos(), StudyEvaluation(encoder_runtime="onnx-int8"))
+    calibrated = f"--agent.encoder.runtime onnx-int8 --agent.encoder.calibration {tmp_path}/data/train"
+    assert all(calibrated in int8[s] for s in ("sweep seed0", "bc evaluation seed0")), "every agent on the int8 trunk"
+    assert "--agent.encoder.runtime onnx " in table3["sweep seed0"] and "calibration" not in table3["sweep seed0"]
+    with pytest.raises(ValueError, match=r"evaluation.encoder_runtime 'int8': expected one of"):
+        StudyEvaluation(encoder_runtime="int8")
 
 
 def test_fixres_pretrains_at_one_size_and_runs_everything_after_at_the_other(tmp_path):

@@ -40,5 +40,6 @@ evaluation:
   max_steps: 500
   workers: null        # every core
   record: failures
+  encoder_runtime: onnx-int8   # the agents' encoder on 8-bit integers, calibrated on the train videos: the same success on val, 1.3x the steps a second (docs/results.md, thirtieth pass)
   transfer: [runs/reproduce/cpu_home]   # Table 4: the home study's agent on these episodes (once trained)
 out: runs/reproduce/cpu

@@ -17,7 +17,7 @@ import numpy as np
 from nrns.agent.modules import GroundTruth
 from nrns.agent.trace import StepTrace
 from nrns.config import Configurable
-from nrns.models.encoder_config import AgentEncoderConfig
+from nrns.models.encoder_config import ONNX_RUNTIMES, AgentEncoderConfig
 from nrns.sim.config import AgentConfig, CameraConfig
 from nrns.sim.protocol import Observation
 
@@ -72,8 +72,8 @@ class AgentSpec(Configurable):
 
         if self.needs_features:
             inference_encoder(self.encoder, f"{key}.encoder.checkpoint")
-            if self.encoder.runtime == "onnx":
-                onnx_trunk(self.encoder, f"{key}.encoder.runtime")
+            if self.encoder.runtime in ONNX_RUNTIMES:
+                onnx_trunk(self.encoder, f"{key}.encoder.runtime", self.encoder.runtime)
 
     def make(
         self,

@@ -31,7 +31,7 @@ from jsonargparse.typing import NonNegativeInt, PositiveInt
 
 from nrns.agent.modules import GroundTruth
 from nrns.agent.spec import AgentSpec
-from nrns.data.shards import sha256_file
+from nrns.data.shards import MANIFEST, sha256_file
 from nrns.errors import RunFolderError
 from nrns.eval.episodes import DIFFICULTIES, PATH_TYPES, Episode, load_episodes
 from nrns.eval.metrics import EpisodeTrace, evaluate
@@ -39,6 +39,7 @@ from nrns.eval.stats import interval
 from nrns.geometry import Pose2
 from nrns.journal import Shard, read_journal, run_journaled
 from nrns.models.checkpoints import file_version
+from nrns.models.encoder_config import ONNX_RUNTIMES
 from nrns.plots import plot_results
 from nrns.runinfo import atomic_write_text, check_or_write_settings, check_settings
 from nrns.sim.config import WorldConfig, world_settings
@@ -301,7 +302,7 @@ def lockstep_groups(
     """The episodes in work items: up to ``size`` of a scene together (in their order) where
     the agent encodes every new frame on ONNX Runtime in the embedded world (whose
     simulators can `twin`), else one each."""
-    together = world.habitat is None and spec.encodes_every_frame and spec.encoder.runtime == "onnx"
+    together = world.habitat is None and spec.encodes_every_frame and spec.encoder.runtime in ONNX_RUNTIMES
     if size == 1 or not together:
         return [(episode,) for episode in episodes]
     by_scene: dict[str, list[Episode]] = {}
@@ -348,16 +349,20 @@ def evaluation_settings(world: WorldConfig, spec: AgentSpec, config: EvalConfig)
     """What changes an evaluation's results, for ``OUT/evaluation.json``: the world, the
     agent's config (each checkpoint by its checksum, not its path, so moved files resume;
     the encoder only for agents that run it), the episode file's checksum, the step limit
-    and the seed (not ``per_setting``: a resume may evaluate more of the same episodes)."""
+    and the seed (not ``per_setting``: a resume may evaluate more of the same episodes); an
+    int8 encoder's calibration folder by its manifest's checksum."""
     agent = spec.settings()
     if not spec.needs_features:
         agent["init_args"].pop("encoder", None)
     files = [path for path in spec.checkpoints().values() if path is not None]
     if spec.needs_features and spec.encoder.checkpoint is not None:
         files.append(spec.encoder.checkpoint)
+    checksums = {str(path): f"sha256:{checksum(path)}" for path in files}
+    if spec.needs_features and spec.encoder.calibration is not None:  # a dataset folder, by its manifest
+        checksums[str(spec.encoder.calibration)] = f"sha256:{checksum(Path(spec.encoder.calibration) / MANIFEST)}"
     return {
         "world": world_settings(world),
-        "agent": by_checksum(agent, {str(path): f"sha256:{checksum(path)}" for path in files}),
+        "agent": by_checksum(agent, checksums),
         "episodes_sha256": episodes_checksum(config.episodes),
         "max_steps": config.max_steps,
         "seed": config.seed,

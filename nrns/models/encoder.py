@@ -17,8 +17,9 @@ import torchvision
 from torch import nn
 from torch.nn import functional as F
 
+from nrns.errors import ConfigError
 from nrns.models.checkpoints import file_version, load_state_dict, read_state_dict, shared
-from nrns.models.encoder_config import FEATURE_DIM, RUNTIMES, EncoderConfig
+from nrns.models.encoder_config import FEATURE_DIM, ONNX_RUNTIMES, RUNTIMES, EncoderConfig
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -87,19 +88,35 @@ def inference_encoder(config: EncoderConfig, key: str = "agent.encoder.checkpoin
     return shared(version, lambda: build_encoder(config, key))
 
 
-def onnx_trunk(config: EncoderConfig, key: str = "agent.encoder.runtime"):
-    """The shared encoder's trunk for ONNX Runtime (`nrns.models.encoder_onnx`), made once
-    per process, checkpoint version and thread count."""
-    from nrns.models.encoder_onnx import OnnxTrunk
+def onnx_trunk(config: EncoderConfig, key: str = "agent.encoder.runtime", runtime: str = "onnx"):
+    """The shared encoder's trunk for ONNX Runtime (`nrns.models.encoder_onnx`), float
+    (``onnx``) or quantized (``onnx-int8``, on ``config.calibration``'s frames), made once per
+    process, checkpoint version, calibration and thread count."""
+    from nrns.models.encoder_onnx import OnnxTrunk, calibration_frames
 
     version = ("onnx", file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
-    return shared((*version, torch.get_num_threads()), lambda: OnnxTrunk(inference_encoder(config), key))
+    version = (*version, torch.get_num_threads())
+    if runtime == "onnx":
+        return shared(version, lambda: OnnxTrunk(inference_encoder(config), key))
+    calibration_key = f"{key.removesuffix('.runtime')}.calibration"
+    folder = getattr(config, "calibration", None)
+    if folder is None:
+        raise ConfigError(f"{key} is onnx-int8, which needs {calibration_key}: a video dataset folder to calibrate on")
+
+    def quantized_trunk():
+        frames = torch.as_tensor(calibration_frames(Path(folder), calibration_key))
+        with torch.inference_mode():
+            calibration = inference_encoder(config).preprocess(frames)
+        return OnnxTrunk(inference_encoder(config), key, calibration)
+
+    manifest = Path(folder) / "manifest.jsonl"
+    return shared((*version, "int8", str(folder), file_version(manifest)), quantized_trunk)
 
 
-def onnx_features(config: EncoderConfig, frames: torch.Tensor) -> torch.Tensor:
+def onnx_features(config: EncoderConfig, frames: torch.Tensor, runtime: str = "onnx") -> torch.Tensor:
     """(B, 512) features of uint8 frames (B, H, W, 3), preprocessed as torch does, the trunk
-    on ONNX Runtime (a frame's features are the same in any batch)."""
-    return onnx_trunk(config)(inference_encoder(config).preprocess(frames))
+    on ONNX Runtime by ``runtime`` (a frame's features are the same in any batch)."""
+    return onnx_trunk(config, runtime=runtime)(inference_encoder(config).preprocess(frames))
 
 
 @torch.no_grad()
@@ -113,7 +130,7 @@ def encode_frame(config: EncoderConfig, rgb, runtime: str = "torch") -> torch.Te
         frames = torch.as_tensor(rgb)[None]
         if runtime == "torch":
             return encode_frames(inference_encoder(config), frames)
-        return onnx_features(config, frames)
+        return onnx_features(config, frames, runtime)
 
 
 class EpisodeFeatures:
@@ -158,12 +175,12 @@ def encode_new_frames(caches: list[EpisodeFeatures], frames: list[np.ndarray]) -
     keys = [frame_key(frame) for frame in frames]
     new = [i for i, (cache, key) in enumerate(zip(caches, keys)) if key not in cache.known]
     if new:
-        config = caches[new[0]].config
-        if any(caches[i].config != config or caches[i].runtime != "onnx" for i in new):
+        config, runtime = caches[new[0]].config, caches[new[0]].runtime
+        if runtime not in ONNX_RUNTIMES or any(caches[i].config != config or caches[i].runtime != runtime for i in new):
             raise ValueError("frames are encoded together only by one encoder on ONNX Runtime")
         with torch.inference_mode():
             batch = torch.as_tensor(np.stack([frames[i] for i in new]))
-            features = onnx_features(config, batch)
+            features = onnx_features(config, batch, runtime)
         for i, feature in zip(new, features):
             caches[i].known[keys[i]] = feature[None].clone()
     return [int(i in new) for i in range(len(caches))]

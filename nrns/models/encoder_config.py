@@ -38,7 +38,8 @@ class EncoderConfig:
         return f"{self.checkpoint or f'random seed {self.seed}'} ({self.input_height}x{self.input_width})"
 
 
-RUNTIMES = ("onnx", "torch")
+RUNTIMES = ("onnx", "onnx-int8", "torch")
+ONNX_RUNTIMES = ("onnx", "onnx-int8")  # the runtimes that run the trunk on ONNX Runtime
 
 
 @dataclass
@@ -48,11 +49,17 @@ class AgentEncoderConfig(EncoderConfig):
     Args:
         runtime: what runs the trunk on each frame: ``onnx`` (ONNX Runtime, about 1.5x
             faster than torch on one CPU core, features within a few 1e-6 of torch's;
-            tools/bench_encoder_runtime.py) or ``torch``. Training, graphs and feature caches
-            encode in batches with torch either way.
+            tools/bench_encoder_runtime.py), ``onnx-int8`` (ONNX Runtime on a copy of the
+            trunk quantized to 8 bits, its activation ranges calibrated on ``calibration``'s
+            frames: several times faster again on a CPU with VNNI, features close to but not
+            those of the others; docs/results.md) or ``torch``. Training, graphs and feature
+            caches encode in batches with torch either way.
+        calibration: for ``onnx-int8``, a video dataset folder (`nrns data videos`) whose
+            frames, spread evenly over its videos, set the 8-bit activation ranges.
     """
 
-    runtime: Literal["onnx", "torch"] = "onnx"
+    runtime: Literal["onnx", "onnx-int8", "torch"] = "onnx"
+    calibration: Optional[Path] = None
 
 
 def encoder_key(config: EncoderConfig) -> str:
