@@ -162,6 +162,8 @@ def test_int8_runtime_without_its_calibration_frames_is_refused_with_the_key(tmp
     spec.encoder.calibration = tmp_path / "empty"
     with pytest.raises(ConfigError, match=r"agent.encoder.calibration: .*empty/manifest.jsonl: manifest is missing"):
         AgentSpec.check(spec)
+    with pytest.raises(ValueError, match=r"'torch' does not run on ONNX Runtime, expected one of onnx, onnx-int8"):
+        onnx_trunk(spec.encoder, runtime="torch")
 
 
 def test_an_agent_on_onnx_without_onnxruntime_is_refused_before_it_runs(monkeypatch):

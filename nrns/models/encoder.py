@@ -92,12 +92,15 @@ def onnx_trunk(config: EncoderConfig, key: str = "agent.encoder.runtime", runtim
     """The shared encoder's trunk for ONNX Runtime (`nrns.models.encoder_onnx`), float
     (``onnx``) or quantized (``onnx-int8``, on ``config.calibration``'s frames), made once per
     process, checkpoint version, calibration and thread count."""
+    from nrns.data.shards import MANIFEST
     from nrns.models.encoder_onnx import OnnxTrunk, calibration_frames
 
     version = ("onnx", file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
     version = (*version, torch.get_num_threads())
     if runtime == "onnx":
         return shared(version, lambda: OnnxTrunk(inference_encoder(config), key))
+    if runtime != "onnx-int8":
+        raise ValueError(f"{key}: {runtime!r} does not run on ONNX Runtime, expected one of {', '.join(ONNX_RUNTIMES)}")
     calibration_key = f"{key.removesuffix('.runtime')}.calibration"
     folder = getattr(config, "calibration", None)
     if folder is None:
@@ -109,8 +112,7 @@ def onnx_trunk(config: EncoderConfig, key: str = "agent.encoder.runtime", runtim
             calibration = inference_encoder(config).preprocess(frames)
         return OnnxTrunk(inference_encoder(config), key, calibration)
 
-    manifest = Path(folder) / "manifest.jsonl"
-    return shared((*version, "int8", str(folder), file_version(manifest)), quantized_trunk)
+    return shared((*version, "int8", str(folder), file_version(Path(folder) / MANIFEST)), quantized_trunk)
 
 
 def onnx_features(config: EncoderConfig, frames: torch.Tensor, runtime: str = "onnx") -> torch.Tensor:

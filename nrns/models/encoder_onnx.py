@@ -7,8 +7,8 @@ batch it is in. The graph is exported from the loaded trunk in memory, once per 
 
 Quantized (``onnx-int8``), the graph's convolutions run on 8-bit integers: weights per output
 channel, each activation's range the minimum and maximum it takes on calibration frames from
-a video dataset. The encoder is most of a learned agent's step, and integer convolutions with
-VNNI are several times faster than float ones on one core. The same checkpoint and frames give
+a video dataset. The encoder is the costliest of a learned agent's networks, and integer
+convolutions with VNNI are several times faster than float ones on one core. The same checkpoint and frames give
 the same quantized graph, so its features are as reproducible as the float graph's.
 """
 
@@ -100,8 +100,9 @@ def quantized(model: bytes, calibration: torch.Tensor) -> bytes:
 
 
 def calibration_frames(folder: Path, key: str, count: int = CALIBRATION_FRAMES) -> np.ndarray:
-    """(count, H, W, 3) uint8 frames of the video dataset ``folder`` (given by config key
-    ``key``), evenly spread over its videos in manifest order: the same frames every time."""
+    """(count, H, W, 3) uint8 frames (all of them where it holds fewer) of the video dataset
+    ``folder`` (given by config key ``key``), evenly spread over its videos in manifest order:
+    the same frames every time."""
     from nrns.data.shards import VideoDataset
 
     try:
