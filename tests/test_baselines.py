@@ -220,7 +220,7 @@ def test_the_ablation_sweeps_learned_g_t_rows_scan_for_a_view_alike():
     from nrns.agent.nrns_agent import GoalApproach
 
     rows = ablation_rows()
-    checked = GoalApproach(confirm=True, scan=True, stop_similarity=0.96, head_back=True, head_back_to_goal=True)
+    checked = GoalApproach(confirm=True, scan=True, stop_similarity=0.96, head_back=True, head_back_to="likeness")
     for name in ("G_EA + G_T learned", "all learned", "random frontier"):
         assert rows[name].approach == checked, name
     assert rows["all oracle"].approach == GoalApproach()

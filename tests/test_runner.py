@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from nrns.agent.modules import (
     DistanceModule,
@@ -294,6 +295,68 @@ def test_the_head_back_goes_on_to_where_g_t_placed_the_goal(apartment_sim, to_go
         assert metrics["habitat_success"] == 1.0 and metrics["steps"] < 240
     else:
         assert metrics["habitat_success"] == 0.0 and metrics["euclidean_distance_to_goal"] > 1.5
+
+
+class _MisplacedOnceTarget(OracleTarget):
+    """A G_T that at the first expansion places the goal 1.5 m away 50 degrees to the left
+    (1.4 m from the goal, which is 1.75 m ahead), and never sees it after."""
+
+    def build(self, context):
+        asked = []
+
+        def misplaced_once(current_feature, goal_feature, observation):
+            asked.append(True)
+            return TargetEstimate(1.0, 1.5, math.radians(50.0)) if len(asked) == 1 else TargetEstimate(0, 0, 0)
+
+        return misplaced_once
+
+
+class _NearnessFeatures:
+    """Features whose likeness to the goal image's falls with the true distance to the goal
+    (the first frame after `clear` is the goal image)."""
+
+    def __init__(self, truth):
+        self.truth, self.goal_next = truth, True
+
+    def clear(self):
+        self.goal_next = True
+
+    def __call__(self, rgb):
+        distance = 0.0 if self.goal_next else math.dist(self.truth.sim.true_pose.xy, self.truth.goal.xy)
+        self.goal_next = False
+        angle = min(distance, 5.0) / 5.0 * math.pi / 2
+        return torch.tensor([[math.cos(angle), math.sin(angle)]])
+
+
+class _NearnessLikenessSpec(NRNSAgentSpec):
+    """The agent with `_NearnessFeatures` for its encoder."""
+
+    def make(self, camera, body, truth=None, seed=0, max_steps=None):
+        agent = super().make(camera, body, truth=truth, seed=seed, max_steps=max_steps)
+        agent.features = _NearnessFeatures(truth)
+        return agent
+
+
+@pytest.mark.parametrize("head_back_to", ["likeness", "sighting"])
+def test_the_head_back_to_the_view_most_alike_the_goal_image(apartment_sim, head_back_to):
+    """G_T misplaces the goal 1.4 m from where it is, once; the oracle G_D leads the agent
+    around the goal, views alike the goal image the nearer they are. As the steps run out
+    the agent heads back: with ``likeness`` to where its view was most alike the goal image,
+    within reach of the goal; to G_T's sighting, where it misplaced the goal."""
+    approach = GoalApproach(head_back=True, head_back_to=head_back_to, head_back_to_goal=head_back_to == "sighting")
+    settings = ORACLES.with_settings(target=_MisplacedOnceTarget(), approach=approach).init_args()
+    metrics = goal_ahead(apartment_sim, _NearnessLikenessSpec(**settings), max_steps=240, metres=1.75)
+    if head_back_to == "likeness":
+        assert metrics["habitat_success"] == 1.0
+    else:
+        assert metrics["habitat_success"] == 0.0 and metrics["euclidean_distance_to_goal"] == pytest.approx(
+            1.4, abs=0.3
+        )
+
+
+def test_the_head_back_to_the_likeness_goes_to_the_view_itself():
+    with pytest.raises(ConfigError, match="approach.head_back_to: likeness needs approach.head_back: true"):
+        GoalApproach(head_back=True, head_back_to="likeness", head_back_to_goal=True)
 
 
 def test_heading_on_to_the_goal_needs_the_head_back():

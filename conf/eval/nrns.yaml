@@ -20,8 +20,8 @@ agent:
       confirm: true
       scan: true              # the view alike is looked for all around, 15 degrees at a time
       stop_similarity: 0.96   # chosen on the val episodes (docs/results.md, tenth pass)
-      head_back: true         # as the steps run out, back to where G_T saw the goal best
-      head_back_to_goal: true # and on to where it placed the goal (docs/results.md, sixteenth pass)
+      head_back: true         # as the steps run out, head back
+      head_back_to: likeness  # to where the view was most alike the goal image (docs/results.md, thirty-first pass)
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

@@ -43,8 +43,8 @@ rows:
       confirm: true
       scan: true                      # the view alike looked for all around, 15 degrees at a time
       stop_similarity: 0.96           # chosen on the val episodes (docs/results.md, tenth pass)
-      head_back: true                 # as the steps run out, back to the best sighting
-      head_back_to_goal: true         # and on to where G_T placed the goal from it
+      head_back: true                 # as the steps run out, head back
+      head_back_to: likeness          # to where the view was most alike the goal image (thirty-first pass)
   - name: all learned
     approach: *checked_stop
   - name: all learned + last mile     # beyond the paper: the view aligned with the goal image for the last metres

@@ -9,7 +9,7 @@ rows:
       scan: true
       stop_similarity: 0.96
       head_back: true
-      head_back_to_goal: true
+      head_back_to: likeness
   - name: random frontier
     distance:
       class_path: nrns.agent.modules.RandomDistance

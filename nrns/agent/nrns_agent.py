@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 import numpy as np
 from jsonargparse.typing import NonNegativeInt, PositiveFloat
@@ -131,6 +131,11 @@ class GoalApproach:
         head_back_to_goal: on the way back, go on from that place to where G_T placed the
             goal from it (as far as G_LP gets) before stopping: the head back otherwise
             ends where G_T saw the goal, 1-2 m from it (docs/results.md, sixteenth pass).
+        head_back_to: where the head back goes: ``sighting``, where G_T saw the goal best
+            (above); ``likeness``, where the agent stood at the view most alike the goal
+            image (each step's view is encoded for it): G_T's surest sightings are 1-7 m
+            from the goal in most head backs that fail, G_T placing the goal within reach
+            there again (docs/results.md, thirty-first pass).
         scan: where a stop waits only on the view's likeness, turn all around one body turn
             at a time and stop at the first view at least ``stop_similarity`` alike the goal
             image, instead of looking around in quarter turns (which see headings up to 45
@@ -146,11 +151,17 @@ class GoalApproach:
     stop_similarity: Optional[float] = None
     head_back: bool = False
     head_back_to_goal: bool = False
+    head_back_to: Literal["sighting", "likeness"] = "sighting"
     scan: bool = False
 
     def __post_init__(self) -> None:
         if self.head_back_to_goal and not self.head_back:
             raise ConfigError("approach.head_back_to_goal needs approach.head_back: true")
+        if self.head_back_to == "likeness" and (not self.head_back or self.head_back_to_goal):
+            raise ConfigError(
+                "approach.head_back_to: likeness needs approach.head_back: true and approach.head_back_to_goal: "
+                "false (it heads back to the view itself)"
+            )
         if self.scan and (self.stop_similarity is None or not self.closed_loop):
             raise ConfigError("approach.scan needs approach.stop_similarity and approach.closed_loop: true")
 
@@ -253,7 +264,8 @@ class NRNSAgentSpec(AgentSpec):
 
     @property
     def needs_features(self) -> bool:
-        return self.approach.stop_similarity is not None or any(m.needs_features for m in self.modules.values())
+        likeness = self.approach.stop_similarity is not None or self.approach.head_back_to == "likeness"
+        return likeness or any(m.needs_features for m in self.modules.values())
 
     def checkpoints(self) -> dict[str, Path | None]:
         return {
@@ -337,8 +349,8 @@ class NRNSAgent:
         self.goal_legs = 0  # drives toward G_T's estimates since the last sub-goal
         self.near_before = False  # the last expansion placed the goal within stop_distance
         self.steps = 0  # actions so far
-        self.best_sighting: tuple[float, float, int] | None = None  # (switch, -distance, node)
-        self.sighted_goal: np.ndarray | None = None  # where G_T placed the goal at the best sighting (odometry)
+        self.best_sighting: tuple[float, float, int] | None = None  # (switch, -distance, node) or (likeness, 0, node)
+        self.sighted_goal: np.ndarray | None = None  # where G_T placed the goal at the best sighting, or the view was
         self.way_back = math.inf  # metres along the map from the last expansion to the best sighting
         self.route: list[np.ndarray] | None = None  # positions still to pass on the way back
         self.goal_unreachable_from: int | None = None
@@ -380,16 +392,18 @@ class NRNSAgent:
         return StepTrace(action, self.lines, expansion, self._plan_trace())
 
     def _decide(self, observation: Observation) -> Action:
+        if self.spec.approach.head_back_to == "likeness" and self.route is None and self.current is not None:
+            self._note_view(observation)
         if self.route is None and self._time_to_head_back():
             sighting = self.best_sighting
             self.route = [self.map.nodes[n].pose.xy for n in self.map.route(self.current, sighting[2])]
-            if self.spec.approach.head_back_to_goal:
+            if self.spec.approach.head_back_to_goal or self.spec.approach.head_back_to == "likeness":
                 self.route.append(self.sighted_goal)
             self.navigating, self.turns_left, self.heading_for_goal, self.subgoal = False, 0, False, None
             self.scan_views = 0
             self.lines.append(
                 f"{self.max_steps - self.steps} steps left, about what the {self.way_back:.2f} m back to node "
-                f"{sighting[2]} need, where G_T saw the goal best (switch {sighting[0]:.2f}): head back"
+                f"{sighting[2]} need, {self._best_place()}: head back"
             )
         if self.route is not None:
             return self._head_back(observation)
@@ -431,8 +445,14 @@ class NRNSAgent:
                 self.navigating = True
                 return self._head_back(observation)
         place = "at the goal G_T placed from" if self.spec.approach.head_back_to_goal else "back"
-        self.lines.append(f"{place} where G_T saw the goal best (switch {self.best_sighting[0]:.2f}): stop")
+        self.lines.append(f"{place} {self._best_place()}: stop")
         return Action.STOP
+
+    def _best_place(self) -> str:
+        """Where the head back goes, in words."""
+        if self.spec.approach.head_back_to == "likeness":
+            return f"where the view was most alike the goal image ({self.best_sighting[0]:.3f})"
+        return f"where G_T saw the goal best (switch {self.best_sighting[0]:.2f})"
 
     def _plan_trace(self) -> PlanTrace | None:
         """G_LP's plan when it made one or walked it again since the last report, while
@@ -484,7 +504,7 @@ class NRNSAgent:
         confirmed, self.near_before = self.near_before or not approach.confirm, False
         travel = self.map.travel_costs(node)  # the map is whole for this expansion
         if approach.head_back:
-            self._note_sighting(node, pose, estimate, travel)
+            self._note_sighting(node, observation, estimate, travel)
         if estimate.switch >= self.spec.switch_threshold:
             sighting = f"goal in sight (switch {estimate.switch:.2f}) {estimate.distance:.2f} m away"
             near = approach.closed_loop and estimate.distance <= approach.stop_distance
@@ -579,12 +599,16 @@ class NRNSAgent:
         margin = self.spec.look_margin
         return margin is not None and predicted >= self.expected - margin
 
-    def _note_sighting(self, node: int, pose: Pose2, estimate: TargetEstimate, travel: np.ndarray) -> None:
-        """Keep the best sighting so far (with where G_T placed the goal from ``pose``), and
-        the way back to it from ``node`` (``travel``: the map's travel costs from there)."""
+    def _note_sighting(self, node: int, observation: Observation, estimate: TargetEstimate, travel: np.ndarray) -> None:
+        """Keep the best sighting so far (with where G_T placed the goal from this view; or the
+        view most alike the goal image), and the way back to it from ``node`` (``travel``: the
+        map's travel costs from there)."""
         sighting = (estimate.switch, -estimate.distance, node)
-        if estimate.switch >= self.spec.switch_threshold and sighting > (self.best_sighting or (-math.inf,)):
+        if self.spec.approach.head_back_to == "likeness":
+            self._note_view(observation)
+        elif estimate.switch >= self.spec.switch_threshold and sighting > (self.best_sighting or (-math.inf,)):
             self.best_sighting = sighting
+            pose = observation.odometry
             self.sighted_goal = body_to_world(pose, polar_to_body(estimate.distance, estimate.bearing))[0]
         if self.best_sighting is not None:
             best = self.best_sighting[2]
@@ -592,6 +616,13 @@ class NRNSAgent:
             self.way_back = float(travel[best]) if math.isfinite(travel[best]) else straight
             if self.spec.approach.head_back_to_goal:
                 self.way_back -= self.best_sighting[1]  # and on to the goal G_T placed from there
+
+    def _note_view(self, observation: Observation) -> None:
+        """Keep the view most alike the goal image so far (``head_back_to: likeness``): where
+        it was seen, on the way from the current node."""
+        similarity = cosine_similarity(self._encode(observation.rgb), self.goal_feature)
+        if similarity > (self.best_sighting or (-math.inf,))[0]:
+            self.best_sighting, self.sighted_goal = (similarity, 0.0, self.current), observation.odometry.xy
 
     def _look_around(self, pose, reason: str) -> Action:
         """Turn a quarter turn to the left, then expand and decide again; after the third,
