@@ -57,6 +57,7 @@ rows:
       confirm: true
       stop_similarity: 0.915
       head_back: true
+      head_back_to: likeness          # val easy 74.5 -> 79.5 (thirty-first pass)
   - name: random frontier             # the baseline: G_D replaced by a random pick
     distance:
       class_path: nrns.agent.modules.RandomDistance
