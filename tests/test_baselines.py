@@ -214,13 +214,16 @@ def test_the_ablation_sweeps_last_mile_row_aligns_the_view_densely():
     assert agent.last_mile.dense == DenseAlignmentConfig(min_correlation=0.8) and agent.last_mile.within == 1.5
     assert "last mile dense" in agent.label
     assert not agent.approach.scan and agent.approach.stop_similarity == 0.915
+    assert agent.approach.head_back_to == "likeness" and agent.approach.head_back_reach == 0.125
 
 
 def test_the_ablation_sweeps_learned_g_t_rows_scan_for_a_view_alike():
     from nrns.agent.nrns_agent import GoalApproach
 
     rows = ablation_rows()
-    checked = GoalApproach(confirm=True, scan=True, stop_similarity=0.96, head_back=True, head_back_to="likeness")
+    checked = GoalApproach(
+        confirm=True, scan=True, stop_similarity=0.96, head_back=True, head_back_to="likeness", head_back_reach=0.125
+    )
     for name in ("G_EA + G_T learned", "all learned", "random frontier"):
         assert rows[name].approach == checked, name
     assert rows["all oracle"].approach == GoalApproach()

@@ -13,9 +13,9 @@ from nrns.sim.protocol import Action
 from tests.helpers import room_with_a_block
 
 
-def drive(sim, policy, start, rho, phi, limit=120):
+def drive(sim, policy, start, rho, phi, limit=120, tolerance=None):
     obs = sim.reset(room_with_a_block() if start is not None else sim.building, start)
-    policy.start(obs.odometry, rho, phi)
+    policy.start(obs.odometry, rho, phi, tolerance)
     collisions, poses = 0, [sim.true_pose]
     for _ in range(limit):
         action = policy.act(obs.odometry, obs.depth)
@@ -49,6 +49,16 @@ def test_reaches_a_sub_goal_behind_it(apartment_sim, policy):
     collisions, poses = drive(apartment_sim, policy, start, 1.0, math.pi)  # 1 m behind
     assert policy.reached and collisions == 0
     assert np.linalg.norm(poses[-1].xy - np.array([5.5, 1.0])) <= 0.3
+
+
+@pytest.mark.parametrize("tolerance, gap", [(None, 0.2), (0.125, 0.05)])
+def test_a_sub_goal_counts_as_reached_within_its_tolerance(apartment_sim, policy, tolerance, gap):
+    """0.95 m straight ahead: the config's 0.25 m stops 0.2 m short after three steps, a
+    0.125 m tolerance takes the fourth step and lands 0.05 m past it."""
+    start = Pose2(1.5, 1.0, 0.0)
+    _, poses = drive(apartment_sim, policy, start, 0.95, 0.0, tolerance=tolerance)
+    assert policy.reached
+    assert np.linalg.norm(poses[-1].xy - np.array([2.45, 1.0])) == pytest.approx(gap, abs=0.01)
 
 
 def test_gives_up_on_a_sub_goal_inside_an_obstacle(apartment_sim, policy):

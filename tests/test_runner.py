@@ -354,6 +354,40 @@ def test_the_head_back_to_the_view_most_alike_the_goal_image(apartment_sim, head
         )
 
 
+class _WatchedNearnessLikenessSpec(_NearnessLikenessSpec):
+    """`_NearnessLikenessSpec` keeping its last agent and the odometry it was given at each step."""
+
+    def make(self, camera, body, truth=None, seed=0, max_steps=None):
+        agent = super().make(camera, body, truth=truth, seed=seed, max_steps=max_steps)
+        act, self.__class__.agent, self.__class__.odometry = agent.act, agent, []
+
+        def watched(observation):
+            self.odometry.append(observation.odometry.xy)
+            return act(observation)
+
+        agent.act = watched
+        return agent
+
+
+@pytest.mark.parametrize("reach, tolerance", [(None, 0.25), (0.125, 0.125)])
+def test_the_head_back_ends_within_its_reach_of_the_view(apartment_sim, reach, tolerance):
+    """The head back of the test above drives its last leg, to the view's place, with
+    ``head_back_reach`` for G_LP's tolerance (by default G_LP's own), and ends within it."""
+    approach = GoalApproach(head_back=True, head_back_to="likeness", head_back_reach=reach)
+    settings = ORACLES.with_settings(target=_MisplacedOnceTarget(), approach=approach).init_args()
+    goal_ahead(apartment_sim, _WatchedNearnessLikenessSpec(**settings), max_steps=240, metres=1.75)
+    agent = _WatchedNearnessLikenessSpec.agent
+    gap = np.linalg.norm(_WatchedNearnessLikenessSpec.odometry[-1] - agent.sighted_goal)
+    assert agent.route == [] and agent.local.tolerance == tolerance and gap <= tolerance
+
+
+def test_the_head_back_reach_is_metres_above_zero_with_the_head_back():
+    with pytest.raises(ConfigError, match="approach.head_back_reach: expected metres above 0"):
+        GoalApproach(head_back_reach=0.1)
+    with pytest.raises(ConfigError, match="approach.head_back_reach: expected metres above 0"):
+        GoalApproach(head_back=True, head_back_reach=0.0)
+
+
 def test_the_head_back_to_the_likeness_goes_to_the_view_itself():
     with pytest.raises(ConfigError, match="approach.head_back_to: likeness needs approach.head_back: true"):
         GoalApproach(head_back=True, head_back_to="likeness", head_back_to_goal=True)

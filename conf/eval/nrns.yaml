@@ -22,6 +22,7 @@ agent:
       stop_similarity: 0.96   # chosen on the val episodes (docs/results.md, tenth pass)
       head_back: true         # as the steps run out, head back
       head_back_to: likeness  # to where the view was most alike the goal image (docs/results.md, thirty-first pass)
+      head_back_reach: 0.125  # within half a step of it (thirty-second pass)
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

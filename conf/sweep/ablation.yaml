@@ -45,6 +45,7 @@ rows:
       stop_similarity: 0.96           # chosen on the val episodes (docs/results.md, tenth pass)
       head_back: true                 # as the steps run out, head back
       head_back_to: likeness          # to where the view was most alike the goal image (thirty-first pass)
+      head_back_reach: 0.125          # within half a step of it (thirty-second pass)
   - name: all learned
     approach: *checked_stop
   - name: all learned + last mile     # beyond the paper: the view aligned with the goal image for the last metres
@@ -58,6 +59,7 @@ rows:
       stop_similarity: 0.915
       head_back: true
       head_back_to: likeness          # val easy 74.5 -> 79.5 (thirty-first pass)
+      head_back_reach: 0.125
   - name: random frontier             # the baseline: G_D replaced by a random pick
     distance:
       class_path: nrns.agent.modules.RandomDistance

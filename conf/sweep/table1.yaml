@@ -10,6 +10,7 @@ rows:
       stop_similarity: 0.96
       head_back: true
       head_back_to: likeness
+      head_back_reach: 0.125
   - name: random frontier
     distance:
       class_path: nrns.agent.modules.RandomDistance

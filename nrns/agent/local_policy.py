@@ -108,10 +108,12 @@ class LocalPolicy:
         self.last_action: Action | None = None
         self.revision = self.plan_revision = 0
 
-    def start(self, odometry: Pose2, rho: float, phi: float) -> None:
+    def start(self, odometry: Pose2, rho: float, phi: float, tolerance: float | None = None) -> None:
         """A new sub-goal ``rho`` metres away at bearing ``phi`` from the current pose
-        estimate: a fresh map in that pose's frame, around the start and the sub-goal."""
+        estimate: a fresh map in that pose's frame, around the start and the sub-goal;
+        reached within ``tolerance`` metres (None: the config's ``goal_tolerance``)."""
         self.frame = odometry
+        self.tolerance = self.config.goal_tolerance if tolerance is None else tolerance
         self.goal = polar_to_body(rho, phi)
         cell, pad = self.config.cell_size, self.config.map_padding
         low = np.floor((np.minimum(self.goal, 0.0) - pad) / cell) * cell
@@ -231,7 +233,7 @@ class LocalPolicy:
         """The next action toward the sub-goal; ``collided`` tells whether the last step
         (this policy's own, when it was FORWARD) hit something."""
         pose = self.local_pose(odometry)
-        if np.linalg.norm(pose.xy - self.goal) <= self.config.goal_tolerance:
+        if np.linalg.norm(pose.xy - self.goal) <= self.tolerance:
             self.reached = True
             return Action.STOP
         if self.steps >= self.config.max_steps:
@@ -247,7 +249,7 @@ class LocalPolicy:
         if self.plan is None:
             return Action.STOP
         self.steps += 1
-        action = next_action(self.plan.navmap, pose, self.plan.goal, self.agent, self.config.goal_tolerance)
+        action = next_action(self.plan.navmap, pose, self.plan.goal, self.agent, self.tolerance)
         if action == Action.STOP:
             self.reached = True
         self.last_action = action

@@ -136,6 +136,11 @@ class GoalApproach:
             image (each step's view is encoded for it): G_T's surest sightings are 1-7 m
             from the goal in most head backs that fail, G_T placing the goal within reach
             there again (docs/results.md, thirty-first pass).
+        head_back_reach: metres from the head back's last point (the place of the best
+            sighting, or the view) within which it counts as reached (None: G_LP's
+            ``goal_tolerance``); G_LP's 0.25 m steps land within half a step for sure. G_LP's
+            0.25 m left the likeness head back ending 1.06-1.10 m from goals its views were
+            0.93-0.99 m from (docs/results.md, thirty-second pass).
         scan: where a stop waits only on the view's likeness, turn all around one body turn
             at a time and stop at the first view at least ``stop_similarity`` alike the goal
             image, instead of looking around in quarter turns (which see headings up to 45
@@ -152,6 +157,7 @@ class GoalApproach:
     head_back: bool = False
     head_back_to_goal: bool = False
     head_back_to: Literal["sighting", "likeness"] = "sighting"
+    head_back_reach: Optional[float] = None
     scan: bool = False
 
     def __post_init__(self) -> None:
@@ -161,6 +167,11 @@ class GoalApproach:
             raise ConfigError(
                 "approach.head_back_to: likeness needs approach.head_back: true and approach.head_back_to_goal: "
                 "false (it heads back to the view itself)"
+            )
+        if self.head_back_reach is not None and (not self.head_back or self.head_back_reach <= 0):
+            raise ConfigError(
+                f"approach.head_back_reach: expected metres above 0 with approach.head_back: true, got "
+                f"{self.head_back_reach!r} with head_back {self.head_back}"
             )
         if self.scan and (self.stop_similarity is None or not self.closed_loop):
             raise ConfigError("approach.scan needs approach.stop_similarity and approach.closed_loop: true")
@@ -440,8 +451,9 @@ class NRNSAgent:
             x, y = self.route.pop(0)
             there = relative_pose(observation.odometry, Pose2(float(x), float(y), 0.0))
             distance = math.hypot(there.x, there.y)
-            if distance > self.local.config.goal_tolerance:
-                self.local.start(observation.odometry, distance, math.atan2(there.y, there.x))
+            reach = self.spec.approach.head_back_reach if not self.route else None
+            if distance > (self.local.config.goal_tolerance if reach is None else reach):
+                self.local.start(observation.odometry, distance, math.atan2(there.y, there.x), reach)
                 self.navigating = True
                 return self._head_back(observation)
         place = "at the goal G_T placed from" if self.spec.approach.head_back_to_goal else "back"
