@@ -102,6 +102,7 @@ class LocalPolicy:
         self.counts = np.zeros((1, 1), dtype=np.int32)
         self.frame = Pose2(0.0, 0.0, 0.0)
         self.goal = np.zeros(2)
+        self.tolerance = config.goal_tolerance
         self.steps = 0
         self.reached = False
         self.plan: LocalPlan | None = None
