@@ -451,9 +451,10 @@ class NRNSAgent:
             x, y = self.route.pop(0)
             there = relative_pose(observation.odometry, Pose2(float(x), float(y), 0.0))
             distance = math.hypot(there.x, there.y)
-            reach = self.spec.approach.head_back_reach if not self.route else None
-            if distance > (self.local.config.goal_tolerance if reach is None else reach):
-                self.local.start(observation.odometry, distance, math.atan2(there.y, there.x), reach)
+            reach = self.spec.approach.head_back_reach
+            tolerance = reach if reach is not None and not self.route else self.local.config.goal_tolerance
+            if distance > tolerance:
+                self.local.start(observation.odometry, distance, math.atan2(there.y, there.x), tolerance)
                 self.navigating = True
                 return self._head_back(observation)
         place = "at the goal G_T placed from" if self.spec.approach.head_back_to_goal else "back"
