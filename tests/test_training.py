@@ -12,14 +12,7 @@ import torch
 
 from nrns.data.graphs import VideoGraph
 from nrns.data.samples import SightRule, distance_candidates, distance_sample, sample_per_scene, sight_pairs
-from nrns.errors import ConfigError
-from nrns.models.distance import (
-    DistanceModule,
-    DistanceNetwork,
-    distance_to_label,
-    frontier_ranking,
-    label_to_distance,
-)
+from nrns.models.distance import DistanceNetwork, distance_to_label, frontier_ranking, label_to_distance
 from nrns.models.target import TargetNetwork
 from tests.helpers import training_args as common
 
@@ -246,8 +239,7 @@ def test_networks_shapes_and_head_on_selected_nodes():
     assert {k: v.shape for k, v in target.items()} == {k: (4,) for k in ("distance", "bearing", "switch_logit")}
 
 
-@pytest.mark.parametrize("head", ["scalar", "goal_position"])
-def test_g_d_gradients_are_the_same_run_to_run_on_two_threads(head):
+def test_g_d_gradients_are_the_same_run_to_run_on_two_threads():
     """A study's G_D trained twice with the same data and seed gave other weights: the goal's
     spread to the nodes summed their gradients in a varying order on two threads."""
     from torch_geometric.data import Batch, Data
@@ -260,17 +252,16 @@ def test_g_d_gradients_are_the_same_run_to_run_on_two_threads(head):
             edge_index=torch.randint(0, n, (2, 2 * n), generator=generator),
             edge_attr=torch.randn(2 * n, 16, generator=generator),
             goal=torch.randn(1, 512, generator=generator),
-            pose=torch.randn(n, 3, generator=generator),
         )
         for n in sizes
     ]
     batch = Batch.from_data_list(graphs)
     torch.manual_seed(0)
-    network = DistanceNetwork(dropout=0.0, head=head)
+    network = DistanceNetwork(dropout=0.0)
 
     def gradients() -> list[torch.Tensor]:
         network.zero_grad()
-        network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch, pose=batch.pose).sum().backward()
+        network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch).sum().backward()
         return [p.grad.clone() for p in network.parameters()]
 
     threads = torch.get_num_threads()
@@ -380,91 +371,9 @@ def test_the_spot_beside_the_place_alike_the_goal_is_ranked_closer_with_the_goal
         assert ranked < 0.8
 
 
-def _guessing(distance_cap: float, ahead: float, left: float) -> DistanceNetwork:
-    """A goal_position G_D whose every explored node guesses the goal ``ahead`` and ``left``
-    metres from itself, all with the same weight (whatever their likeness to the goal)."""
-    network = DistanceNetwork(hidden_dim=32, dropout=0.0, distance_cap=distance_cap, head="goal_position").eval()
-    torch.nn.init.zeros_(network.out.weight)
-    with torch.no_grad():
-        network.out.bias.copy_(torch.tensor([ahead / distance_cap, left / distance_cap, 0.0]))
-        network.match_scale.zero_()
-    return network
-
-
-def test_the_goal_position_head_ranks_spots_by_their_straight_line_to_one_place_of_the_goal():
-    """Each explored node's guess is in its own frame (x ahead, y left); the goal's place is
-    their weighted mean and each node's distance its straight line to it, the same in any
-    frame of the map."""
-    network = _guessing(distance_cap=7.5, ahead=1.5, left=0.0)
-    x = torch.zeros(4, 512)
-    x[:2] = torch.randn(2, 512)
-    pose = torch.tensor([[0.0, 0.0, 0.0], [2.0, 0.0, math.pi / 2], [1.0, 1.0, 0.0], [1.0, -1.0, 0.0]])
-    edge_index = torch.tensor([[0, 1, 0, 0, 1, 2, 3, 1], [1, 0, 2, 3, 2, 0, 0, 3]])
-    edge_attr = torch.randn(8, 16)
-    batch, goal = torch.zeros(4, dtype=torch.long), torch.randn(1, 512)
-    place = network.locate_goal(x, edge_index, edge_attr, goal, batch, pose)
-    torch.testing.assert_close(place, torch.tensor([[1.75, 0.75]]))  # the mean of (1.5, 0) and (2, 1.5)
-    distance = label_to_distance(network(x, edge_index, edge_attr, goal, batch, pose=pose), 7.5)
-    torch.testing.assert_close(distance[2:], torch.tensor([math.hypot(0.75, 0.25), math.hypot(0.75, 1.75)]))
-
-    torch.manual_seed(1)
-    trained = DistanceNetwork(hidden_dim=32, dropout=0.0, head="goal_position").eval()
-    turn, shift = 0.7, torch.tensor([3.0, -2.0])
-    rotation = torch.tensor([[math.cos(turn), -math.sin(turn)], [math.sin(turn), math.cos(turn)]])
-    moved = torch.cat([pose[:, :2] @ rotation.T + shift, pose[:, 2:] + turn], dim=1)
-    labels = [trained(x, edge_index, edge_attr, goal, batch, pose=p) for p in (pose, moved)]
-    torch.testing.assert_close(labels[0], labels[1])
-    with pytest.raises(ValueError, match="needs the nodes' pose"):
-        trained(x, edge_index, edge_attr, goal, batch)
-
-
-@pytest.mark.parametrize("likeness_weighs", [True, False])
-def test_the_goal_position_head_learns_which_place_the_goal_looks_like_and_ranks_held_out_spots(likeness_weighs):
-    """Trained on the goal's place alone, the head puts the goal by the explored node that
-    looks like it (each guess weighed by its node's likeness to the goal), and ranks the spot
-    beyond that node closer in graphs whose features it has never seen; without the likeness
-    in the weights it learns the training graphs by heart and ranks the held-out ones near
-    chance."""
-    from torch_geometric.data import Batch
-
-    torch.manual_seed(0)
-
-    def graphs(count):
-        samples = []
-        for i in range(count):
-            sample = _two_places_two_spots(torch.randn(2, 16), i % 2)
-            sample.pose = torch.tensor([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
-            sample.goal_xy = sample.pose[i % 2, :2][None]
-            samples.append(sample)
-        return Batch.from_data_list(samples)
-
-    train, held_out = graphs(64), graphs(64)
-    network = DistanceNetwork(16, hidden_dim=32, dropout=0.0, conv="transformer", head="goal_position")
-    if not likeness_weighs:
-        network.match_scale.data.zero_()
-        network.match_scale.requires_grad_(False)
-    optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)
-    for _ in range(200):
-        optimizer.zero_grad()
-        place = network.locate_goal(train.x, train.edge_index, train.edge_attr, train.goal, train.batch, train.pose)
-        ((place - train.goal_xy) ** 2).sum(dim=1).mean().backward()
-        optimizer.step()
-    network.eval()
-    out = network(
-        held_out.x, held_out.edge_index, held_out.edge_attr, held_out.goal, held_out.batch, pose=held_out.pose
-    )
-    out = out.view(-1, 4)
-    ranked = ((out[:, 2] > out[:, 3]) == (held_out.label.view(-1, 4)[:, 2] < 0.5)).float().mean().item()
-    assert ranked >= 0.95 if likeness_weighs else ranked < 0.8
-
-
-def test_an_unknown_graph_layer_or_head_is_refused():
+def test_an_unknown_graph_layer_is_refused():
     with pytest.raises(ValueError, match="conv: expected one of"):
         DistanceNetwork(conv="gcn")
-    with pytest.raises(ValueError, match="head: expected one of"):
-        DistanceNetwork(head="polar")
-    with pytest.raises(ConfigError, match="position_weight is 1.0"):
-        DistanceModule(DistanceNetwork(), position_weight=1.0)
 
 
 def cli(args):
@@ -561,29 +470,6 @@ def test_a_distance_network_of_another_size_and_cap_gives_its_distances_in_the_a
     topomap.add_frontier(node, 0.0)
     distance = LearnedDistance(tmp_path / "network.pt").build(ModuleContext(CameraConfig()))
     np.testing.assert_allclose(distance(topomap, np.ones(512, np.float32)), [2.0, 2.0], rtol=1e-5)
-
-
-def test_a_goal_position_g_d_trains_through_the_cli_and_gives_the_agent_straight_lines_to_its_place(
-    tiny_graphs, tmp_path
-):
-    from nrns.agent.modules import LearnedDistance, ModuleContext
-    from nrns.agent.topomap import MapConfig, TopologicalMap
-    from nrns.geometry import Pose2
-    from nrns.models.checkpoints import save_network
-    from nrns.sim.config import CameraConfig
-
-    head = ["--model.init_args.network.init_args.head=goal_position", "--model.init_args.position_weight=1.0"]
-    config = ["--config", str(ROOT / "conf/train/distance.yaml"), "--trainer.fast_dev_run=true"]
-    assert cli(["train", "fit", *config, *common(tiny_graphs, tmp_path / "fit"), *head]) == 0
-    exported = torch.load(tmp_path / "fit" / "checkpoints" / "network.pt", weights_only=True)
-    assert exported["init_args"]["head"] == "goal_position"
-
-    save_network(_guessing(distance_cap=5.0, ahead=2.0, left=1.0), tmp_path / "network.pt")
-    topomap = TopologicalMap(MapConfig())
-    node = topomap.add_explored(Pose2(1.0, 1.0, math.pi / 2), np.ones(512, np.float32))  # the goal at (0, 3)
-    topomap.add_frontier(node, 0.0)  # a spot 1 m ahead: (1, 2)
-    distance = LearnedDistance(tmp_path / "network.pt").build(ModuleContext(CameraConfig()))
-    np.testing.assert_allclose(distance(topomap, np.ones(512, np.float32)), [math.hypot(1, 2), math.sqrt(2)], rtol=1e-5)
 
 
 def test_fit_writes_run_folder_and_resumes_from_last(tiny_graphs, tmp_path):

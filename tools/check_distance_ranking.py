@@ -72,7 +72,7 @@ def main() -> None:
     predicted = []
     with torch.inference_mode():
         for network in networks:
-            labels = [network(b.x, b.edge_index, b.edge_attr, b.goal, b.batch, pose=b.pose) for b in batches]
+            labels = [network(b.x, b.edge_index, b.edge_attr, b.goal, b.batch) for b in batches]
             predicted.append([label_to_distance(label, network.distance_cap) for label in labels])
     samples = sum(batch.num_graphs for batch in batches)
     print(f"{samples} held-out samples of {args.val_graphs}")

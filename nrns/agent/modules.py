@@ -295,7 +295,6 @@ class LearnedDistance(LearnedModule, DistanceModule):
                     torch.from_numpy(arrays["edge_attr"]),
                     torch.as_tensor(goal_feature)[None],
                     torch.zeros(len(topomap), dtype=torch.long),
-                    pose=torch.from_numpy(arrays["pose"]),
                 )
             return label_to_distance(label, network.distance_cap).numpy()
 

@@ -140,8 +140,8 @@ class TopologicalMap:
         return [] if source == target else [target]
 
     def graph_arrays(self, feature_dim: int = 512) -> dict[str, np.ndarray]:
-        """x (zeros on unexplored nodes), edge_index and edge_attr (both directions) and the
-        nodes' poses, as G_D reads them."""
+        """x (zeros on unexplored nodes), edge_index and edge_attr (both directions) as G_D
+        reads them."""
         features = np.zeros((len(self), feature_dim), dtype=np.float32)
         for i, node in enumerate(self.nodes):
             if node.feature is not None:

@@ -117,7 +117,6 @@ class EpisodeMaps:
             frontier=frontier,
             spot=frontier.copy(),
             distance=np.where(np.isfinite(distance), distance, 0.0).astype(np.float32),
-            goal_xy=np.full(2, np.nan, dtype=np.float32),  # a map keeps the goal's distances, not its place
         )
 
 

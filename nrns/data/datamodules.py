@@ -123,14 +123,13 @@ def distance_batch(samples: list):
     ptr = np.concatenate([[0], np.cumsum(nodes)])
     joined = {
         name: torch.from_numpy(np.concatenate([getattr(sample, name) for sample in samples]))
-        for name in ("x", "edge_attr", "frontier", "spot", "distance", "pose")
+        for name in ("x", "edge_attr", "frontier", "spot", "distance")
     }
     edges = np.concatenate([sample.edge_index + first for sample, first in zip(samples, ptr)], axis=1)
     return Batch(
         **joined,
         edge_index=torch.from_numpy(edges),
         goal=torch.from_numpy(np.stack([sample.goal for sample in samples])),
-        goal_xy=torch.from_numpy(np.stack([sample.goal_xy for sample in samples])),
         batch=torch.from_numpy(np.repeat(np.arange(len(samples)), nodes)),
         ptr=torch.from_numpy(ptr),
     )

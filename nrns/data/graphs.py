@@ -198,8 +198,7 @@ def graph_arrays(
     (explored nodes' features, zeros on unexplored ones), ``edge_index`` (every undirected
     edge ``(a, b)``, ``a < b``, in both directions: all ``a -> b`` in sorted order, then
     their reverses) and ``edge_attr`` (each edge's flattened 4x4 pose of its target in its
-    source's frame) and ``pose`` (the nodes' x, y, heading). ``poses``: the nodes' poses, or
-    their (N, 3) array."""
+    source's frame). ``poses``: the nodes' poses, or their (N, 3) array."""
     x = np.where(np.asarray(explored)[:, None], features, 0.0).astype(np.float32)
     pairs = sorted(edges) + sorted((b, a) for a, b in edges)
     edge_index = np.array(pairs, dtype=np.int64).reshape(-1, 2).T.copy()
@@ -207,7 +206,7 @@ def graph_arrays(
         poses = np.array([[p.x, p.y, p.heading] for p in poses])
     poses = poses.reshape(-1, 3)
     edge_attr = relative_transforms(poses[edge_index[0]], poses[edge_index[1]]).reshape(-1, 16).astype(np.float32)
-    return {"x": x, "edge_index": edge_index, "edge_attr": edge_attr, "pose": poses.astype(np.float32)}
+    return {"x": x, "edge_index": edge_index, "edge_attr": edge_attr}
 
 
 # ------------------------------------------------------------------------- clustering

@@ -34,8 +34,6 @@ class DistanceSample:
     frontier: np.ndarray  # (n,) bool
     spot: np.ndarray  # (n,) bool: a frontier node G_EA added (not an explored node not yet visited)
     distance: np.ndarray  # (n,) float32 metres to the goal (meaningful on the frontier)
-    pose: np.ndarray  # (n, 3) float32 x, y, heading of every node (odometry)
-    goal_xy: np.ndarray  # (2,) float32 the goal's position in the nodes' frame; NaN where unknown
 
 
 GOALS = ("any", "unseen")
@@ -125,8 +123,6 @@ def distance_sample(
         frontier=on_frontier[keep],
         spot=spots[keep],
         distance=graph.distance[keep, goal].astype(np.float32),
-        pose=graph.pose[keep].astype(np.float32),
-        goal_xy=graph.pose[goal, :2].astype(np.float32),
     )
 
 

@@ -17,14 +17,6 @@ to an MLP 1024-256-1 with ReLU and a sigmoid. The output is the label
 ``1 - min(d, D) / D`` (D = the network's `distance_cap` metres, saved with it);
 `label_to_distance` inverts it, and both training and inference use these two functions only.
 Unexplored nodes carry zero features in training and at inference alike.
-
-With `head: goal_position` the MLP instead says, at every explored node, where the goal lies
-from it (metres, in that node's frame) and how sure it is; the goal's place is the
-softmax-weighted mean of those guesses in the map's frame (a node's weight grows with its
-likeness to the goal), and every node's distance is its straight line to that place. Two
-spots a few decimetres apart are then ranked by where each lies from one estimate of the goal,
-not by two outputs of the network whose errors do not cancel (docs/results.md, thirty-third
-pass).
 """
 
 from __future__ import annotations
@@ -36,9 +28,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 from torch_geometric.nn import GATConv, TransformerConv
-from torch_geometric.utils import add_self_loops, scatter, softmax
+from torch_geometric.utils import add_self_loops, scatter
 
-from nrns.errors import CheckpointError, ConfigError
+from nrns.errors import CheckpointError
 from nrns.models.staged import StagedModule
 
 EDGE_DIM = 16
@@ -49,7 +41,6 @@ GRAPH_LAYERS = {
     "gat": lambda d_in, d_out, dropout: GATConv(d_in, d_out, edge_dim=EDGE_DIM, dropout=dropout, add_self_loops=False),
     "transformer": lambda d_in, d_out, dropout: TransformerConv(d_in, d_out, edge_dim=EDGE_DIM, dropout=dropout),
 }
-HEADS = {"scalar": 1, "goal_position": 3}  # outputs per node: a label; or the goal's x, y from it and a weight
 
 
 def distance_to_label(distance: torch.Tensor, cap: float) -> torch.Tensor:
@@ -87,9 +78,6 @@ class DistanceNetwork(nn.Module):
             (zero for an unexplored node), as G_T joins its two views: the graph layers then
             carry, dimension by dimension, which explored nodes look like the goal toward
             the frontier, where the goal otherwise joins once, linearly, after them.
-        head: ``scalar`` (the paper's: one distance per node) or ``goal_position`` (one
-            estimate of the goal's place, each node's distance its straight line to it;
-            `forward` then needs the nodes' poses).
     """
 
     def __init__(
@@ -102,13 +90,10 @@ class DistanceNetwork(nn.Module):
         observed_flag: bool = False,
         goal_similarity: bool = False,
         goal_product: bool = False,
-        head: str = "scalar",
     ):
         super().__init__()
         if conv not in GRAPH_LAYERS:
             raise ValueError(f"DistanceNetwork conv: expected one of {sorted(GRAPH_LAYERS)}, got {conv!r}")
-        if head not in HEADS:
-            raise ValueError(f"DistanceNetwork head: expected one of {sorted(HEADS)}, got {head!r}")
         self.init_args = {
             "feature_dim": feature_dim,
             "hidden_dim": hidden_dim,
@@ -118,9 +103,7 @@ class DistanceNetwork(nn.Module):
             "observed_flag": observed_flag,
             "goal_similarity": goal_similarity,
             "goal_product": goal_product,
-            "head": head,
         }
-        self.head = head
         self.observed_flag = observed_flag
         self.goal_similarity = goal_similarity
         self.goal_product = goal_product
@@ -132,56 +115,14 @@ class DistanceNetwork(nn.Module):
         self.hidden_dim = hidden_dim
         self.standardize = nn.BatchNorm1d(feature_dim, affine=False)
         self.joint = nn.Linear(hidden_dim + feature_dim, 256)
-        self.out = nn.Linear(256, HEADS[head])
-        if head == "goal_position":  # how much a node's likeness to the goal weighs its guess
-            self.match_scale = nn.Parameter(torch.tensor(10.0))
+        self.out = nn.Linear(256, 1)
 
-    def forward(self, x, edge_index, edge_attr, goal, batch, nodes=None, pose=None):
+    def forward(self, x, edge_index, edge_attr, goal, batch, nodes=None):
         """Predicted label of every node, or of ``nodes`` (an index or mask) only: the MLP
         runs on those alone. The first MLP layer acts on [node output, goal feature]; its
-        goal half is applied once per graph, not once per node. ``pose``: (n, 3) x, y,
-        heading of the nodes, which the ``goal_position`` head needs."""
-        if self.head == "goal_position":
-            return self.labels_from(self.locate_goal(x, edge_index, edge_attr, goal, batch, pose), pose, batch, nodes)
-        h, goal, _ = self._graph_layers(x, edge_index, edge_attr, goal, batch)
-        if nodes is not None:
-            h, batch = h[nodes], batch[nodes]
-        return torch.sigmoid(self.out(F.relu(self._joint(h, goal, batch)))).squeeze(1)
-
-    def locate_goal(self, x, edge_index, edge_attr, goal, batch, pose):
-        """(graphs, 2): the ``goal_position`` head's estimate of each graph's goal place, in
-        the frame of ``pose``: each explored node's guess (its output's first two numbers,
-        metres in its own frame) weighed by the softmax over its graph of its third plus
-        ``match_scale`` times its likeness to the goal (the cosine of their standardised
-        features), so that a place that looks like the goal places it."""
-        if pose is None:
-            raise ValueError("DistanceNetwork with head goal_position: forward needs the nodes' pose")
-        observed = x.abs().amax(dim=1) > 0
-        h, goal, match = self._graph_layers(x, edge_index, edge_attr, goal, batch)
-        out = self.out(F.relu(self._joint(h[observed], goal, batch[observed])))
-        xy, heading = pose[observed, :2], pose[observed, 2]
-        cos, sin = heading.cos(), heading.sin()
-        ahead, left = out[:, 0] * self.distance_cap, out[:, 1] * self.distance_cap  # outputs near 1, not metres
-        guess = xy + torch.stack([cos * ahead - sin * left, sin * ahead + cos * left], dim=1)
-        weight = softmax(out[:, 2] + self.match_scale * match[observed], batch[observed], num_nodes=len(goal))
-        return scatter(weight[:, None] * guess, batch[observed], dim=0, dim_size=len(goal), reduce="sum")
-
-    def labels_from(self, goal_xy, pose, batch, nodes=None):
-        """Each node's label (or ``nodes``' only) of its straight-line distance to its graph's
-        ``goal_xy``."""
-        if nodes is not None:
-            pose, batch = pose[nodes], batch[nodes]
-        return distance_to_label(
-            torch.linalg.vector_norm(pose[:, :2] - per_node(goal_xy, batch), dim=1), self.distance_cap
-        )
-
-    def _graph_layers(self, x, edge_index, edge_attr, goal, batch):
-        """The two graph layers' output of every node, the standardised goal features, and
-        each node's cosine similarity of its standardised features to its goal's (0 on an
-        unexplored node)."""
+        goal half is applied once per graph, not once per node."""
         similarity = F.cosine_similarity(x, per_node(goal, batch), dim=1)[:, None] if self.goal_similarity else None
         x, goal = self._standardize(x, goal)
-        match = F.cosine_similarity(x[:, : goal.shape[1]], per_node(goal, batch), dim=1)
         if self.goal_product:  # zero rows (unexplored nodes) stay zero
             x = torch.cat([x, x[:, : goal.shape[1]] * per_node(goal, batch)], dim=1)
         if similarity is not None:
@@ -190,12 +131,12 @@ class DistanceNetwork(nn.Module):
             edge_index, edge_attr, fill_value=IDENTITY_EDGE.to(edge_attr), num_nodes=x.shape[0]
         )
         h = F.relu(self.gat1(x, edge_index, edge_attr))
-        return F.relu(self.gat2(h, edge_index, edge_attr)), goal, match
-
-    def _joint(self, h, goal, batch):
-        """The first MLP layer on [node output, its graph's standardised goal feature]."""
+        h = F.relu(self.gat2(h, edge_index, edge_attr))
+        if nodes is not None:
+            h, batch = h[nodes], batch[nodes]
         weight_node, weight_goal = self.joint.weight[:, : self.hidden_dim], self.joint.weight[:, self.hidden_dim :]
-        return F.linear(h, weight_node, self.joint.bias) + per_node(F.linear(goal, weight_goal), batch)
+        joint = F.linear(h, weight_node, self.joint.bias) + per_node(F.linear(goal, weight_goal), batch)
+        return torch.sigmoid(self.out(F.relu(joint))).squeeze(1)
 
     def _standardize(self, x, goal):
         """Standardise the features of observed nodes (non-zero rows) and of the goals;
@@ -288,9 +229,6 @@ class DistanceModule(StagedModule):
         init_from: network.pt of a trained G_D whose weights start the training (to
             fine-tune a G_D trained on videos on the agent's own maps); it must have been
             trained with the same network arguments.
-        position_weight: with the ``goal_position`` head, weight of the squared error of its
-            goal place (over the distance cap squared) beside the labels' MSE, on samples
-            whose goal place is known (a video's; not an agent map's).
     """
 
     monitor = ("val/rank_acc", "max")
@@ -303,23 +241,16 @@ class DistanceModule(StagedModule):
         rank_weight: float = 0.0,
         rank_temperature: float = 0.5,
         init_from: Optional[Path] = None,
-        position_weight: float = 0.0,
     ):
         super().__init__()
         self.save_hyperparameters(ignore=["network"])
         self.network = network if network is not None else DistanceNetwork()
-        if position_weight and self.network.head != "goal_position":
-            raise ConfigError(
-                f"model.init_args.position_weight is {position_weight}: it weighs the goal_position head's "
-                f"place, and the network's head is {self.network.head!r}"
-            )
         if init_from is not None:
             start_from(self.network, init_from, "model.init_args.init_from")
         self.lr = lr
         self.weight_decay = weight_decay
         self.rank_weight = rank_weight
         self.rank_temperature = rank_temperature
-        self.position_weight = position_weight
 
     @property
     def distance_cap(self) -> float:
@@ -327,26 +258,14 @@ class DistanceModule(StagedModule):
         return self.network.distance_cap
 
     def forward(self, batch, nodes=None):
-        return self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch, nodes, batch.pose)
-
-    def _labels(self, batch, nodes=None):
-        """The labels of ``nodes`` (all: None) and the loss of the goal place (0 but with
-        ``position_weight``)."""
-        if not self.position_weight:
-            return self(batch, nodes), 0.0
-        network = self.network
-        goal_xy = network.locate_goal(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch, batch.pose)
-        known = torch.isfinite(batch.goal_xy).all(dim=1)
-        error = ((goal_xy - batch.goal_xy)[known] ** 2).sum(dim=1) / self.distance_cap**2
-        place_loss = error.mean() if known.any() else goal_xy.sum() * 0.0
-        return network.labels_from(goal_xy, batch.pose, batch.batch, nodes), self.position_weight * place_loss
+        return self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal, batch.batch, nodes)
 
     def _step(self, batch, stage: str):
         size = batch.num_graphs
-        label, place_loss = self._labels(batch, batch.frontier) if stage == "train" else self._labels(batch)
+        label = self(batch, batch.frontier) if stage == "train" else self(batch)
         frontier_label = label if stage == "train" else label[batch.frontier]
         true = batch.distance[batch.frontier].clamp(max=self.distance_cap)
-        loss = F.mse_loss(frontier_label, distance_to_label(true, self.distance_cap)) + place_loss
+        loss = F.mse_loss(frontier_label, distance_to_label(true, self.distance_cap))
         if self.rank_weight:
             ranking = listwise_loss(
                 label_to_distance(frontier_label, self.distance_cap),
@@ -370,9 +289,7 @@ class DistanceModule(StagedModule):
                 self.log(f"{stage}/rank_chance_spots", chance[with_spots].mean(), batch_size=count, sync_dist=True)
                 # The same with each graph given the one before's goal: what G_D ranks without
                 # looking at the goal (the shape of the walk alone).
-                other = self.network(
-                    batch.x, batch.edge_index, batch.edge_attr, batch.goal.roll(1, 0), batch.batch, pose=batch.pose
-                )
+                other = self.network(batch.x, batch.edge_index, batch.edge_attr, batch.goal.roll(1, 0), batch.batch)
                 hits, _, _ = spot_ranking(label_to_distance(other, self.distance_cap), batch)
                 self.log(
                     f"{stage}/rank_acc_spots_other_goal", hits[with_spots].mean(), batch_size=count, sync_dist=True
