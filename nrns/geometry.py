@@ -79,17 +79,23 @@ def relative_transform(origin: Pose2, target: Pose2) -> np.ndarray:
     return relative_transforms(origin.as_array()[None], target.as_array()[None])[0]
 
 
-def relative_transforms(origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """The 4x4 transform of each target pose in its origin's body frame, for many pairs at
-    once: planar poses (n, 3) each, (n, 4, 4)."""
+def relative_poses(origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Each target pose in its origin's body frame, for many pairs at once: planar poses
+    (n, 3) each, (n, 3) of ahead, left and turn (radians, not wrapped)."""
     origins, targets = np.asarray(origins, dtype=np.float64), np.asarray(targets, dtype=np.float64)
     dx, dy = targets[:, 0] - origins[:, 0], targets[:, 1] - origins[:, 1]
     c, s = np.cos(origins[:, 2]), np.sin(origins[:, 2])
-    turn = targets[:, 2] - origins[:, 2]
-    matrices = np.tile(np.eye(4), (len(origins), 1, 1))
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, targets[:, 2] - origins[:, 2]])
+
+
+def relative_transforms(origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """The 4x4 transform of each target pose in its origin's body frame, for many pairs at
+    once: planar poses (n, 3) each, (n, 4, 4)."""
+    ahead, left, turn = relative_poses(origins, targets).T
+    matrices = np.tile(np.eye(4), (len(ahead), 1, 1))
     matrices[:, 0, 0], matrices[:, 0, 1] = np.cos(turn), -np.sin(turn)
     matrices[:, 1, 0], matrices[:, 1, 1] = np.sin(turn), np.cos(turn)
-    matrices[:, 0, 3], matrices[:, 1, 3] = c * dx + s * dy, -s * dx + c * dy
+    matrices[:, 0, 3], matrices[:, 1, 3] = ahead, left
     return matrices
 
 

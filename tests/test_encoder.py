@@ -293,6 +293,70 @@ def test_graded_loss_asks_likeness_to_fall_with_distance_within_a_video():
     assert module.graded_loss(following, alone) == 0
 
 
+def test_pose_partners_stand_within_range_of_their_first_frame():
+    from nrns.data.datamodules import pose_partners
+
+    odometry = np.array([[0, 0, 0], [0.5, 0, np.pi], [1.0, 0.5, 0], [4.0, 0, 0], [9.0, 0, 0]])
+    partners = pose_partners(odometry, np.array([0, 0, 0, 0, 3, 4]), 1.5, np.random.default_rng(0))
+    assert set(partners[:4]) <= {1, 2} and partners[4] == 3, "a frame with no other near keeps itself"
+    assert partners[5] == 4
+
+
+def test_third_frames_come_with_their_pose_in_the_first_frame(tiny_graphs):
+    from nrns.data.datamodules import FramePairData
+    from nrns.geometry import Pose2, relative_pose
+
+    root = tiny_graphs["train"].parent.parent
+    data = FramePairData(root, tiny_graphs["val"].parent.parent, pose_range=1.5, num_workers=0)
+    data.setup("fit")
+    pairs = data.datasets["train"]
+    dataset = VideoDataset(root)
+    odometry = [dataset.motion(v)["odometry"] for v in dataset.video_ids]
+    numbers = sorted({int(n) for n in pairs.places[:, 0]})
+    for index in range(0, len(pairs), 5):
+        first, second, place, third, relative = pairs[index]
+        video_number, a, _, c = pairs.pairs[index]
+        poses = odometry[numbers[video_number]]
+        expected = relative_pose(Pose2(*poses[a]), Pose2(*poses[c]))
+        torch.testing.assert_close(relative[:2], torch.tensor([expected.x, expected.y]).float())
+        assert abs(np.angle(np.exp(1j * (float(relative[2]) - expected.heading)))) < 1e-5
+        assert np.hypot(expected.x, expected.y) <= 1.5 and third.shape == first.shape
+    with pytest.raises(ConfigError, match="data.init_args.pose_range is -1"):
+        FramePairData(root, root, pose_range=-1.0)
+
+
+def test_pose_term_learns_where_a_view_stands_from_features_that_tell_it():
+    """Features of the third frame that hold its ahead and left (the first's all ones): the head
+    learns the pose to centimetres; a pose weight without third frames, or these without it,
+    is refused."""
+    from nrns.models.pretrain import ContrastivePretraining
+
+    torch.manual_seed(0)
+    module = ContrastivePretraining(network=ResNetEncoder(48, 64), pose_weight=1.0, pose_scale=3.0)
+    module.log = lambda *args, **kwargs: None
+    relative = torch.cat([torch.rand(256, 2) * 4 - 2, torch.zeros(256, 1)], dim=1)
+    first = torch.ones(256, 512)
+    third = torch.zeros(256, 512)
+    third[:, :2] = relative[:, :2]
+    adam = torch.optim.Adam(module.pose_head.parameters(), lr=3e-3)
+    before = module.pose_loss(first, third, relative, "val").item()
+    for _ in range(400):
+        adam.zero_grad()
+        module.pose_loss(first, third, relative, "train").backward()
+        adam.step()
+    predicted = module.pose_head(torch.cat([first, third, first * third], dim=1)).detach()
+    assert module.pose_loss(first, third, relative, "val").item() < before / 20
+    assert (predicted[:, :2] * 3.0 - relative[:, :2]).norm(dim=1).mean() < 0.1
+    frames = torch.zeros(4, 48, 64, 3, dtype=torch.uint8)
+    places = torch.zeros(4, 4)
+    with pytest.raises(ConfigError, match="pose_weight 1.0 with no third frames"):
+        module._step((frames, frames, places), "val")
+    with pytest.raises(ConfigError, match="pose_weight 0.0 with third frames"):
+        ContrastivePretraining(network=ResNetEncoder(48, 64))._step(
+            (frames, frames, places, frames, places[:, :3]), "val"
+        )
+
+
 def test_far_likeness_follows_distance_only_when_the_features_do():
     """One query (video 0) and other-video frames 0.5-9 m away: likeness falling with distance
     correlates fully; frames outside 1-8 m and of the query's own video are not candidates."""

@@ -102,7 +102,7 @@ def test_frame_pairs_are_read_from_the_shards(tiny_graphs):
     numbers = [n for n, v in enumerate(videos) if len(pairs.places) and (pairs.places[:, 0] == n).any()]
     for index in range(0, len(pairs), 7):
         first, second, place = pairs[index]
-        video_number, a, b = pairs.pairs[index]
+        video_number, a, b, _ = pairs.pairs[index]
         video = videos[numbers[video_number]]
         assert int(place[0]) == numbers[video_number]
         torch.testing.assert_close(first, torch.from_numpy(video.rgb[a]))

@@ -37,7 +37,7 @@ from nrns.data.samples import (
     sight_pairs,
 )
 from nrns.errors import ConfigError, GraphError
-from nrns.geometry import pairwise_polar
+from nrns.geometry import pairwise_polar, relative_poses
 from nrns.models.encoder_config import EncoderConfig
 
 
@@ -519,18 +519,41 @@ def pose_positive_pairs(
     return np.argwhere(np.triu(close))
 
 
+def pose_partners(odometry: np.ndarray, firsts: np.ndarray, pose_range: float, rng: np.random.Generator) -> np.ndarray:
+    """For each frame index in ``firsts``, another frame of the video whose odometry position
+    is within ``pose_range`` metres of it, whatever its heading, drawn at random (the frame
+    itself where no other is that near)."""
+    partners = np.empty(len(firsts), dtype=np.int64)
+    for i, first in enumerate(firsts):
+        near = np.flatnonzero(np.linalg.norm(odometry[:, :2] - odometry[first, :2], axis=1) <= pose_range)
+        near = near[near != first]
+        partners[i] = rng.choice(near) if len(near) else first
+    return partners
+
+
 class _FramePairs(Dataset):
     """Positive frame pairs; each item also gives where its first frame was: (video number,
     odometry x, y, heading), so that the loss can tell which other pairs of a batch are
-    truly elsewhere. Frames are read from the shards when an item is asked for (in the
-    DataLoader's workers): what is held is the pairs and where each video's frames lie."""
+    truly elsewhere. With a ``pose_range``, each item also gives a third frame of the video
+    within that many metres of the first and its pose in the first's body frame (ahead,
+    left, turn), for `ContrastivePretraining`'s relative-pose term. Frames are read from the
+    shards when an item is asked for (in the DataLoader's workers): what is held is the
+    pairs and where each video's frames lie."""
 
-    def __init__(self, root: Path, pairs_per_video: int, max_distance: float, max_heading_deg: float, seed: int):
+    def __init__(
+        self,
+        root: Path,
+        pairs_per_video: int,
+        max_distance: float,
+        max_heading_deg: float,
+        seed: int,
+        pose_range: float,
+    ):
         from nrns.data.shards import VideoDataset
 
         dataset = VideoDataset(root)
         rng = np.random.default_rng(seed)
-        self.videos, pairs, places, self.scenes = [], [], [], []
+        self.videos, pairs, places, relative, self.scenes = [], [], [], [], []
         for number, video_id in enumerate(dataset.video_ids):
             motion, frames = dataset.stored(video_id)
             odometry = motion["odometry"]
@@ -539,20 +562,27 @@ class _FramePairs(Dataset):
                 picks = candidates[
                     rng.choice(len(candidates), size=min(pairs_per_video, len(candidates)), replace=False)
                 ]
-                pairs.append(np.column_stack([np.full(len(picks), len(self.videos)), picks]))
+                thirds = pose_partners(odometry, picks[:, 0], pose_range, rng) if pose_range else picks[:, 0]
+                pairs.append(np.column_stack([np.full(len(picks), len(self.videos)), picks, thirds]))
                 places.append(np.column_stack([np.full(len(picks), number), odometry[picks[:, 0]]]))
+                relative.append(relative_poses(odometry[picks[:, 0]], odometry[thirds]))
                 self.scenes += [dataset.entry(video_id)["scene"]] * len(picks)
                 self.videos.append(frames)
-        self.pairs = np.concatenate(pairs) if pairs else np.zeros((0, 3), dtype=np.int64)
+        self.pose_range = pose_range
+        self.pairs = np.concatenate(pairs) if pairs else np.zeros((0, 4), dtype=np.int64)
         self.places = torch.from_numpy(np.concatenate(places)).float() if places else torch.zeros(0, 4)
+        self.relative = torch.from_numpy(np.concatenate(relative)).float() if relative else torch.zeros(0, 3)
 
     def __len__(self):
         return len(self.pairs)
 
     def __getitem__(self, index):
-        video, a, b = self.pairs[index]
+        video, a, b, c = self.pairs[index]
         frames = self.videos[video]
-        return torch.from_numpy(frames.frame(a)), torch.from_numpy(frames.frame(b)), self.places[index]
+        item = torch.from_numpy(frames.frame(a)), torch.from_numpy(frames.frame(b)), self.places[index]
+        if self.pose_range:
+            return *item, torch.from_numpy(frames.frame(c)), self.relative[index]
+        return item
 
 
 class SceneBatches(torch.utils.data.Sampler):
@@ -603,6 +633,9 @@ class FramePairData(_DatasetFolderData):
         batches: ``scene``, training batches drawn within one scene (`SceneBatches`), or
             ``mixed``, across scenes (easy negatives: which scene a frame is from tells
             them apart); validation batches are mixed.
+        pose_range: metres (0: off): each pair also brings a third frame of its video
+            within this distance of its first, any way it faces, with its pose in the
+            first's frame, for the model's relative-pose term (``pose_weight``).
         batch_size: pairs per batch (the other pairs are the negatives).
         num_workers: DataLoader workers, which read and decode the items; None: `default_workers`.
         seed: seed of the pair sampling.
@@ -620,17 +653,20 @@ class FramePairData(_DatasetFolderData):
         max_distance: float = 0.5,
         max_heading_deg: float = 20.0,
         batches: str = "mixed",
+        pose_range: float = 0.0,
         batch_size: int = 64,
         num_workers: Optional[int] = None,
         seed: int = 0,
     ):
         super().__init__()
         _check_choice("batches", batches, BATCHES)
+        if pose_range < 0:
+            raise ConfigError(f"data.init_args.pose_range is {pose_range}, expected metres at or above 0 (0: off)")
         self.save_hyperparameters()
 
     def _make(self, folder: Path, seed: int) -> Dataset:
         h = self.hparams
-        return _FramePairs(folder, h.pairs_per_video, h.max_distance, h.max_heading_deg, seed)
+        return _FramePairs(folder, h.pairs_per_video, h.max_distance, h.max_heading_deg, seed, h.pose_range)
 
     def train_dataloader(self):
         h = self.hparams

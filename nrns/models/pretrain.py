@@ -21,7 +21,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from nrns.errors import CheckpointError
+from nrns.errors import CheckpointError, ConfigError
 from nrns.models.checkpoints import load_state_dict, read_state_dict
 from nrns.models.encoder import ResNetEncoder
 from nrns.models.encoder_config import FEATURE_DIM
@@ -59,6 +59,13 @@ class ContrastivePretraining(StagedModule):
             tell near from far beyond the same place, which G_D's goal needs. Batches drawn
             within one scene (`FramePairData.batches: scene`) hold several pairs per video.
         distance_scale: metres over which the graded targets fall by e.
+        pose_weight: weight of a relative-pose term beside InfoNCE (0: off): from the features
+            of each pair's first frame and of a third frame of its video nearby
+            (`FramePairData.pose_range`), a head regresses where the third stands and faces in
+            the first's frame (ahead and left over ``pose_scale``, and the turn's sine and
+            cosine; smooth L1), so that features carry where a view is from another, which
+            G_D needs of the goal image and does not get from same-place recognition.
+        pose_scale: metres the positions are divided by in the pose term.
         init_checkpoint: a training checkpoint of this module (``.ckpt``) whose weights,
             encoder and projection head, and Adam's state the fit starts from, at this run's
             input size: FixRes, a short fine-tune at the size the agent runs the encoder at
@@ -81,6 +88,8 @@ class ContrastivePretraining(StagedModule):
         negative_heading_deg: float = 45.0,
         distance_weight: float = 0.0,
         distance_scale: float = 1.0,
+        pose_weight: float = 0.0,
+        pose_scale: float = 3.0,
         init_checkpoint: Path | None = None,
     ):
         super().__init__()
@@ -93,6 +102,10 @@ class ContrastivePretraining(StagedModule):
         self.negative_heading = math.radians(negative_heading_deg)
         self.distance_weight = distance_weight
         self.distance_scale = distance_scale
+        self.pose_weight, self.pose_scale = pose_weight, pose_scale
+        self.pose_head = (
+            nn.Sequential(nn.Linear(3 * FEATURE_DIM, 256), nn.ReLU(), nn.Linear(256, 4)) if pose_weight else None
+        )
         self.init_optimizer = None
         if init_checkpoint is not None:
             key = "model.init_args.init_checkpoint"
@@ -134,11 +147,29 @@ class ContrastivePretraining(StagedModule):
         per_row = -(targets * log_likeness.masked_fill(~same_video, 0.0)).sum(dim=1)
         return per_row[rows].mean()
 
+    def pose_loss(self, first: torch.Tensor, third: torch.Tensor, relative: torch.Tensor, stage: str) -> torch.Tensor:
+        """The relative-pose term: smooth L1 of the head's (ahead, left) over ``pose_scale``
+        and (sin, cos) of the turn from features ``first`` and ``third`` against
+        ``relative`` (ahead, left, turn); logs the position error in metres."""
+        predicted = self.pose_head(torch.cat([first, third, first * third], dim=1))
+        turn = relative[:, 2]
+        target = torch.stack([*(relative[:, :2] / self.pose_scale).T, turn.sin(), turn.cos()], dim=1)
+        error = ((predicted[:, :2] - target[:, :2]) * self.pose_scale).norm(dim=1).mean()
+        self.log(f"{stage}/pose_error_m", error, sync_dist=stage != "train", batch_size=len(first))
+        return F.smooth_l1_loss(predicted, target)
+
     def _step(self, batch, stage: str):
-        first, second, places = batch
+        first, second, places, *posed = batch
+        if bool(posed) != bool(self.pose_weight):
+            raise ConfigError(
+                "model.init_args.pose_weight and data.init_args.pose_range go together: got pose_weight "
+                f"{self.pose_weight} with {'' if posed else 'no '}third frames (pose_range 0 is off)"
+            )
+        frames = [first, second, *posed[:1]]
         if stage == "train":
-            first, second = augment(first), augment(second)
-        z = F.normalize(self.projection(self.network(torch.cat([first, second]))), dim=1)
+            frames = [augment(f) for f in frames]
+        features = self.network(torch.cat(frames))
+        z = F.normalize(self.projection(features[: 2 * len(first)]), dim=1)
         za, zb = z.chunk(2)
         logits = (za @ zb.T / self.temperature).masked_fill(self.same_place(places), float("-inf"))
         labels = torch.arange(len(za), device=z.device)
@@ -147,6 +178,10 @@ class ContrastivePretraining(StagedModule):
             graded = self.graded_loss(za @ zb.T, places)
             self.log(f"{stage}/graded_loss", graded, sync_dist=stage != "train", batch_size=len(za))
             loss = loss + self.distance_weight * graded
+        if posed:
+            pose = self.pose_loss(features[: len(first)], features[2 * len(first) :], posed[1], stage)
+            self.log(f"{stage}/pose_loss", pose, sync_dist=stage != "train", batch_size=len(za))
+            loss = loss + self.pose_weight * pose
         accuracy = (logits.argmax(dim=1) == labels).float().mean()
         self.log(f"{stage}/loss", loss, prog_bar=True, sync_dist=stage != "train", batch_size=len(za))
         self.log(
