@@ -381,6 +381,42 @@ def test_the_head_back_ends_within_its_reach_of_the_view(apartment_sim, reach, t
     assert agent.route == [] and agent.local.tolerance == tolerance and gap <= tolerance
 
 
+class _CountedNearnessLikenessSpec(_NearnessLikenessSpec):
+    """`_NearnessLikenessSpec` counting the views its encoder is given (the goal image aside)."""
+
+    encoded = 0
+
+    def make(self, camera, body, truth=None, seed=0, max_steps=None):
+        agent = super().make(camera, body, truth=truth, seed=seed, max_steps=max_steps)
+        features, self.__class__.encoded = agent.features, -1
+
+        def counted(rgb):
+            self.__class__.encoded += 1
+            return features(rgb)
+
+        counted.clear = features.clear
+        agent.features = counted
+        return agent
+
+
+def test_a_likeness_stride_encodes_fewer_views_and_still_heads_back_to_the_goal(apartment_sim):
+    """The head back of the tests above with the likeness of every second step's view (and
+    of the expansions', encoded whatever the stride): about 60% of the views encoded, the
+    goal still reached."""
+    encoded = {}
+    for stride in (1, 2):
+        approach = GoalApproach(head_back=True, head_back_to="likeness", likeness_stride=stride)
+        settings = ORACLES.with_settings(target=_MisplacedOnceTarget(), approach=approach).init_args()
+        metrics = goal_ahead(apartment_sim, _CountedNearnessLikenessSpec(**settings), max_steps=240, metres=1.75)
+        assert metrics["habitat_success"] == 1.0
+        encoded[stride] = _CountedNearnessLikenessSpec.encoded
+    assert 0 < encoded[2] < 0.65 * encoded[1]
+    with pytest.raises(ConfigError, match="approach.likeness_stride: expected steps at or above 1"):
+        GoalApproach(head_back=True, head_back_to="likeness", likeness_stride=0)
+    with pytest.raises(ConfigError, match="above 1 only with approach.head_back_to: likeness"):
+        GoalApproach(head_back=True, likeness_stride=2)
+
+
 def test_the_head_back_reach_is_metres_above_zero_with_the_head_back():
     with pytest.raises(ConfigError, match="approach.head_back_reach: expected metres above 0"):
         GoalApproach(head_back_reach=0.1)

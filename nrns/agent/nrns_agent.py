@@ -141,6 +141,10 @@ class GoalApproach:
             ``goal_tolerance``); G_LP's 0.25 m steps land within half a step for sure. G_LP's
             0.25 m left the likeness head back ending 1.06-1.10 m from goals its views were
             0.93-0.99 m from (docs/results.md, thirty-second pass).
+        likeness_stride: with ``head_back_to: likeness``, encode the view of every n-th step
+            for it (1: every step's); views of the map's expansions, which G_T's features
+            encode anyway, count whatever the stride. The encoding was 38% of the all-learned
+            row's time (docs/results.md, thirty-second pass).
         scan: where a stop waits only on the view's likeness, turn all around one body turn
             at a time and stop at the first view at least ``stop_similarity`` alike the goal
             image, instead of looking around in quarter turns (which see headings up to 45
@@ -158,6 +162,7 @@ class GoalApproach:
     head_back_to_goal: bool = False
     head_back_to: Literal["sighting", "likeness"] = "sighting"
     head_back_reach: Optional[float] = None
+    likeness_stride: int = 1
     scan: bool = False
 
     def __post_init__(self) -> None:
@@ -172,6 +177,11 @@ class GoalApproach:
             raise ConfigError(
                 f"approach.head_back_reach: expected metres above 0 with approach.head_back: true, got "
                 f"{self.head_back_reach!r} with head_back {self.head_back}"
+            )
+        if self.likeness_stride < 1 or (self.likeness_stride > 1 and self.head_back_to != "likeness"):
+            raise ConfigError(
+                f"approach.likeness_stride: expected steps at or above 1, above 1 only with approach.head_back_to: "
+                f"likeness; got {self.likeness_stride!r} with head_back_to {self.head_back_to!r}"
             )
         if self.scan and (self.stop_similarity is None or not self.closed_loop):
             raise ConfigError("approach.scan needs approach.stop_similarity and approach.closed_loop: true")
@@ -403,8 +413,10 @@ class NRNSAgent:
         return StepTrace(action, self.lines, expansion, self._plan_trace())
 
     def _decide(self, observation: Observation) -> Action:
-        if self.spec.approach.head_back_to == "likeness" and self.route is None and self.current is not None:
-            self._note_view(observation)
+        approach = self.spec.approach
+        if approach.head_back_to == "likeness" and self.route is None and self.current is not None:
+            if self.steps % approach.likeness_stride == 0:
+                self._note_view(observation)
         if self.route is None and self._time_to_head_back():
             sighting = self.best_sighting
             self.route = [self.map.nodes[n].pose.xy for n in self.map.route(self.current, sighting[2])]
