@@ -28,7 +28,7 @@ from nrns.eval.runner import RESULTS, EvalConfig, run_episode, run_evaluation, s
 from nrns.geometry import Pose2
 from nrns.sim.config import WorldConfig
 from nrns.sim.protocol import Action
-from tests.helpers import ROOT, RoomSim, all_oracle_agent, evaluate, goal_ahead, rerun_verify, room_with_a_block
+from tests.helpers import ROOT, RoomSim, all_oracle_agent, goal_ahead, rerun_verify, room_with_a_block
 
 ORACLES = all_oracle_agent()
 ORACLE_EVAL = [  # `nrns eval run` of ORACLES, in a process of its own (untracked: MLflow's start costs seconds)
@@ -415,31 +415,6 @@ def test_a_likeness_stride_encodes_fewer_views_and_still_heads_back_to_the_goal(
         GoalApproach(head_back=True, head_back_to="likeness", likeness_stride=0)
     with pytest.raises(ConfigError, match="above 1 only with approach.head_back_to: likeness"):
         GoalApproach(head_back=True, likeness_stride=2)
-
-
-def test_likeness_head_backs_run_side_by_side_each_as_alone(apartment_sim, tmp_path):
-    """The agent that encodes every step's view for its likeness head back runs a scene's
-    episodes side by side (their frames encoded together), each record the one it gets
-    alone; with a likeness stride it runs them one by one."""
-    from nrns.eval.episodes import load_episodes
-    from nrns.eval.runner import episode_seed, lockstep_groups
-    from nrns.models.encoder_config import AgentEncoderConfig
-
-    episodes = tmp_path / "episodes.json.gz"
-    save_episodes(
-        episodes, generate_episodes(apartment_sim, EpisodeGenerationConfig(scenes=1, per_setting=1, seed=5))[:2]
-    )
-    both = load_episodes(episodes)
-    approach = GoalApproach(head_back=True, head_back_to="likeness", head_back_reach=0.125)
-    encoder = AgentEncoderConfig(input_height=48, input_width=64)
-    spec = NRNSAgentSpec(**ORACLES.with_settings(approach=approach, encoder=encoder).init_args())
-    assert spec.encodes_every_frame and lockstep_groups(WorldConfig(), spec, both, 12) == [tuple(both)]
-    records = evaluate(spec, episodes, tmp_path / "eval", 60, lockstep=12)
-    alone = [run_episode(apartment_sim, spec, WorldConfig(), e, episode_seed(0, e.episode_id), 60) for e in both]
-    assert [r["metrics"] for r in records] == [r["metrics"] for r in alone]
-    strided = GoalApproach(head_back=True, head_back_to="likeness", likeness_stride=2)
-    spec = NRNSAgentSpec(**ORACLES.with_settings(approach=strided, encoder=encoder).init_args())
-    assert not spec.encodes_every_frame and lockstep_groups(WorldConfig(), spec, both, 12) == [(e,) for e in both]
 
 
 def test_the_head_back_reach_is_metres_above_zero_with_the_head_back():

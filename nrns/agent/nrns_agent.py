@@ -288,12 +288,6 @@ class NRNSAgentSpec(AgentSpec):
         likeness = self.approach.stop_similarity is not None or self.approach.head_back_to == "likeness"
         return likeness or any(m.needs_features for m in self.modules.values())
 
-    @property
-    def encodes_every_frame(self) -> bool:
-        """The likeness head back encodes each step's view (`NRNSAgent._note_view`; every
-        one but those on its way back), so its episodes can run side by side."""
-        return self.approach.head_back_to == "likeness" and self.approach.likeness_stride == 1
-
     def checkpoints(self) -> dict[str, Path | None]:
         return {
             f"{slot}.{name}": path
