@@ -565,7 +565,8 @@ class _FramePairs(Dataset):
                 thirds = pose_partners(odometry, picks[:, 0], pose_range, rng) if pose_range else picks[:, 0]
                 pairs.append(np.column_stack([np.full(len(picks), len(self.videos)), picks, thirds]))
                 places.append(np.column_stack([np.full(len(picks), number), odometry[picks[:, 0]]]))
-                relative.append(relative_poses(odometry[picks[:, 0]], odometry[thirds]))
+                if pose_range:
+                    relative.append(relative_poses(odometry[picks[:, 0]], odometry[thirds]))
                 self.scenes += [dataset.entry(video_id)["scene"]] * len(picks)
                 self.videos.append(frames)
         self.pose_range = pose_range
