@@ -222,10 +222,17 @@ def test_the_ablation_sweeps_learned_g_t_rows_scan_for_a_view_alike():
 
     rows = ablation_rows()
     checked = GoalApproach(
-        confirm=True, scan=True, stop_similarity=0.96, head_back=True, head_back_to="likeness", head_back_reach=0.125
+        confirm=True,
+        scan=True,
+        stop_similarity=0.96,
+        head_back=True,
+        head_back_to="likeness",
+        head_back_reach=0.125,
+        likeness_stride=2,
     )
     for name in ("G_EA + G_T learned", "all learned", "random frontier"):
         assert rows[name].approach == checked, name
+    assert rows["all learned + last mile"].approach.likeness_stride == 2
     assert rows["all oracle"].approach == GoalApproach()
 
 

@@ -23,6 +23,7 @@ agent:
       head_back: true         # as the steps run out, head back
       head_back_to: likeness  # to where the view was most alike the goal image (docs/results.md, thirty-first pass)
       head_back_reach: 0.125  # within half a step of it (thirty-second pass)
+      likeness_stride: 2      # every other step's view: val 204 -> 203 of 400, 0.78x the time (thirty-fifth pass)
 evaluation:
   episodes: runs/episodes/apartment_test/episodes.json.gz
   max_steps: 500

@@ -46,6 +46,7 @@ rows:
       head_back: true                 # as the steps run out, head back
       head_back_to: likeness          # to where the view was most alike the goal image (thirty-first pass)
       head_back_reach: 0.125          # within half a step of it (thirty-second pass)
+      likeness_stride: 2              # every other step's view: val 204 -> 203 of 400, 0.78x the time (thirty-fifth pass)
   - name: all learned
     approach: *checked_stop
   - name: all learned + last mile     # beyond the paper: the view aligned with the goal image for the last metres
@@ -60,6 +61,7 @@ rows:
       head_back: true
       head_back_to: likeness          # val easy 74.5 -> 79.5 (thirty-first pass)
       head_back_reach: 0.125
+      likeness_stride: 2              # val 258 -> 255 of 400, 0.72x the time (thirty-fifth pass)
   - name: random frontier             # the baseline: G_D replaced by a random pick
     distance:
       class_path: nrns.agent.modules.RandomDistance

@@ -11,6 +11,7 @@ rows:
       head_back: true
       head_back_to: likeness
       head_back_reach: 0.125
+      likeness_stride: 2
   - name: random frontier
     distance:
       class_path: nrns.agent.modules.RandomDistance
