@@ -417,30 +417,6 @@ def test_a_likeness_stride_encodes_fewer_views_and_still_heads_back_to_the_goal(
         GoalApproach(head_back=True, likeness_stride=2)
 
 
-class _GoalHereTarget(OracleTarget):
-    """A G_T sure at every expansion that the goal is where the agent stands."""
-
-    def build(self, context):
-        return lambda current_feature, goal_feature, observation: TargetEstimate(1.0, 0.1, 0.0)
-
-
-@pytest.mark.parametrize("climb", [0, 2, 10])
-def test_a_climb_steps_on_from_a_stop_short_of_the_goal_while_the_view_grows_more_alike(apartment_sim, climb):
-    """G_T places the goal where the agent stands, 1.75 m short of it and facing it; its views
-    are the more alike the goal image the nearer (`_NearnessFeatures`). A stop on the alike
-    view ends the episode there; a climb of 10 steps walks on to the goal and stops a step past
-    its view, the most alike; one of 2 steps stops after them, 1.25 m short."""
-    settings = ORACLES.with_settings(target=_GoalHereTarget(), approach=GoalApproach(stop_similarity=0.5, climb=climb))
-    metrics = goal_ahead(apartment_sim, _NearnessLikenessSpec(**settings.init_args()), max_steps=60, metres=1.75)
-    if climb == 10:
-        assert metrics["habitat_success"] == 1.0 and metrics["euclidean_distance_to_goal"] <= 0.3
-    else:
-        assert metrics["habitat_success"] == 0.0
-        assert metrics["euclidean_distance_to_goal"] == pytest.approx(1.75 - 0.25 * climb, abs=0.05)
-    with pytest.raises(ConfigError, match="approach.climb: 3 steps need approach.stop_similarity"):
-        GoalApproach(climb=3)
-
-
 def test_the_head_back_reach_is_metres_above_zero_with_the_head_back():
     with pytest.raises(ConfigError, match="approach.head_back_reach: expected metres above 0"):
         GoalApproach(head_back_reach=0.1)

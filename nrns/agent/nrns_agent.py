@@ -150,13 +150,6 @@ class GoalApproach:
             image, instead of looking around in quarter turns (which see headings up to 45
             deg from the goal camera's, where likeness tells little: docs/results.md, tenth
             pass); after a full turn without one, explore on and scan no more at that place.
-        climb: at a stop on a view alike the goal image (a confirmed sighting's or a scan's),
-            step forward instead, at most this many steps, while each new view is more alike
-            the goal image than the one before, and stop at the first that is not (or where
-            the floor ahead is not free). Views 1-2 m short of the goal, facing it, are 0.98-0.99
-            alike: 9 of the 34 all-learned straight-easy failures of the thirty-fourth pass's
-            study stopped there within 34 steps (docs/results.md, thirty-fifth pass). 0: stop
-            where the view is alike.
     """
 
     closed_loop: bool = True
@@ -171,7 +164,6 @@ class GoalApproach:
     head_back_reach: Optional[float] = None
     likeness_stride: int = 1
     scan: bool = False
-    climb: NonNegativeInt = 0
 
     def __post_init__(self) -> None:
         if self.head_back_to_goal and not self.head_back:
@@ -193,10 +185,6 @@ class GoalApproach:
             )
         if self.scan and (self.stop_similarity is None or not self.closed_loop):
             raise ConfigError("approach.scan needs approach.stop_similarity and approach.closed_loop: true")
-        if self.climb and self.stop_similarity is None:
-            raise ConfigError(
-                f"approach.climb: {self.climb} steps need approach.stop_similarity (the likeness climbed)"
-            )
 
 
 class NRNSAgentSpec(AgentSpec):
@@ -393,7 +381,6 @@ class NRNSAgent:
         self.surveyed: list[np.ndarray] = []
         self.scan_views = 0  # views still to look at in this scan for one alike the goal image
         self.scanned: list[np.ndarray] = []  # places scanned all around
-        self.climb: tuple[float, int] | None = None  # while climbing: the last view's likeness, steps left
         self.expected = math.inf
         self.plan_reported = self.local.revision
         self.lines: list[str] = []  # this step's decision log
@@ -441,8 +428,6 @@ class NRNSAgent:
                 f"{self.max_steps - self.steps} steps left, about what the {self.way_back:.2f} m back to node "
                 f"{sighting[2]} need, {self._best_place()}: head back"
             )
-        if self.climb is not None:
-            return self._climb_step(observation)
         if self.route is not None:
             return self._head_back(observation)
         if self.scan_views:
@@ -553,9 +538,8 @@ class NRNSAgent:
             if near and confirmed:
                 similarity = cosine_similarity(feature, self.goal_feature)
                 if approach.stop_similarity is None or similarity >= approach.stop_similarity:
-                    return self._stop_alike(
-                        observation, similarity, f"{sighting}, within {approach.stop_distance:.2f} m"
-                    )
+                    self.lines.append(f"{sighting}, within {approach.stop_distance:.2f} m: stop")
+                    return Action.STOP
                 unlike = f"the view is {similarity:.2f} alike the goal image (a stop needs {approach.stop_similarity})"
                 if approach.scan:
                     if not self._near_any(pose, self.scanned):
@@ -694,45 +678,13 @@ class NRNSAgent:
         threshold = self.spec.approach.stop_similarity
         if similarity >= threshold:
             self.scan_views = 0
-            return self._stop_alike(
-                observation, similarity, f"scanning: the view is {similarity:.2f} alike the goal image (>= {threshold})"
-            )
+            self.lines.append(f"scanning: the view is {similarity:.2f} alike the goal image (>= {threshold}): stop")
+            return Action.STOP
         self.scan_views -= 1
         if self.scan_views:
             return Action.TURN_LEFT
         self.lines.append(f"scanned all around, no view {threshold} alike the goal image")
         return self._expand_and_decide(observation)
-
-    def _stop_alike(self, observation: Observation, similarity: float, reason: str) -> Action:
-        """STOP on a view alike the goal image, or with ``approach.climb`` the first step
-        closer."""
-        if not self.spec.approach.climb:
-            self.lines.append(f"{reason}: stop")
-            return Action.STOP
-        self.lines.append(f"{reason}: step on while the view grows more alike")
-        return self._climb_on(observation, similarity, self.spec.approach.climb)
-
-    def _climb_step(self, observation: Observation) -> Action:
-        """Climbing the likeness: on while this view is more alike than the last, STOP
-        at the first that is not."""
-        similarity = cosine_similarity(self._encode(observation.rgb), self.goal_feature)
-        last, left = self.climb
-        if similarity <= last or observation.collided:
-            self.climb = None
-            self.lines.append(f"the view is {similarity:.3f} alike the goal image, not more than {last:.3f}: stop")
-            return Action.STOP
-        return self._climb_on(observation, similarity, left)
-
-    def _climb_on(self, observation: Observation, similarity: float, left: int) -> Action:
-        """A step forward where steps are left and the floor ahead is free; STOP otherwise."""
-        free = 0.0 in free_directions(observation.depth, self.hfov_deg, self.sensor_height, WANDER_FREE)
-        if left and free and not observation.collided:
-            self.climb = (similarity, left - 1)
-            return Action.FORWARD
-        self.climb = None
-        why = "no step left" if not left else "the floor ahead is not free"
-        self.lines.append(f"the view is {similarity:.3f} alike the goal image, {why}: stop")
-        return Action.STOP
 
     def _revisit(self, observation: Observation, travel: np.ndarray) -> Action:
         """Nothing left to explore from here, all around: go back to the nearest explored
