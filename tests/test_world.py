@@ -69,6 +69,28 @@ def test_resolution_is_configurable():
     assert obs.rgb.shape == (48, 64, 3) and obs.depth.shape == (48, 64)
 
 
+def test_a_pose_seen_again_within_the_last_views_is_not_rendered_again(apartment_sim, monkeypatch):
+    from nrns.sim.embedded.world import RECENT_VIEWS
+
+    room = Building("apartment", 0, 2.6, (Room("office", 0.0, 0.0, 6.0, 4.0),), (), (), ())
+    apartment_sim.reset(room, Pose2(5.7, 2.0, 0.0))
+    renders = []
+    render = apartment_sim.renderer.render
+    monkeypatch.setattr(apartment_sim.renderer, "render", lambda pose: renders.append(pose) or render(pose))
+    pressed = [apartment_sim.step(Action.FORWARD) for _ in range(3)]  # against the wall ahead
+    assert all(obs.collided for obs in pressed) and apartment_sim.true_pose == Pose2(5.7, 2.0, 0.0)
+    back = [apartment_sim.step(action) for action in (Action.TURN_LEFT, Action.TURN_RIGHT)][-1]
+    assert len(renders) == 1, "only the turn left's view is new"
+    np.testing.assert_array_equal(back.rgb, render(apartment_sim.true_pose)[0])
+    np.testing.assert_array_equal(back.depth, render(apartment_sim.true_pose)[1])
+    for _ in range(RECENT_VIEWS):
+        apartment_sim.step(Action.TURN_LEFT)
+    assert len(renders) == 1 + RECENT_VIEWS - 1, "the turn left's pose comes again, within the last views"
+    apartment_sim.step(Action.TURN_LEFT)
+    apartment_sim.reset(room, Pose2(5.7, 2.0, 0.0))
+    assert len(renders) == RECENT_VIEWS + 2, "a new episode renders its first view"
+
+
 @pytest.mark.parametrize("sliding", [True, False])
 def test_forward_steps_never_enter_occupied_space(sliding):
     from nrns.sim.config import NoiseConfig

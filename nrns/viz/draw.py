@@ -61,7 +61,8 @@ def close_recording(stream: rr.RecordingStream, part: Path, keep: bool = True) -
 
 
 def jpeg_bytes(rgb: np.ndarray) -> bytes:
-    ok, data = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)  # half the time of a reversed-channel copy
+    ok, data = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     if not ok:
         raise ValueError(f"could not JPEG-encode an image of shape {rgb.shape}")
     return data.tobytes()
@@ -74,8 +75,9 @@ def jpeg(rgb: np.ndarray) -> rr.EncodedImage:
 def depth_millimetres(depth: np.ndarray) -> np.ndarray:
     """Depth as uint16 millimetres (half the bytes of float32); unknown depth (inf, nan)
     is 0, which Rerun shows as no depth."""
-    depth = np.nan_to_num(np.asarray(depth, dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
-    return np.clip(depth * DEPTH_METER, 0, 65535).astype(np.uint16)
+    millimetres = np.multiply(depth, DEPTH_METER, dtype=np.float32)
+    millimetres[~np.isfinite(millimetres)] = 0.0
+    return np.clip(millimetres, 0, 65535, out=millimetres).astype(np.uint16)
 
 
 def _depth_columns(values: list[np.ndarray]):

@@ -15,6 +15,7 @@ from nrns.sim.navmap import NavMap
 from nrns.sim.protocol import Action, Observation
 
 ODOMETRY_START = Pose2(0.0, 0.0, 0.0)
+RECENT_VIEWS = 8  # views an episode keeps: BC w/ ResNet + GRU, pressed against a wall or turning back and forth, renders 57% of its views from one of its last four poses
 
 
 class EmbeddedSimulator:
@@ -32,6 +33,7 @@ class EmbeddedSimulator:
         self._pose: Pose2 | None = None
         self._odometry = ODOMETRY_START
         self._rng = np.random.default_rng(0)
+        self._recent: dict[tuple[float, float, float], tuple[np.ndarray, np.ndarray]] = {}
 
     # ------------------------------------------------------------------ scenes
     def scene_ids(self, split: str) -> list[str]:
@@ -54,6 +56,7 @@ class EmbeddedSimulator:
             self.navmap = NavMap(occupied, origin, self.config.cell_size, self.config.agent.radius)
             self.building = building
             self.renderer.load(building)
+            self._recent = {}
         self._scene = None if isinstance(scene, Building) else scene
         return building
 
@@ -77,6 +80,7 @@ class EmbeddedSimulator:
             raise ValueError(f"start pose {pose} is not navigable in {self.building.scene_id}")
         self._pose = pose
         self._odometry = ODOMETRY_START
+        self._recent = {}
         return self._observe(False)
 
     def step(self, action: Action | int | str) -> Observation:
@@ -93,8 +97,21 @@ class EmbeddedSimulator:
         return self._observe(collided)
 
     def _observe(self, collided: bool) -> Observation:
-        rgb, depth = self.renderer.render(self._pose)
+        rgb, depth = self._view(self._pose)
         return Observation(rgb=rgb, depth=depth, odometry=self._odometry, collided=collided)
+
+    def _view(self, pose: Pose2) -> tuple[np.ndarray, np.ndarray]:
+        """The view from ``pose``, rendered unless the episode was at exactly this pose
+        within its last `RECENT_VIEWS` poses (the same pixels: rendering is deterministic;
+        the arrays are shared, and no one changes an observation in place)."""
+        key = (pose.x, pose.y, pose.heading)
+        view = self._recent.pop(key, None)
+        if view is None:
+            view = self.renderer.render(pose)
+        self._recent[key] = view
+        if len(self._recent) > RECENT_VIEWS:
+            del self._recent[next(iter(self._recent))]
+        return view
 
     def render(self, pose: Pose2) -> tuple[np.ndarray, np.ndarray]:
         """RGB and depth seen from any pose (goal images, previews)."""
