@@ -15,7 +15,9 @@ from nrns.sim.navmap import NavMap
 from nrns.sim.protocol import Action, Observation
 
 ODOMETRY_START = Pose2(0.0, 0.0, 0.0)
-RECENT_VIEWS = 8  # views an episode keeps: BC w/ ResNet + GRU, pressed against a wall or turning back and forth, renders 57% of its views from one of its last four poses
+# Views an episode keeps: BC w/ ResNet + GRU, pressed against a wall or turning back and
+# forth, renders 57% of its views from one of its last four poses.
+RECENT_VIEWS = 8
 
 
 class EmbeddedSimulator:
