@@ -25,6 +25,8 @@ from nrns.models.encoder import (
     encode_new_frames,
     inference_encoder,
     load_trunk,
+    onnx_graph,
+    onnx_graphs,
     onnx_trunk,
 )
 from nrns.models.encoder_config import AgentEncoderConfig, EncoderConfig, encoder_key
@@ -152,6 +154,42 @@ def test_int8_runtime_calibrates_on_a_dataset_and_stays_close_to_the_float_featu
     assert all(torch.equal(c(f), q[None]) for c, f, q in zip(caches, frames[:3], quantized[:3]))
     trunk = onnx_trunk(config, runtime="onnx-int8")
     assert trunk is onnx_trunk(config, runtime="onnx-int8") and trunk is not onnx_trunk(config)
+
+
+def test_an_evaluation_worker_starts_with_the_quantized_graph_its_evaluator_made(
+    tiny_graphs, tmp_path, monkeypatch, apartment_config
+):
+    """The evaluator quantizes the trunk when it checks the agent and hands the graph to
+    its workers (`_init_worker`), which neither read calibration frames nor quantize again."""
+    import nrns.models.checkpoints as checkpoints
+    import nrns.models.encoder as encoder_module
+    import nrns.models.encoder_onnx as encoder_onnx
+    from nrns.eval.runner import EvalConfig, _init_worker, _worker
+
+    videos = tiny_graphs["train"].parents[1]
+    save_state_dict(build_encoder(EncoderConfig(seed=13, input_height=48, input_width=64)).trunk, tmp_path / "w.pt")
+    config = AgentEncoderConfig(
+        checkpoint=tmp_path / "w.pt", input_height=48, input_width=64, runtime="onnx-int8", calibration=videos
+    )
+    spec = BCAgentSpec(encoder=config)
+    AgentSpec.check(spec)
+    frame = VideoDataset(videos).load(VideoDataset(videos).video_ids[0]).rgb[0]
+    expected = encode_frame(config, frame, "onnx-int8")
+    handed = onnx_graphs()
+    graph = onnx_graph(config, runtime="onnx-int8")
+    assert handed and any(g is graph for g in handed.values())
+
+    def refused(*args, **kwargs):
+        raise AssertionError("the worker calibrated and quantized again")
+
+    monkeypatch.setattr(encoder_module, "_onnx_graphs", {})  # a fresh worker process
+    monkeypatch.setattr(checkpoints, "_shared", {})
+    monkeypatch.setattr(encoder_onnx, "calibration_frames", refused)
+    monkeypatch.setattr(encoder_onnx, "quantized", refused)
+    monkeypatch.setattr(torch, "set_num_threads", lambda n: None)  # keep the test process's threads
+    _init_worker(apartment_config, spec, EvalConfig(), "none", None, handed)
+    _worker.pop("sim").close()
+    assert torch.equal(encode_frame(config, frame, "onnx-int8"), expected)
 
 
 def test_int8_runtime_without_its_calibration_frames_is_refused_with_the_key(tmp_path):

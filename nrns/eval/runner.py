@@ -258,16 +258,25 @@ _worker: dict = {}
 
 
 def _init_worker(
-    world: WorldConfig, spec: AgentSpec, config: EvalConfig, record: str = "none", out: Path | None = None
+    world: WorldConfig,
+    spec: AgentSpec,
+    config: EvalConfig,
+    record: str = "none",
+    out: Path | None = None,
+    onnx_graphs: dict | None = None,
 ) -> None:
     """One simulator per worker; torch on one thread, since the evaluator runs one worker
-    per core (several threads per worker spin against each other's cores)."""
+    per core (several threads per worker spin against each other's cores); the encoder's
+    ONNX graphs the evaluating process made when it checked the agent (`onnx_graphs`)."""
     from nrns.sim import make_simulator
 
     if spec.needs_features:
         import torch
 
+        from nrns.models.encoder import adopt_onnx_graphs
+
         torch.set_num_threads(1)
+        adopt_onnx_graphs(onnx_graphs or {})
 
     settings = settings_lines(world, spec, config)
     if _worker.get("sim") is not None:
@@ -511,8 +520,11 @@ def _evaluate(world, spec, config, out, episodes, journal, workers, progress, re
         bar.update(1)
         bar.set_postfix(success=f"{np.mean([r['metrics']['success'] for r in done.values()]):.2f}")
 
+    from nrns.models.encoder import onnx_graphs
+
     groups = lockstep_groups(world, spec, pending, config.lockstep)
-    run_journaled(journal, groups, _run, workers, _init_worker, (world, spec, config, record, out), finished, True)
+    initargs = (world, spec, config, record, out, onnx_graphs())
+    run_journaled(journal, groups, _run, workers, _init_worker, initargs, finished, True)
     bar.close()
     return [done[e.episode_id] for e in episodes]
 

@@ -88,31 +88,63 @@ def inference_encoder(config: EncoderConfig, key: str = "agent.encoder.checkpoin
     return shared(version, lambda: build_encoder(config, key))
 
 
-def onnx_trunk(config: EncoderConfig, key: str = "agent.encoder.runtime", runtime: str = "onnx"):
-    """The shared encoder's trunk for ONNX Runtime (`nrns.models.encoder_onnx`), float
-    (``onnx``) or quantized (``onnx-int8``, on ``config.calibration``'s frames), made once per
-    process, checkpoint version, calibration and thread count."""
-    from nrns.data.shards import MANIFEST
-    from nrns.models.encoder_onnx import OnnxTrunk, calibration_frames
+_onnx_graphs: dict[tuple, bytes] = {}
 
-    version = ("onnx", file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
-    version = (*version, torch.get_num_threads())
-    if runtime == "onnx":
-        return shared(version, lambda: OnnxTrunk(inference_encoder(config), key))
-    if runtime != "onnx-int8":
+
+def _graph_version(config: EncoderConfig, key: str, runtime: str) -> tuple:
+    """What tells `onnx_graph`'s graphs apart: the runtime, the checkpoint's version, the
+    input size and, for ``onnx-int8``, the calibration dataset's version."""
+    from nrns.data.shards import MANIFEST
+
+    if runtime not in ONNX_RUNTIMES:
         raise ValueError(f"{key}: {runtime!r} does not run on ONNX Runtime, expected one of {', '.join(ONNX_RUNTIMES)}")
-    calibration_key = f"{key.removesuffix('.runtime')}.calibration"
+    version = (runtime, file_version(config.checkpoint), config.seed, config.input_height, config.input_width)
+    if runtime == "onnx":
+        return version
     folder = getattr(config, "calibration", None)
     if folder is None:
-        raise ConfigError(f"{key} is onnx-int8, which needs {calibration_key}: a video dataset folder to calibrate on")
+        raise ConfigError(
+            f"{key} is onnx-int8, which needs {key.removesuffix('.runtime')}.calibration: "
+            "a video dataset folder to calibrate on"
+        )
+    return (*version, str(folder), file_version(Path(folder) / MANIFEST))
 
-    def quantized_trunk():
-        frames = torch.as_tensor(calibration_frames(Path(folder), calibration_key))
-        with torch.inference_mode():
-            calibration = inference_encoder(config).preprocess(frames)
-        return OnnxTrunk(inference_encoder(config), key, calibration)
 
-    return shared((*version, "int8", str(folder), file_version(Path(folder) / MANIFEST)), quantized_trunk)
+def onnx_graph(config: EncoderConfig, key: str = "agent.encoder.runtime", runtime: str = "onnx") -> bytes:
+    """The shared encoder's trunk as an ONNX graph (`nrns.models.encoder_onnx.trunk_graph`),
+    float (``onnx``) or quantized (``onnx-int8``, on ``config.calibration``'s frames), made
+    once per process and `_graph_version`, or handed over by the process that made it
+    (`onnx_graphs`)."""
+    from nrns.models.encoder_onnx import calibration_frames, trunk_graph
+
+    version = _graph_version(config, key, runtime)
+    if version not in _onnx_graphs:
+        calibration = None
+        if runtime == "onnx-int8":
+            frames = calibration_frames(Path(config.calibration), f"{key.removesuffix('.runtime')}.calibration")
+            with torch.inference_mode():
+                calibration = inference_encoder(config).preprocess(torch.as_tensor(frames))
+        _onnx_graphs[version] = trunk_graph(inference_encoder(config), key, calibration)
+    return _onnx_graphs[version]
+
+
+def onnx_graphs() -> dict[tuple, bytes]:
+    """The ONNX graphs this process made, for its worker processes to start with
+    (`adopt_onnx_graphs`): a worker that quantizes the trunk again spends about 4 s on it."""
+    return dict(_onnx_graphs)
+
+
+def adopt_onnx_graphs(graphs: dict[tuple, bytes]) -> None:
+    _onnx_graphs.update(graphs)
+
+
+def onnx_trunk(config: EncoderConfig, key: str = "agent.encoder.runtime", runtime: str = "onnx"):
+    """The shared encoder's trunk on ONNX Runtime (`onnx_graph`'s graph in a session), made
+    once per process, graph and thread count."""
+    from nrns.models.encoder_onnx import OnnxTrunk
+
+    version = ("onnx session", *_graph_version(config, key, runtime), torch.get_num_threads())
+    return shared(version, lambda: OnnxTrunk(onnx_graph(config, key, runtime), key))
 
 
 def onnx_features(config: EncoderConfig, frames: torch.Tensor, runtime: str = "onnx") -> torch.Tensor:

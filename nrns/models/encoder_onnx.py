@@ -29,32 +29,43 @@ CALIBRATION_FRAMES = 64  # frames whose activations set the 8-bit ranges
 CALIBRATION_BATCH = 16
 
 
-class OnnxTrunk:
-    """``trunk(x)`` for preprocessed frames ``x`` (B, 3, h, w), by ONNX Runtime on as many
-    threads as torch uses (the evaluator's workers use one); quantized to 8 bits on the
-    ranges of ``calibration`` (preprocessed frames) where given."""
+def _onnxruntime(key: str):
+    try:
+        import onnxruntime
+    except ImportError as error:
+        raise ConfigError(
+            f"{key} is onnx, which needs onnxruntime (pip install onnxruntime); or set it to torch"
+        ) from error
+    return onnxruntime
 
-    def __init__(self, encoder: ResNetEncoder, key: str, calibration: torch.Tensor | None = None):
-        try:
-            import onnxruntime
-        except ImportError as error:
-            raise ConfigError(
-                f"{key} is onnx, which needs onnxruntime (pip install onnxruntime); or set it to torch"
-            ) from error
-        graph = io.BytesIO()
-        example = torch.zeros(1, 3, *encoder.input_size)
-        with warnings.catch_warnings(), torch.no_grad():
-            warnings.simplefilter("ignore", DeprecationWarning)  # the TorchScript exporter: torch is pinned
-            torch.onnx.export(
-                encoder.trunk,
-                (example,),
-                graph,
-                dynamo=False,
-                input_names=["frames"],
-                output_names=["features"],
-                dynamic_axes={"frames": {0: "batch"}, "features": {0: "batch"}},
-            )
-        model = graph.getvalue() if calibration is None else quantized(graph.getvalue(), calibration)
+
+def trunk_graph(encoder: ResNetEncoder, key: str, calibration: torch.Tensor | None = None) -> bytes:
+    """``encoder``'s trunk as an ONNX graph, quantized to 8 bits on the ranges of
+    ``calibration`` (preprocessed frames) where given."""
+    _onnxruntime(key)
+    graph = io.BytesIO()
+    example = torch.zeros(1, 3, *encoder.input_size)
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore", DeprecationWarning)  # the TorchScript exporter: torch is pinned
+        torch.onnx.export(
+            encoder.trunk,
+            (example,),
+            graph,
+            dynamo=False,
+            input_names=["frames"],
+            output_names=["features"],
+            dynamic_axes={"frames": {0: "batch"}, "features": {0: "batch"}},
+        )
+    return graph.getvalue() if calibration is None else quantized(graph.getvalue(), calibration)
+
+
+class OnnxTrunk:
+    """``trunk(x)`` for preprocessed frames ``x`` (B, 3, h, w): the graph ``model``
+    (`trunk_graph`) run by ONNX Runtime on as many threads as torch uses (the evaluator's
+    workers use one)."""
+
+    def __init__(self, model: bytes, key: str):
+        onnxruntime = _onnxruntime(key)
         options = onnxruntime.SessionOptions()
         options.intra_op_num_threads = torch.get_num_threads()
         options.inter_op_num_threads = 1
