@@ -113,6 +113,27 @@ def test_dense_alignment_places_a_goal_camera_beside_or_behind(apartment_sim, fo
     assert abs(fix.heading) < math.radians(10)
 
 
+def test_dense_alignment_scores_each_pose_as_it_would_alone(apartment_sim, monkeypatch):
+    """Poses are scored in chunks (`CORRELATION_CHUNK`): each gets the score it gets alone,
+    -1 where its projection leaves the goal image."""
+    import nrns.agent.last_mile as last_mile
+
+    view = apartment_sim.reset("apartment_00800", None, 56)
+    goal = last_mile.LastMile(LastMileConfig(dense=DenseAlignmentConfig()), view.rgb, 120.0).goal_grey
+    points = back_project(view.depth, 120.0, 0.0, 4).astype(np.float32)
+    sampled = view.depth[::4, ::4]
+    values = last_mile.grey(view.rgb)[::4, ::4][np.isfinite(sampled) & (sampled > 0)]
+    focal = (goal.shape[1] / 2.0) / math.tan(math.radians(60.0))
+    rng = np.random.default_rng(0)
+    poses = np.stack([rng.uniform(-2, 2, 150), rng.uniform(-2, 2, 150), rng.uniform(-1.5, 1.5, 150)], axis=1)
+    poses[0] = 0.0  # the view's own pose explains it best (the goal grey is at half size)
+    chunked = last_mile.correlations(points, values, goal, focal, poses, 0.3)
+    monkeypatch.setattr(last_mile, "CORRELATION_CHUNK", 1)
+    alone = last_mile.correlations(points, values, goal, focal, poses, 0.3)
+    np.testing.assert_allclose(chunked, alone, rtol=0, atol=1e-12)
+    assert chunked[0] == chunked.max() > 0.9 and (chunked == -1.0).any() and (chunked > -1.0).sum() > 10
+
+
 def test_dense_alignment_finds_no_fix_for_a_goal_image_of_another_scene(apartment_sim):
     elsewhere = apartment_sim.reset("apartment_00801", None, 3)
     current = apartment_sim.reset("apartment_00800", None, 8)
