@@ -52,7 +52,7 @@ rows:
   - name: all learned + last mile     # beyond the paper: the view aligned with the goal image for the last metres
     last_mile:
       min_switch: 0.5                 # only where G_T half believes the goal in sight
-      within: 1.5                     # and places it within 1.5 m (a dense fix takes ~0.4 s)
+      within: 1.5                     # and places it within 1.5 m (a dense fix takes 0.1-0.2 s)
       dense:                          # dense alignment; without it, SIFT keypoints and PnP
         min_correlation: 0.8          # (keypoints: sift, behind_heading_deg: 30: docs/results.md)
     approach:                         # the stop it was measured with (ninth pass): the fix confirms it
