@@ -42,7 +42,9 @@ class Observation:
     """What the agent perceives after a reset or a step.
 
     ``odometry`` is the pose estimate relative to the episode's start pose (the start is
-    ``(0, 0, 0)``); with sensor noise on it drifts from the truth.
+    ``(0, 0, 0)``); with sensor noise on it drifts from the truth. ``rgb`` and ``depth`` may
+    be the simulator's own arrays (the embedded world gives the same ones for a pose seen
+    again): read them, never change them in place.
     """
 
     rgb: np.ndarray
