@@ -502,6 +502,8 @@ def _evaluate(world, spec, config, out, episodes, journal, workers, progress, re
     """The episodes not finished before in ``journal``, journaled as they finish."""
     from tqdm import tqdm
 
+    from nrns.models.encoder import onnx_graphs
+
     for unfinished in (out / RECORDINGS).glob("*.rrd.part"):
         unfinished.unlink()
     wanted = {e.episode_id for e in episodes}
@@ -519,8 +521,6 @@ def _evaluate(world, spec, config, out, episodes, journal, workers, progress, re
         done[record["episode_id"]] = record
         bar.update(1)
         bar.set_postfix(success=f"{np.mean([r['metrics']['success'] for r in done.values()]):.2f}")
-
-    from nrns.models.encoder import onnx_graphs
 
     groups = lockstep_groups(world, spec, pending, config.lockstep)
     initargs = (world, spec, config, record, out, onnx_graphs())

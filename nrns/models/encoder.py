@@ -91,6 +91,11 @@ def inference_encoder(config: EncoderConfig, key: str = "agent.encoder.checkpoin
 _onnx_graphs: dict[tuple, bytes] = {}
 
 
+def _calibration_key(key: str) -> str:
+    """The config key of the calibration folder beside the runtime's ``key``."""
+    return f"{key.removesuffix('.runtime')}.calibration"
+
+
 def _graph_version(config: EncoderConfig, key: str, runtime: str) -> tuple:
     """What tells `onnx_graph`'s graphs apart: the runtime, the checkpoint's version, the
     input size and, for ``onnx-int8``, the calibration dataset's version."""
@@ -104,8 +109,7 @@ def _graph_version(config: EncoderConfig, key: str, runtime: str) -> tuple:
     folder = getattr(config, "calibration", None)
     if folder is None:
         raise ConfigError(
-            f"{key} is onnx-int8, which needs {key.removesuffix('.runtime')}.calibration: "
-            "a video dataset folder to calibrate on"
+            f"{key} is onnx-int8, which needs {_calibration_key(key)}: a video dataset folder to calibrate on"
         )
     return (*version, str(folder), file_version(Path(folder) / MANIFEST))
 
@@ -121,7 +125,7 @@ def onnx_graph(config: EncoderConfig, key: str = "agent.encoder.runtime", runtim
     if version not in _onnx_graphs:
         calibration = None
         if runtime == "onnx-int8":
-            frames = calibration_frames(Path(config.calibration), f"{key.removesuffix('.runtime')}.calibration")
+            frames = calibration_frames(Path(config.calibration), _calibration_key(key))
             with torch.inference_mode():
                 calibration = inference_encoder(config).preprocess(torch.as_tensor(frames))
         _onnx_graphs[version] = trunk_graph(inference_encoder(config), key, calibration)
