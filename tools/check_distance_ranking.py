@@ -3,7 +3,10 @@ make other errors. On the held-out sub-graphs of `DistanceData` (the samples its
 validation draws), prints each G_D's rank accuracy, that of the mean of their predicted
 distances, the gap between the two truly closest spots of each sample, and the rank
 accuracy of the true distances plus Gaussian noise of each ``--sigmas`` (metres): the
-independent error per spot that a rank accuracy stands for.
+independent error per spot that a rank accuracy stands for. Each rank accuracy comes with
+its 95% interval, and each G_D after the first with its paired difference from the first on
+the same samples (a sample's spots are those of one video, so the videos are the clusters
+of the intervals).
 
     python tools/check_distance_ranking.py --val-graphs runs/reproduce/cpu/data/val/graphs/KEY \\
         --checkpoints runs/reproduce/cpu/train/distance/checkpoints/network.pt OTHER.pt
@@ -22,14 +25,32 @@ from nrns.models.checkpoints import load_network
 from nrns.models.distance import DistanceNetwork, label_to_distance, spot_ranking
 
 
-def spot_rank_accuracy(batches: list, predicted: list[torch.Tensor]) -> float:
-    """Share of samples with a G_EA spot whose lowest predicted spot is a truly closest one
-    (`spot_ranking`, ties shared), ``predicted`` the distances of each batch's nodes."""
-    hits = []
+def spot_hits(batches: list, predicted: list[torch.Tensor]) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample of the batches in turn: whether its lowest predicted G_EA spot is a truly
+    closest one (`spot_ranking`, ties shared), and whether it has a spot at all;
+    ``predicted`` the distances of each batch's nodes."""
+    hits, present = [], []
     for batch, distance in zip(batches, predicted):
         hit, _, with_spots = spot_ranking(distance, batch)
-        hits.append(hit[with_spots])
-    return torch.cat(hits).mean().item()
+        hits.append(hit)
+        present.append(with_spots)
+    return torch.cat(hits).numpy(), torch.cat(present).numpy()
+
+
+def spot_rank_accuracy(batches: list, predicted: list[torch.Tensor]) -> float:
+    """Share of samples with a G_EA spot whose lowest predicted spot is a truly closest one."""
+    hits, present = spot_hits(batches, predicted)
+    return float(hits[present].mean())
+
+
+def clustered_interval(values: np.ndarray, clusters: np.ndarray) -> tuple[float, float]:
+    """The mean of ``values`` and the half-width of its 95% interval where values of one
+    cluster are not independent (the cluster-robust standard error: the squared sums of
+    each cluster's deviations)."""
+    mean = float(values.mean())
+    _, cluster = np.unique(clusters, return_inverse=True)
+    sums = np.bincount(cluster, weights=values - mean)
+    return mean, 1.96 * float(np.sqrt((sums**2).sum())) / len(values)
 
 
 def closest_gaps(batches: list) -> np.ndarray:
@@ -68,6 +89,7 @@ def main() -> None:
     )
     data.setup("validate")
     batches = list(data.val_dataloader())
+    videos = data.datasets["val"].items[:, 0]  # the graph file of each sample, in the loader's order
     networks = [load_network(DistanceNetwork, path, "--checkpoints") for path in args.checkpoints]
     predicted = []
     with torch.inference_mode():
@@ -76,8 +98,16 @@ def main() -> None:
             predicted.append([label_to_distance(label, network.distance_cap) for label in labels])
     samples = sum(batch.num_graphs for batch in batches)
     print(f"{samples} held-out samples of {args.val_graphs}")
-    for path, distances in zip(args.checkpoints, predicted):
-        print(f"rank accuracy {spot_rank_accuracy(batches, distances):.3f}  {path}")
+    hits = [spot_hits(batches, distances) for distances in predicted]
+    present = hits[0][1]
+    clusters = videos[present]
+    print(f"{int(present.sum())} with a G_EA spot, from {len(np.unique(clusters))} videos")
+    for path, (hit, _) in zip(args.checkpoints, hits):
+        accuracy, half = clustered_interval(hit[present], clusters)
+        print(f"rank accuracy {accuracy:.3f} +- {half:.3f}  {path}")
+    for path, (hit, _) in zip(args.checkpoints[1:], hits[1:]):
+        difference, half = clustered_interval(hit[present] - hits[0][0][present], clusters)
+        print(f"paired difference {difference:+.3f} +- {half:.3f}  {path} against {args.checkpoints[0]}")
     if len(networks) > 1:
         mean = [torch.stack([distances[b] for distances in predicted]).mean(0) for b in range(len(batches))]
         print(f"rank accuracy {spot_rank_accuracy(batches, mean):.3f}  the mean of their predicted distances")
