@@ -213,8 +213,9 @@ def test_the_ranking_check_scores_means_gaps_and_noisy_truth_on_hand_made_sample
     noisy = [check.spot_rank_accuracy([batch], check.noisy_truth([batch], 0.3, seed)) for seed in range(200)]
     # 0.3 m on each of graph 0's spots, 0.3 m apart, flips its pick 24% of the time, graph 1's almost never
     assert 0.82 < np.mean(noisy) < 0.94
-    hits, present = check.spot_hits([batch], [first])
+    hits, chance, present = check.spot_hits([batch], [first])
     np.testing.assert_array_equal(hits, [0.0, 1.0])
+    np.testing.assert_array_equal(chance, [0.5, 0.5])
     np.testing.assert_array_equal(present, [True, True])
     values = np.array([1.0, 1.0, 0.0, 0.0])
     mean, half = check.clustered_interval(values, np.array([7, 7, 9, 9]))  # deviations sum to +1 and -1

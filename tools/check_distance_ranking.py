@@ -25,21 +25,22 @@ from nrns.models.checkpoints import load_network
 from nrns.models.distance import DistanceNetwork, label_to_distance, spot_ranking
 
 
-def spot_hits(batches: list, predicted: list[torch.Tensor]) -> tuple[np.ndarray, np.ndarray]:
+def spot_hits(batches: list, predicted: list[torch.Tensor]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per sample of the batches in turn: whether its lowest predicted G_EA spot is a truly
-    closest one (`spot_ranking`, ties shared), and whether it has a spot at all;
-    ``predicted`` the distances of each batch's nodes."""
-    hits, present = [], []
+    closest one (`spot_ranking`, ties shared), the chance of a random pick, and whether it
+    has a spot at all; ``predicted`` the distances of each batch's nodes."""
+    hits, chances, present = [], [], []
     for batch, distance in zip(batches, predicted):
-        hit, _, with_spots = spot_ranking(distance, batch)
+        hit, chance, with_spots = spot_ranking(distance, batch)
         hits.append(hit)
+        chances.append(chance)
         present.append(with_spots)
-    return torch.cat(hits).numpy(), torch.cat(present).numpy()
+    return torch.cat(hits).numpy(), torch.cat(chances).numpy(), torch.cat(present).numpy()
 
 
 def spot_rank_accuracy(batches: list, predicted: list[torch.Tensor]) -> float:
     """Share of samples with a G_EA spot whose lowest predicted spot is a truly closest one."""
-    hits, present = spot_hits(batches, predicted)
+    hits, _, present = spot_hits(batches, predicted)
     return float(hits[present].mean())
 
 
@@ -99,13 +100,14 @@ def main() -> None:
     samples = sum(batch.num_graphs for batch in batches)
     print(f"{samples} held-out samples of {args.val_graphs}")
     hits = [spot_hits(batches, distances) for distances in predicted]
-    present = hits[0][1]
+    _, chance, present = hits[0]
     clusters = videos[present]
-    print(f"{int(present.sum())} with a G_EA spot, from {len(np.unique(clusters))} videos")
-    for path, (hit, _) in zip(args.checkpoints, hits):
+    videos_seen = len(np.unique(clusters))
+    print(f"{int(present.sum())} with a G_EA spot, from {videos_seen} videos; chance {chance[present].mean():.3f}")
+    for path, (hit, _, _) in zip(args.checkpoints, hits):
         accuracy, half = clustered_interval(hit[present], clusters)
         print(f"rank accuracy {accuracy:.3f} +- {half:.3f}  {path}")
-    for path, (hit, _) in zip(args.checkpoints[1:], hits[1:]):
+    for path, (hit, _, _) in zip(args.checkpoints[1:], hits[1:]):
         difference, half = clustered_interval(hit[present] - hits[0][0][present], clusters)
         print(f"paired difference {difference:+.3f} +- {half:.3f}  {path} against {args.checkpoints[0]}")
     if len(networks) > 1:
