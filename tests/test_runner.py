@@ -603,6 +603,16 @@ def test_wilson_interval_on_known_values():
     assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
 
 
+def test_clustered_interval_counts_alike_samples_of_one_cluster_less():
+    from nrns.eval.stats import clustered_interval
+
+    values = np.array([1.0, 1.0, 0.0, 0.0])
+    mean, half = clustered_interval(values, np.array([7, 7, 9, 9]))  # deviations sum to +1 and -1
+    assert mean == 0.5 and half == pytest.approx(1.96 * np.sqrt(2) / 4)
+    _, independent = clustered_interval(values, np.arange(4))
+    assert independent == pytest.approx(1.96 * 0.5 / 2) and independent < half, "alike samples of one video count less"
+
+
 def test_bootstrap_interval_is_seeded_and_holds_the_mean():
     from nrns.eval.stats import bootstrap_interval
 

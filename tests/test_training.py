@@ -217,11 +217,6 @@ def test_the_ranking_check_scores_means_gaps_and_noisy_truth_on_hand_made_sample
     np.testing.assert_array_equal(hits, [0.0, 1.0])
     np.testing.assert_array_equal(chance, [0.5, 0.5])
     np.testing.assert_array_equal(present, [True, True])
-    values = np.array([1.0, 1.0, 0.0, 0.0])
-    mean, half = check.clustered_interval(values, np.array([7, 7, 9, 9]))  # deviations sum to +1 and -1
-    assert mean == 0.5 and half == pytest.approx(1.96 * np.sqrt(2) / 4)
-    _, independent = check.clustered_interval(values, np.arange(4))
-    assert independent == pytest.approx(1.96 * 0.5 / 2) and independent < half, "alike samples of one video count less"
 
 
 def test_networks_shapes_and_head_on_selected_nodes():

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from nrns.data.datamodules import DistanceData
+from nrns.eval.stats import clustered_interval
 from nrns.models.checkpoints import load_network
 from nrns.models.distance import DistanceNetwork, label_to_distance, spot_ranking
 
@@ -42,16 +43,6 @@ def spot_rank_accuracy(batches: list, predicted: list[torch.Tensor]) -> float:
     """Share of samples with a G_EA spot whose lowest predicted spot is a truly closest one."""
     hits, _, present = spot_hits(batches, predicted)
     return float(hits[present].mean())
-
-
-def clustered_interval(values: np.ndarray, clusters: np.ndarray) -> tuple[float, float]:
-    """The mean of ``values`` and the half-width of its 95% interval where values of one
-    cluster are not independent (the cluster-robust standard error: the squared sums of
-    each cluster's deviations)."""
-    mean = float(values.mean())
-    _, cluster = np.unique(clusters, return_inverse=True)
-    sums = np.bincount(cluster, weights=values - mean)
-    return mean, 1.96 * float(np.sqrt((sums**2).sum())) / len(values)
 
 
 def closest_gaps(batches: list) -> np.ndarray:

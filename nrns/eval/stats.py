@@ -21,6 +21,18 @@ def wilson_interval(successes: float, trials: int, z: float = 1.96) -> tuple[flo
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def clustered_interval(values, clusters, z: float = 1.96) -> tuple[float, float]:
+    """The mean of ``values`` and the half-width of its interval (95% for z = 1.96) where
+    values of one cluster are not independent (G_D's samples of one video share its walk
+    and goals): the cluster-robust standard error, from the squared sums of each cluster's
+    deviations."""
+    values = np.asarray(values, dtype=float)
+    mean = float(values.mean())
+    _, cluster = np.unique(clusters, return_inverse=True)
+    sums = np.bincount(cluster, weights=values - mean)
+    return mean, z * float(np.sqrt((sums**2).sum())) / len(values)
+
+
 def sign_test(won: int, lost: int) -> float:
     """Two-sided exact sign test of paired outcomes: the chance of a split at least this
     uneven between ``won`` and ``lost`` episodes (those only one of two agents succeeds in)
